@@ -1,0 +1,5 @@
+import sys
+
+from o3dface.cli import main
+
+sys.exit(main())

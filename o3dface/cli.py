@@ -1,0 +1,61 @@
+"""The `o3dface` command: thin sub-commands over the library, each imported only when run.
+
+Each entry names a module and a function `main(argv) -> int`. A sub-command's module owns its
+own argparse parser; errors a user can fix (bad files, bad names) come back as one line on
+stderr and exit code 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# command words -> (module, function, one-line help)
+COMMANDS = {
+    ("app",): ("apps.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
+    ("retarget",): ("o3dface.pipeline", "main", "headless retargeting of recordings onto targets, with export"),
+    ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
+    ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),
+    ("evaluate", "tracking"): ("o3dface.evaluate.tracking", "main", "tracking accuracy on a recording with ground truth"),
+    ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
+}
+
+
+class UserError(Exception):
+    """An error the user can fix; printed as one line, exit code 2."""
+
+
+def _usage():
+    lines = ["usage: o3dface COMMAND [options]   (o3dface COMMAND --help for its options)", "", "commands:"]
+    for words, (_, _, text) in COMMANDS.items():
+        lines.append(f"  {' '.join(words):<20} {text}")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    if argv[0] == "--version":
+        from o3dface import __version__
+
+        print(__version__)
+        return 0
+    for words, (module, func, _) in sorted(COMMANDS.items(), key=lambda kv: -len(kv[0])):
+        if tuple(argv[: len(words)]) == words:
+            entry = getattr(importlib.import_module(module), func)
+            try:
+                return int(entry(argv[len(words):]) or 0)
+            except UserError as exc:
+                print(f"o3dface {' '.join(words)}: error: {exc}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt:
+                print("interrupted", file=sys.stderr)
+                return 130
+    print(f"o3dface: unknown command {' '.join(argv[:2])!r}\n\n{_usage()}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

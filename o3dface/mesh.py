@@ -1,0 +1,106 @@
+"""Triangle meshes as plain arrays: load, validate, identify.
+
+    V : (n, 3) float64 vertex positions
+    F : (m, 3) int64 triangle vertex ids
+
+Everything that takes a mesh from a user goes through `check_mesh` (or `load_mesh`), which
+raises one `MeshError` (a `ValueError`) with a message that says what is wrong.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "MESH_ENDINGS"]
+
+MESH_ENDINGS = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb", ".npz")
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be used, with a message that says why."""
+
+
+def check_mesh(V, F, name="mesh"):
+    """Return (V float64 (n,3), F int64 (m,3)) or raise MeshError with an exact message."""
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"{name}: vertices must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"{name}: triangles must have shape (m, 3), got {F.shape}")
+    if len(V) < 3 or len(F) < 1:
+        raise MeshError(f"{name}: needs at least 3 vertices and 1 triangle, got {len(V)} and {len(F)}")
+    if not np.issubdtype(F.dtype, np.integer):
+        if not np.all(np.mod(F, 1) == 0):
+            raise MeshError(f"{name}: triangle indices must be integers")
+    V = V.astype(np.float64)
+    F = F.astype(np.int64)
+    if not np.all(np.isfinite(V)):
+        bad = int(np.count_nonzero(~np.isfinite(V).all(axis=1)))
+        raise MeshError(f"{name}: {bad} vertices have NaN or infinite coordinates")
+    if F.min() < 0 or F.max() >= len(V):
+        raise MeshError(f"{name}: triangle index out of range [0, {len(V)}): min {F.min()}, max {F.max()}")
+    return V, F
+
+
+def load_mesh(path, name=None):
+    """Read a triangle mesh file into (V, F), or raise MeshError saying why not.
+
+    Reads what Open3D reads (.ply .obj .off .stl .gltf .glb) and o3dface's own .npz
+    (arrays `vertices` and `triangles`).
+    """
+    path = Path(path)
+    name = name or str(path)
+    if not path.is_file():
+        raise MeshError(f"{name}: no such file")
+    if path.suffix.lower() not in MESH_ENDINGS:
+        raise MeshError(f"{name}: not a mesh file (expected one of {', '.join(MESH_ENDINGS)})")
+    if path.suffix.lower() == ".npz":
+        try:
+            with np.load(path) as d:
+                V, F = d["vertices"], d["triangles"]
+        except Exception as exc:  # zipfile, KeyError, pickle: all mean "not our npz"
+            raise MeshError(f"{name}: not an o3dface mesh .npz ({type(exc).__name__}: {exc})") from None
+        return check_mesh(V, F, name)
+    import open3d as o3d
+
+    mesh = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False, print_progress=False)
+    V, F = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+    if len(V) == 0 or len(F) == 0:
+        raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
+    return check_mesh(V, F, name)
+
+
+def save_mesh(path, V, F, vertex_normals=True):
+    """Write (V, F) to .ply/.obj/.off/.stl atomically (Open3D's writers)."""
+    import open3d as o3d
+
+    from .atomic import atomic_path
+
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(V, np.float64)),
+                                     o3d.utility.Vector3iVector(np.asarray(F, np.int32)))
+    if vertex_normals:
+        mesh.compute_vertex_normals()
+    with atomic_path(path) as tmp:
+        if not o3d.io.write_triangle_mesh(str(tmp), mesh, write_ascii=False, print_progress=False):
+            raise OSError(f"could not write mesh to {path}")
+    return Path(path)
+
+
+def mesh_identity(V, F, positions=True):
+    """A short identity of a mesh: {'vertices': n, 'triangles': m, 'sha256': ...}.
+
+    The hash covers the triangles and (when `positions`) the vertex positions rounded to
+    1e-5 of the mesh's size, so re-saving a mesh in another format keeps its identity.
+    """
+    V = np.asarray(V, np.float64)
+    F = np.ascontiguousarray(np.asarray(F, np.int64))
+    h = hashlib.sha256()
+    h.update(F.tobytes())
+    if positions:
+        size = float(np.ptp(V, axis=0).max()) or 1.0
+        h.update(np.round(V / (size * 1e-5)).astype(np.int64).tobytes())
+    return {"vertices": int(len(V)), "triangles": int(len(F)), "sha256": h.hexdigest()[:16]}
