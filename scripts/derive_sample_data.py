@@ -91,6 +91,37 @@ def region_split(V_full, landmarks68):
     return 0.5 * (lower_lids + nose_tip), 0.5 * (subnasale + upper_lip)
 
 
+def read_canonical(path):
+    """MediaPipe's canonical face mesh: (468, 3) mm vertices, (898, 3) triangles."""
+    V, F = [], []
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("v "):
+            V.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
+    return np.array(V) * CM_TO_MM, np.array(F, np.int64)
+
+
+def write_sample_correspondences(path, V, F, anchors, canonical_obj):
+    """The 38 correspondences of a sample target: the anchors that are control points (iBUG-68
+    landmarks with the same definition), the rest proposed by `correspondence.suggest`."""
+    from o3dface import correspondence as corr
+
+    Vs, Fs = read_canonical(canonical_obj)
+    c = corr.new_correspondences(source=(Vs, Fs), target=(V, F))
+    by_mp = {IBUG_TO_MEDIAPIPE[int(k)]: v for k, v in anchors.items()}
+    for i, sv in enumerate(c.source_vertices):
+        if int(sv) in by_mp:
+            c = c.with_target(i, by_mp[int(sv)])
+    n_anchor = c.n_picked
+    c = corr.suggest(c, (Vs, Fs), (V, F))
+    c = corr.replace(c, meta={"made_by": "scripts/derive_sample_data.py", "anchors": n_anchor,
+                              "note": f"{n_anchor} points from ICT-FaceKit's iBUG-68 landmark vertices, "
+                                      "the rest proposed by o3dface.correspondence.suggest"})
+    corr.save_correspondences(path, c, source=(Vs, Fs), target=(V, F))
+    print(f"{path}: {n_anchor} anchors + {len(c) - n_anchor} suggested")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shared", default=str(ROOT.parent / "shared" / "data"))
@@ -117,6 +148,8 @@ def main(argv=None):
                         anchor_vertices=np.array(list(lm.values()), np.int32))
         print(f"{out}: {len(V)} vertices, {len(F)} triangles, regions {np.bincount(regions)}, "
               f"{out.stat().st_size / 1e6:.2f} MB")
+        write_sample_correspondences(Path(args.out) / f"sample-correspondences-{name}.json", V, F, lm,
+                                     Path(args.shared) / "mediapipe" / "canonical_face_model.obj")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,290 @@
+"""Control-point correspondences: which target vertex matches each of the 38 source points.
+
+A `Correspondences` holds, in the preset's order, each point's name, region, source vertex
+(on the 468-vertex tracking mesh, pre-filled from the preset) and target vertex (-1 while not
+picked), plus the identities of the two meshes it was made for. Files are JSON
+(`data_schema/correspondences.schema.json`), written atomically:
+
+    c = load_correspondences(path, target=(V, F))   # refuses a file made for another mesh
+    save_correspondences(path, c, source=(Vs, Fs), target=(Vt, Ft))
+    c2 = suggest(c, source=(Vs, Fs), target=(Vt, Ft))  # fill the unpicked from >= 4 picked
+
+MeshLab picked-points files (.pp, .pptpl) are read and written by `o3dface.meshlab_pp`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import atomic, controls
+from .mesh import mesh_identity
+
+__all__ = ["CorrespondenceError", "Correspondences", "new_correspondences", "load_correspondences",
+           "save_correspondences", "to_dict", "from_dict", "suggest", "FORMAT", "SCHEMA_VERSION"]
+
+FORMAT = "o3dface.correspondences"
+SCHEMA_VERSION = 1
+
+
+class CorrespondenceError(ValueError):
+    """A correspondence file or edit that cannot be used, with a message that says why."""
+
+
+@dataclass(frozen=True)
+class Correspondences:
+    """38 source/target vertex pairs in preset order (immutable: edits return a new object).
+
+    names : tuple of str.  regions : tuple of str ('top' | 'middle' | 'bottom').
+    source_vertices : (k,) int64.  target_vertices : (k,) int64, -1 = not picked.
+    source_identity / target_identity : dict from `mesh_identity` (or None when unknown).
+    """
+
+    names: tuple
+    regions: tuple
+    source_vertices: np.ndarray
+    target_vertices: np.ndarray
+    source_identity: dict | None = None
+    target_identity: dict | None = None
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self):
+        return len(self.names)
+
+    @property
+    def picked(self):
+        """(k,) bool: which points have a target vertex."""
+        return self.target_vertices >= 0
+
+    @property
+    def n_picked(self):
+        return int(self.picked.sum())
+
+    @property
+    def complete(self):
+        return self.n_picked == len(self)
+
+    def index(self, name):
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise CorrespondenceError(f"no control point named {name!r}") from None
+
+    def with_target(self, i, vertex):
+        """A copy with point i (index or name) matched to target `vertex` (-1 clears it)."""
+        i = self.index(i) if isinstance(i, str) else int(i)
+        tv = self.target_vertices.copy()
+        tv[i] = int(vertex)
+        return replace(self, target_vertices=tv)
+
+    def with_source(self, i, vertex):
+        i = self.index(i) if isinstance(i, str) else int(i)
+        sv = self.source_vertices.copy()
+        sv[i] = int(vertex)
+        return replace(self, source_vertices=sv)
+
+    def __eq__(self, other):
+        return (isinstance(other, Correspondences) and self.names == other.names
+                and self.regions == other.regions
+                and np.array_equal(self.source_vertices, other.source_vertices)
+                and np.array_equal(self.target_vertices, other.target_vertices))
+
+
+def new_correspondences(preset="mpeg4-38", target=None, source=None):
+    """Source side pre-filled from the preset, no target picked yet."""
+    pts = controls.preset(preset)
+    return Correspondences(tuple(p.name for p in pts), tuple(p.region for p in pts),
+                           np.array([p.source_vertex for p in pts], np.int64),
+                           np.full(len(pts), -1, np.int64),
+                           source_identity=_topology_identity(source) if source is not None else None,
+                           target_identity=mesh_identity(*target) if target is not None else None)
+
+
+def _topology_identity(source):
+    # The source is a topology (the 468-vertex tracking mesh); its positions change per
+    # performer and per frame, so only vertex and triangle counts and triangles are hashed.
+    return mesh_identity(*source, positions=False)
+
+
+def to_dict(c, source=None, target=None):
+    """The JSON document of `c`; positions are included for meshes given as (V, F)."""
+    Vs = np.asarray(source[0]) if source is not None else None
+    Vt = np.asarray(target[0]) if target is not None else None
+    points = []
+    for i, (name, region) in enumerate(zip(c.names, c.regions)):
+        sv, tv = int(c.source_vertices[i]), int(c.target_vertices[i])
+        p = {"name": name, "region": region, "source_vertex": sv, "target_vertex": tv if tv >= 0 else None}
+        if Vs is not None:
+            p["source_position"] = [round(float(x), 6) for x in Vs[sv]]
+        if Vt is not None and tv >= 0:
+            p["target_position"] = [round(float(x), 6) for x in Vt[tv]]
+        points.append(p)
+    return {
+        "format": FORMAT,
+        "version": SCHEMA_VERSION,
+        "source_mesh": _topology_identity(source) if source is not None else c.source_identity,
+        "target_mesh": mesh_identity(*target) if target is not None else c.target_identity,
+        "meta": dict(c.meta),
+        "points": points,
+    }
+
+
+def _fail(where, msg):
+    raise CorrespondenceError(f"{where}: {msg}")
+
+
+def _check_identity(where, doc, key):
+    ident = doc.get(key)
+    if ident is None:
+        return None
+    if not isinstance(ident, dict) or not {"vertices", "triangles", "sha256"} <= set(ident):
+        _fail(where, f"'{key}' must be an object with 'vertices', 'triangles' and 'sha256'")
+    return {"vertices": int(ident["vertices"]), "triangles": int(ident["triangles"]), "sha256": str(ident["sha256"])}
+
+
+def from_dict(doc, where="correspondences"):
+    """Parse and validate a JSON document (see the schema); raises CorrespondenceError."""
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        _fail(where, f"not an o3dface correspondence file (expected \"format\": \"{FORMAT}\")")
+    if doc.get("version") != SCHEMA_VERSION:
+        _fail(where, f"unsupported version {doc.get('version')!r} (this o3dface reads version {SCHEMA_VERSION})")
+    pts = doc.get("points")
+    if not isinstance(pts, list) or not pts:
+        _fail(where, "'points' must be a non-empty list")
+    names, regions, sv, tv = [], [], [], []
+    for i, p in enumerate(pts):
+        if not isinstance(p, dict):
+            _fail(where, f"point {i} is not an object")
+        for key in ("name", "region", "source_vertex"):
+            if key not in p:
+                _fail(where, f"point {i} has no '{key}'")
+        if p["region"] not in controls.REGIONS:
+            _fail(where, f"point {i} ({p['name']}): region must be one of {', '.join(controls.REGIONS)}, got {p['region']!r}")
+        t = p.get("target_vertex")
+        for key, v in (("source_vertex", p["source_vertex"]), ("target_vertex", t)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+                _fail(where, f"point {i} ({p['name']}): '{key}' must be a vertex index >= 0, got {v!r}")
+        names.append(str(p["name"]))
+        regions.append(p["region"])
+        sv.append(p["source_vertex"])
+        tv.append(-1 if t is None else t)
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        _fail(where, f"duplicate point names: {', '.join(dup)}")
+    src_id = _check_identity(where, doc, "source_mesh")
+    tgt_id = _check_identity(where, doc, "target_mesh")
+    for ident, verts, side in ((src_id, sv, "source"), (tgt_id, tv, "target")):
+        if ident is not None and max(verts) >= ident["vertices"]:
+            _fail(where, f"a {side} vertex index ({max(verts)}) is out of range for its mesh of {ident['vertices']} vertices")
+    picked = [v for v in tv if v >= 0]
+    if len(set(picked)) != len(picked):
+        _fail(where, "two points share one target vertex")
+    return Correspondences(tuple(names), tuple(regions), np.array(sv, np.int64), np.array(tv, np.int64),
+                           src_id, tgt_id, dict(doc.get("meta") or {}))
+
+
+def check_target(c, target, where="correspondences"):
+    """Raise CorrespondenceError unless `c` was made for the mesh target=(V, F)."""
+    if c.target_identity is None:
+        return
+    have = mesh_identity(*target)
+    want = c.target_identity
+    if have != want:
+        _fail(where, f"made for another target mesh ({want['vertices']} vertices, {want['triangles']} triangles, "
+                     f"hash {want['sha256']}), not this one ({have['vertices']} vertices, {have['triangles']} "
+                     f"triangles, hash {have['sha256']})")
+
+
+def load_correspondences(path, target=None, source=None):
+    """Read a correspondence JSON file; with target=(V, F), refuse one made for another mesh."""
+    path = Path(path)
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        _fail(where, "no such file")
+    except (OSError, UnicodeDecodeError) as exc:
+        _fail(where, f"cannot be read ({exc})")
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        _fail(where, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})")
+    c = from_dict(doc, where)
+    if target is not None:
+        check_target(c, target, where)
+        if c.target_vertices.max() >= len(target[0]):
+            _fail(where, "a target vertex index is out of range for the target mesh")
+    if source is not None and c.source_vertices.max() >= len(source[0]):
+        _fail(where, "a source vertex index is out of range for the source mesh")
+    return c
+
+
+def save_correspondences(path, c, source=None, target=None):
+    """Write `c` as JSON atomically (temp file + rename); returns the path."""
+    return atomic.write_json(path, to_dict(c, source, target))
+
+
+def suggest(c, source, target, min_pairs=4, keep_picked=True):
+    """Propose target vertices for the unpicked points from the picked ones.
+
+    source, target : (V, F) meshes (the source in any pose/scale: e.g. the canonical or a
+    neutral tracked mesh). Fits a similarity transform from the picked pairs, then warps the
+    residuals with a thin-plate spline so the picked points land exactly (>= 4 pairs), and
+    snaps each moved source point to the nearest vertex of the nearest target triangle.
+    Returns a new Correspondences; picked points are kept unless keep_picked is False.
+    """
+    from .transform import apply, similarity_fit
+
+    picked = np.flatnonzero(c.picked)
+    if len(picked) < min_pairs:
+        raise CorrespondenceError(f"auto-suggest needs at least {min_pairs} picked pairs, have {len(picked)}")
+    Vs = np.asarray(source[0], np.float64)
+    Vt, Ft = np.asarray(target[0], np.float64), np.asarray(target[1], np.int64)
+    A, B = Vs[c.source_vertices[picked]], Vt[c.target_vertices[picked]]
+    s, R, t = similarity_fit(A, B)
+    P = apply(s, R, t, Vs[c.source_vertices])
+    residual = B - apply(s, R, t, A)
+    if len(picked) >= 5:
+        from scipy.interpolate import RBFInterpolator
+
+        size = float(np.ptp(Vt, axis=0).max())
+        warp = RBFInterpolator(apply(s, R, t, A) / size, residual / size, kernel="thin_plate_spline",
+                               degree=1, smoothing=1e-6)
+        P = P + warp(P / size) * size
+    tv = _snap_to_vertices(Vt, Ft, P)
+    if keep_picked:
+        tv[picked] = c.target_vertices[picked]
+    tv = _dedupe(tv, Vt, P, fixed=set(picked.tolist()) if keep_picked else set())
+    return replace(c, target_vertices=tv, target_identity=mesh_identity(Vt, Ft))
+
+
+def _snap_to_vertices(V, F, P):
+    """(k,) int64: nearest vertex of the closest triangle to each point P (k, 3)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
+    ans = scene.compute_closest_points(P.astype(np.float32))
+    tri = F[ans["primitive_ids"].numpy().astype(np.int64)]
+    q = ans["points"].numpy().astype(np.float64)
+    d = np.linalg.norm(V[tri] - q[:, None, :], axis=2)
+    return tri[np.arange(len(P)), d.argmin(axis=1)].astype(np.int64)
+
+
+def _dedupe(tv, V, P, fixed):
+    """Give points that snapped to one vertex the next-nearest free vertex instead."""
+    tv = tv.copy()
+    used = {}
+    order = sorted(range(len(tv)), key=lambda i: (i not in fixed, np.linalg.norm(V[tv[i]] - P[i])))
+    for i in order:
+        if tv[i] in used.values():
+            dist = np.linalg.norm(V - P[i], axis=1)
+            for v in np.argsort(dist):
+                if int(v) not in used.values():
+                    tv[i] = int(v)
+                    break
+        used[i] = int(tv[i])
+    return tv
