@@ -46,6 +46,7 @@ class TargetRig:
 
     V : (n, 3) float64 rest vertices.   F : (m, 3) int64.
     correspondences : o3dface.correspondence.Correspondences (complete).
+    regions : (n,) int or None, region labels for 'rbf-regions' (else its default split).
     source_neutral : (468, 3) float64 head-space neutral of the source tracking mesh.
     """
 
@@ -56,6 +57,7 @@ class TargetRig:
     source_neutral: np.ndarray
     method: str = "rbf"
     options: dict | None = None
+    regions: np.ndarray | None = None   # (n,) int 0 top / 1 middle / 2 bottom, for rbf-regions
 
     def __post_init__(self):
         c = self.correspondences
@@ -71,8 +73,8 @@ class TargetRig:
         from .deform import make_deformer
 
         kw = dict(options)
-        if method == "rbf-regions" and "regions" not in kw and "region_labels" in (self.__dict__):
-            kw["regions"] = self.region_labels
+        if method == "rbf-regions" and "regions" not in kw and self.regions is not None:
+            kw["regions"] = self.regions
         deformer = make_deformer(method, self.V, self.F, self.target_ids, **kw)
         self.method, self.options, self.deformer = method, dict(options), deformer
         return deformer
