@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import atomic, controls
-from .mesh import mesh_identity
+from .mesh import mesh_identity, same_mesh
 
 __all__ = ["CorrespondenceError", "Correspondences", "new_correspondences", "load_correspondences",
            "save_correspondences", "to_dict", "from_dict", "suggest", "FORMAT", "SCHEMA_VERSION"]
@@ -140,9 +140,20 @@ def _check_identity(where, doc, key):
     ident = doc.get(key)
     if ident is None:
         return None
-    if not isinstance(ident, dict) or not {"vertices", "triangles", "sha256"} <= set(ident):
-        _fail(where, f"'{key}' must be an object with 'vertices', 'triangles' and 'sha256'")
-    return {"vertices": int(ident["vertices"]), "triangles": int(ident["triangles"]), "sha256": str(ident["sha256"])}
+    if not isinstance(ident, dict) or not {"vertices", "triangles", "topology"} <= set(ident):
+        _fail(where, f"'{key}' must be an object with 'vertices', 'triangles' and 'topology'")
+    try:
+        out = {"vertices": int(ident["vertices"]), "triangles": int(ident["triangles"]),
+               "topology": str(ident["topology"])}
+        if "sha256" in ident:
+            out["sha256"] = str(ident["sha256"])
+        if "fingerprint" in ident:
+            out["fingerprint"] = [float(x) for x in ident["fingerprint"]]
+            if len(out["fingerprint"]) != 12:
+                raise ValueError
+    except (TypeError, ValueError):
+        _fail(where, f"'{key}' has a malformed vertex/triangle count or fingerprint")
+    return out
 
 
 def from_dict(doc, where="correspondences"):
@@ -192,10 +203,10 @@ def check_target(c, target, where="correspondences"):
         return
     have = mesh_identity(*target)
     want = c.target_identity
-    if have != want:
+    if not same_mesh(have, want):
         _fail(where, f"made for another target mesh ({want['vertices']} vertices, {want['triangles']} triangles, "
-                     f"hash {want['sha256']}), not this one ({have['vertices']} vertices, {have['triangles']} "
-                     f"triangles, hash {have['sha256']})")
+                     f"hash {want.get('sha256', want['topology'])}), not this one ({have['vertices']} vertices, "
+                     f"{have['triangles']} triangles, hash {have['sha256']})")
 
 
 def load_correspondences(path, target=None, source=None):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "MESH_ENDINGS"]
+__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "MESH_ENDINGS"]
 
 MESH_ENDINGS = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb", ".npz")
 
@@ -91,16 +91,37 @@ def save_mesh(path, V, F, vertex_normals=True):
 
 
 def mesh_identity(V, F, positions=True):
-    """A short identity of a mesh: {'vertices': n, 'triangles': m, 'sha256': ...}.
+    """A short identity of a mesh: vertex and triangle counts, hashes and a fingerprint.
 
-    The hash covers the triangles and (when `positions`) the vertex positions rounded to
-    1e-5 of the mesh's size, so re-saving a mesh in another format keeps its identity.
+    {'vertices': n, 'triangles': m, 'topology': sha of the triangles,
+     'sha256': sha of triangles + positions (float32), 'fingerprint': 12 floats}
+    Positions are not hashed when `positions` is False (a source topology). The fingerprint
+    (centroid, index-weighted centroid, bounding box corners) lets `same_mesh` accept a mesh
+    re-saved in another format (float rounding) while refusing a moved or edited one.
     """
     V = np.asarray(V, np.float64)
     F = np.ascontiguousarray(np.asarray(F, np.int64))
-    h = hashlib.sha256()
-    h.update(F.tobytes())
+    topo = hashlib.sha256(F.tobytes()).hexdigest()[:16]
+    ident = {"vertices": int(len(V)), "triangles": int(len(F)), "topology": topo}
     if positions:
-        size = float(np.ptp(V, axis=0).max()) or 1.0
-        h.update(np.round(V / (size * 1e-5)).astype(np.int64).tobytes())
-    return {"vertices": int(len(V)), "triangles": int(len(F)), "sha256": h.hexdigest()[:16]}
+        h = hashlib.sha256(F.tobytes())
+        h.update(np.ascontiguousarray(V, np.float32).tobytes())
+        ident["sha256"] = h.hexdigest()[:16]
+        ramp = (np.arange(len(V)) + 1.0) / len(V)
+        fp = np.concatenate([V.mean(0), (ramp @ V) / ramp.sum(), V.min(0), V.max(0)])
+        ident["fingerprint"] = [round(float(x), 6) for x in fp]
+    return ident
+
+
+def same_mesh(have, want, rtol=1e-4):
+    """True when two `mesh_identity` dicts name the same mesh (up to float rounding)."""
+    keys = ("vertices", "triangles", "topology")
+    if any(have.get(k) != want.get(k) for k in keys):
+        return False
+    if "fingerprint" not in want or "fingerprint" not in have:
+        return True
+    if have.get("sha256") == want.get("sha256"):
+        return True
+    a, b = np.asarray(have["fingerprint"]), np.asarray(want["fingerprint"])
+    size = float(np.abs(b[9:12] - b[6:9]).max()) or 1.0
+    return bool(np.abs(a - b).max() <= rtol * size)

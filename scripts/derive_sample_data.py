@@ -148,7 +148,8 @@ def main(argv=None):
                         anchor_vertices=np.array(list(lm.values()), np.int32))
         print(f"{out}: {len(V)} vertices, {len(F)} triangles, regions {np.bincount(regions)}, "
               f"{out.stat().st_size / 1e6:.2f} MB")
-        write_sample_correspondences(Path(args.out) / f"sample-correspondences-{name}.json", V, F, lm,
+        V32 = V.astype(np.float32).astype(np.float64)  # what the shipped file holds
+        write_sample_correspondences(Path(args.out) / f"sample-correspondences-{name}.json", V32, F, lm,
                                      Path(args.shared) / "mediapipe" / "canonical_face_model.obj")
 
 
