@@ -58,6 +58,8 @@ def load_mesh(path, name=None):
         raise MeshError(f"{name}: no such file")
     if path.suffix.lower() not in MESH_ENDINGS:
         raise MeshError(f"{name}: not a mesh file (expected one of {', '.join(MESH_ENDINGS)})")
+    if path.suffix.lower() == ".obj":
+        return check_mesh(*_read_obj(path, name), name)
     if path.suffix.lower() == ".npz":
         try:
             with np.load(path) as d:
@@ -72,6 +74,29 @@ def load_mesh(path, name=None):
     if len(V) == 0 or len(F) == 0:
         raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
     return check_mesh(V, F, name)
+
+
+def _read_obj(path, name):
+    """(V, F) of a Wavefront OBJ in file order (polygons fan-split into triangles).
+
+    Open3D's OBJ reader re-orders vertices (it splits them by texture/normal index), which
+    would break vertex ids picked in Blender or MeshLab; this reader keeps the file's `v` order.
+    """
+    V, F = [], []
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            for lineno, line in enumerate(fh, 1):
+                if line.startswith("v "):
+                    V.append([float(x) for x in line.split()[1:4]])
+                elif line.startswith("f "):
+                    ids = [int(tok.split("/")[0]) for tok in line.split()[1:]]
+                    ids = [i - 1 if i > 0 else len(V) + i for i in ids]
+                    F.extend([ids[0], ids[j], ids[j + 1]] for j in range(1, len(ids) - 1))
+    except (ValueError, IndexError):
+        raise MeshError(f"{name}: malformed OBJ at line {lineno}") from None
+    if not V or not F:
+        raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
+    return np.array(V, np.float64), np.array(F, np.int64)
 
 
 def save_mesh(path, V, F, vertex_normals=True):

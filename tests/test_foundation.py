@@ -99,3 +99,14 @@ def test_import_is_light_and_cli_help():
     assert r.returncode == 2 and "unknown command 'nonsense'" in r.stderr
     r = subprocess.run([sys.executable, "-m", "o3dface", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "bench deform" in r.stdout
+
+
+def test_obj_reader_keeps_file_vertex_order(tmp_path):
+    p = tmp_path / "quad.obj"
+    p.write_text("# quad\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1 4//1\n")
+    V, F = load_mesh(p)
+    assert V[:, :2].tolist() == [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert F.tolist() == [[0, 1, 2], [0, 2, 3]]
+    p.write_text("v 0 0 0\nv 1 0 x\nf 1 2 3\n")
+    with pytest.raises(MeshError, match="malformed OBJ at line 2"):
+        load_mesh(p)
