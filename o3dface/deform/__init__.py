@@ -1,0 +1,47 @@
+"""Deformation engine: 38 (k) control displacements -> new positions for every vertex.
+
+    from o3dface.deform import DEFORMERS, make_deformer
+    d = make_deformer("rbf", V, F, controls, sigma=64)   # all heavy work happens here
+    V_new = d(displacements)                              # (k, 3) -> (n, 3) float64, per frame
+
+Backends (the registry `DEFORMERS`, name -> class):
+  'rbf'          global RBF, the paper's eqs. (1)-(3)                       (o3dface.deform.rbf)
+  'rbf-regions'  RBF per top / middle / bottom region, seam-free blend      (o3dface.deform.regions)
+  'laplacian'    Laplacian deformation, the paper's eqs. (4)-(7)            (o3dface.deform.laplacian)
+Every one is linear in the displacements: `d.response` (n, k) float32 gives
+V_new = d.rest + d.response @ displacements, and a frame call is that product (no solve).
+
+Units: sigma and overlap are millimetres; `unit=` is mm per mesh unit, guessed from the face size
+when not given (o3dface.deform.units). Bad input raises `DeformError` (a ValueError).
+"""
+
+from __future__ import annotations
+
+from ._checks import DeformError
+from .base import LinearDeformer
+from .laplacian import LaplacianDeformer
+from .rbf import RBFDeformer
+from .regions import RegionRBFDeformer
+
+__all__ = ["DEFORMERS", "make_deformer", "DeformError", "LinearDeformer", "RBFDeformer",
+           "RegionRBFDeformer", "LaplacianDeformer"]
+
+DEFORMERS = {
+    "rbf": RBFDeformer,
+    "rbf-regions": RegionRBFDeformer,
+    "laplacian": LaplacianDeformer,
+}
+
+
+def make_deformer(name, V, F, controls, **options):
+    """Build the deformer registered as `name` for rest mesh (V, F) and control vertex ids.
+
+    V : (n, 3) float rest vertices.  F : (m, 3) int triangles.  controls : (k,) int, k >= 4.
+    options : the backend's options (see each class). Returns a callable deformer.
+    Raises DeformError (ValueError) for an unknown name, bad arguments or a mesh it cannot use.
+    """
+    try:
+        cls = DEFORMERS[name]
+    except (KeyError, TypeError):
+        raise DeformError(f"unknown deformer {name!r}; known: {', '.join(map(repr, DEFORMERS))}") from None
+    return cls(V, F, controls, **options)

@@ -1,0 +1,15 @@
+"""Mesh connectivity helpers shared by the backends."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def unique_edges(F, n):
+    """(e, 2) int64 undirected edges i < j of triangles F (m, 3) int64 over n vertices."""
+    F = np.asarray(F, np.int64)
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = E[E[:, 0] != E[:, 1]]
+    lo, hi = E.min(axis=1), E.max(axis=1)
+    key = np.unique(lo * n + hi)
+    return np.stack([key // n, key % n], axis=1)

@@ -1,0 +1,105 @@
+"""The one interface every deformer shares: build once, then one cheap call per frame.
+
+A linear deformer precomputes, in its constructor, a response matrix R (n, k) with
+
+    V_new = rest + R @ displacements
+
+so a frame is one blocked float32 matrix product plus the rest shape: no solve, no allocation
+beyond the output. The product reads R once per frame (the memory floor is reading R).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import check_displacements, check_inputs
+
+__all__ = ["LinearDeformer"]
+
+_BLOCK = 4096  # vertices per block of the frame product: keeps the float32 partial in L1/L2
+
+
+class LinearDeformer:
+    """Base of the registered deformers: V_new = rest + R @ displacements.
+
+    Attributes (all read-only arrays):
+      rest : (n, 3) float64 rest vertices.      controls : (k,) int64 control vertex ids.
+      F : (m, 3) int64 triangles.               response : (n, k) float32, R above.
+      name : registry name.                     options : dict of the resolved options (incl. unit).
+      info : dict of diagnostics (condition numbers, tolerances).
+      control_tolerance : float, controls land within this fraction of the largest control
+        displacement (0.0: exactly, up to float64 rounding).
+
+    Thread role: building runs on any one thread; a built deformer is immutable, and
+    `__call__` touches only its own locals, so it may be called from several threads at once.
+    """
+
+    name = None
+    exact_controls = True  # subclasses where the controls do not land exactly set False
+
+    def __init__(self, V, F, controls, options, response, info=None, control_tolerance=0.0):
+        self.rest = _frozen(np.array(V, np.float64, order="C"))
+        self.F = _frozen(np.array(F, np.int64))
+        self.controls = _frozen(np.array(controls, np.int64))
+        self.options = dict(options)
+        self.info = dict(info or {})
+        self.control_tolerance = float(control_tolerance)
+        R = np.asarray(response, np.float64)
+        if R.shape != (len(self.rest), len(self.controls)) or not np.isfinite(R).all():
+            from ._checks import DeformError
+
+            raise DeformError(f"{self.name}: the deformation could not be computed for this mesh "
+                              "(non-finite response); check for degenerate geometry")
+        if self.exact_controls:
+            R = R.copy()
+            R[self.controls] = np.eye(len(self.controls))
+        # stored transposed (k, n): the frame product D.T @ R.T has the long axis innermost,
+        # which OpenBLAS runs 1.5-2x faster than R @ D with its 3 columns (measured, bench).
+        self._RT = _frozen(np.ascontiguousarray(R.T, dtype=np.float32))
+
+    @property
+    def response(self):
+        """(n, k) float32 read-only: V_new = rest + response @ displacements."""
+        return self._RT.T
+
+    @property
+    def n(self):
+        return len(self.rest)
+
+    @property
+    def k(self):
+        return len(self.controls)
+
+    def __call__(self, displacements):
+        """(n, 3) float64 deformed vertices for (k, 3) control displacements (mesh units).
+
+        Safe to call from a worker thread (see the class docstring). `displacements` is not
+        modified.
+        """
+        D = check_displacements(displacements, self.k)
+        DT = np.ascontiguousarray(D.T, dtype=np.float32)
+        RT, rest, n = self._RT, self.rest, self.n
+        out = np.empty((n, 3), np.float64)
+        tmp = np.empty((3, min(n, _BLOCK)), np.float32)
+        for s in range(0, n, _BLOCK):
+            e = min(n, s + _BLOCK)
+            t = tmp[:, : e - s]
+            np.matmul(DT, RT[:, s:e], out=t)
+            np.add(rest[s:e], t.T, out=out[s:e])
+        if self.exact_controls:
+            out[self.controls] = rest[self.controls] + D
+        return out
+
+    def __repr__(self):
+        opts = ", ".join(f"{k}={v!r}" for k, v in self.options.items())
+        return f"<{type(self).__name__} {self.name!r} n={self.n} k={self.k} {opts}>"
+
+
+def _frozen(a):
+    a.setflags(write=False)
+    return a
+
+
+def prepare(V, F, controls, name):
+    """Checked (V, F, controls) for a deformer's constructor."""
+    return check_inputs(V, F, controls, name)

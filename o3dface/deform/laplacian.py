@@ -1,0 +1,187 @@
+"""`laplacian`: Laplacian mesh deformation, the paper's eqs. (4)-(7), precomputed.
+
+delta = L V0; minimise |L V - delta|^2 + sum_j w^2 |v_j - c_j|^2 over V, with c_j = v0_j + d_j.
+In displacements U = V - V0 this is |L U|^2 + w^2 |U_C - D|^2 (delta cancels), so the
+solution is linear in D. The constructor factorises K_FF once (K = L^T L, F the free vertices)
+and solves it for the k control columns, giving the hard-constraint response
+R_hard = [I; -K_FF^-1 K_FC]. Eliminating the free vertices leaves the k x k Schur complement
+Kc = K_CC - K_CF K_FF^-1 K_FC, and the soft solution is exactly
+R = R_hard @ w^2 (Kc + w^2 I)^-1, so the control error matrix is E = (Kc + w^2 I)^-1 Kc, known
+in closed form: the default w is the smallest with max row sum |E| <= 1%, i.e. every control
+lands within 1% of the largest control displacement. hard=True uses R_hard (exact).
+
+L = I - D^-1 W (random-walk form, rows sum to 0, dimensionless: the same on a mesh in mm or m),
+with edge weights W_ij:
+  uniform: 1 per edge (eq. 5, L = I - D^-1 A);
+  convex (default, eq. 6): mean-value weights (tan(a/2) + tan(b/2)) / |v_i - v_j|, with a, b the
+    angles at v_i of the two triangles on the edge; always positive;
+  cotan: (cot g + cot h) / 2 with g, h the angles opposite the edge, negative values clamped
+    to 0 (so each row stays a convex combination on obtuse meshes).
+Open boundaries need nothing special: the random-walk rows are defined at boundary vertices.
+
+Documented repairs (never NaN): a triangle with 2 * area <= 1e-8 * (longest edge)^2 (zero-length
+edges, zero or straight angles) adds nothing to the convex / cotan weights; a vertex left with
+no weight uses uniform weights over its triangles' vertices. Vertices in no triangle, and whole
+mesh pieces without a control, do not move (their rows of R are 0); a control on such a vertex
+moves by its own displacement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import DeformError, check_choice, check_options, check_positive
+from ._graph import unique_edges
+from .base import LinearDeformer, prepare
+from .units import resolve_unit
+
+__all__ = ["LaplacianDeformer", "laplacian_matrix", "edge_weights", "WEIGHTS"]
+
+WEIGHTS = ("convex", "uniform", "cotan")
+DEGENERATE = 1e-8
+DEFAULT_TOLERANCE = 0.01
+
+
+def edge_weights(V, F, weights="convex"):
+    """(n, n) scipy.sparse CSR W >= 0 of the Laplacian's edge weights (see module docstring).
+
+    V : (n, 3) float64.   F : (m, 3) int64.   weights : 'convex', 'uniform' or 'cotan'.
+    """
+    import scipy.sparse as sp
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    n = len(V)
+    E = unique_edges(F, n)
+    U = sp.coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                      shape=(n, n)).tocsr()
+    if weights == "uniform":
+        return U
+    rows, cols, vals = [], [], []
+    P = V[F]  # (m, 3 corners, 3)
+    for c in range(3):
+        i, j, l = F[:, c], F[:, (c + 1) % 3], F[:, (c + 2) % 3]
+        a = P[:, (c + 1) % 3] - P[:, c]
+        b = P[:, (c + 2) % 3] - P[:, c]
+        la, lb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+        cross = np.linalg.norm(np.cross(a, b), axis=1)
+        dot = np.einsum("ij,ij->i", a, b)
+        lmax = np.maximum(np.maximum(la, lb), np.linalg.norm(a - b, axis=1))
+        ok = cross > DEGENERATE * lmax * lmax
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if weights == "convex":
+                th = np.where(ok, cross / (la * lb + dot), 0.0)  # tan(angle at i / 2)
+                rows += [i, i]
+                cols += [j, l]
+                vals += [np.where(ok, th / la, 0.0), np.where(ok, th / lb, 0.0)]
+            else:  # cotan of the angle at corner c, for the opposite edge (j, l)
+                cot = np.where(ok, dot / cross, 0.0) / 2.0
+                rows += [j, l]
+                cols += [l, j]
+                vals += [cot, cot]
+    W = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n)).tocsr()
+    W.sum_duplicates()
+    W.data = np.maximum(W.data, 0.0)  # cotan: clamp negative (obtuse) weights; convex: no-op
+    W.eliminate_zeros()
+    empty = (np.asarray(W.sum(axis=1)).ravel() <= 0) & (np.diff(U.indptr) > 0)
+    if np.any(empty):  # repair: uniform weights for vertices with no usable triangle
+        D = sp.diags(empty.astype(np.float64))
+        W = (W + D @ U).tocsr()
+    return W
+
+
+def laplacian_matrix(V, F, weights="convex"):
+    """(n, n) scipy.sparse CSR L = I - D^-1 W; rows of vertices in no triangle are 0."""
+    import scipy.sparse as sp
+
+    W = edge_weights(V, F, weights)
+    s = np.asarray(W.sum(axis=1)).ravel()
+    has = s > 0
+    inv = np.where(has, 1.0 / np.where(has, s, 1.0), 0.0)
+    return (sp.diags(has.astype(np.float64)) - sp.diags(inv) @ W).tocsr()
+
+
+def _default_w(Kc, tol):
+    """Smallest w (found by bisection on log w) with max_i sum_j |E_ij| <= tol."""
+    lam, Q = np.linalg.eigh(0.5 * (Kc + Kc.T))
+    lam = np.maximum(lam, 0.0)
+
+    def err(w2):
+        return np.abs((Q * (lam / (lam + w2))) @ Q.T).sum(axis=1).max()
+
+    top = max(float(lam.max()), 1e-12)
+    hi = top * (1 - tol) / tol * len(lam)  # guarantees ||E||_inf <= sqrt(k) ||E||_2 <= tol
+    lo = top * 1e-3
+    for _ in range(60):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (lo, mid) if err(mid) <= tol else (mid, hi)
+    return float(np.sqrt(hi))
+
+
+class LaplacianDeformer(LinearDeformer):
+    """Laplacian deformation (the paper's eqs. 4-7) with a precomputed response.
+
+    V : (n, 3) float rest vertices.  F : (m, 3) int triangles.  controls : (k,) int vertex ids.
+    Options: weights ('convex' default, 'uniform', 'cotan'), w (soft constraint weight;
+    default: the smallest that lands every control within 1% of the largest control
+    displacement), hard (bool: controls exact, default False), unit (recorded only: the
+    Laplacian is scale-free). `control_tolerance` gives the bound for the w in use.
+    """
+
+    name = "laplacian"
+    OPTIONS = ("weights", "w", "hard", "unit")
+
+    def __init__(self, V, F, controls, **options):
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+        from scipy.sparse.linalg import splu
+
+        check_options(self.name, options, self.OPTIONS)
+        V, F, controls = prepare(V, F, controls, self.name)
+        weights = check_choice(self.name, "weights", options.get("weights", "convex"), WEIGHTS)
+        hard = options.get("hard", False)
+        if not isinstance(hard, (bool, np.bool_)):
+            raise DeformError(f"{self.name}: hard must be True or False, got {hard!r}")
+        w = options.get("w")
+        if w is not None:
+            w = check_positive(self.name, "w", w)
+        unit = resolve_unit(self.name, V, options.get("unit"))
+        n, k = len(V), len(controls)
+
+        L = laplacian_matrix(V, F, weights)
+        E = unique_edges(F, n)
+        A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+        _, comp = connected_components(A, directed=False)
+        movable = np.isin(comp, comp[controls])
+        is_ctrl = np.zeros(n, bool)
+        is_ctrl[controls] = True
+        free = np.flatnonzero(movable & ~is_ctrl)
+        K = (L.T @ L).tocsr()
+        Rh = np.zeros((n, k))
+        Rh[controls, np.arange(k)] = 1.0
+        if len(free):
+            K_F = K[free]
+            K_FF = K_F[:, free].tocsc()
+            K_FC = K_F[:, controls].toarray()
+            try:
+                # K_FF is SPD: symmetric ordering, no pivoting (3x faster than the default, measured)
+                lu = splu(K_FF, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                          options={"SymmetricMode": True})
+            except RuntimeError as exc:
+                raise DeformError(f"{self.name}: the Laplacian system is singular for this mesh ({exc})") from None
+            Rh[free] = -lu.solve(K_FC)
+        Kc = (K[controls] @ Rh)  # (k, k) = K_CC + K_CF X: the Schur complement
+        info = {"free": int(len(free)), "fixed": int(n - len(free) - k)}
+        if hard:
+            R, tol, self.exact_controls = Rh, 0.0, True
+            w_used = None
+        else:
+            w_used = _default_w(Kc, DEFAULT_TOLERANCE) if w is None else w
+            w2 = w_used * w_used
+            G = w2 * np.linalg.inv(Kc + w2 * np.eye(k))
+            Err = np.eye(k) - G
+            tol = float(np.abs(Err).sum(axis=1).max())
+            R, self.exact_controls = Rh @ G, False
+        super().__init__(V, F, controls, {"weights": weights, "w": w_used, "hard": bool(hard), "unit": unit},
+                         R, info=info, control_tolerance=tol)
