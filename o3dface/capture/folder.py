@@ -1,0 +1,124 @@
+"""Image-folder RGB-D sequences, the layout Open3D's reconstruction system and its Azure Kinect /
+RealSense recorders write:
+
+    take/color/000000.jpg|png ...   (also image/ or rgb/)   8-bit colour
+    take/depth/000000.png ...                               16-bit depth, `depth_scale` units/m
+    take/intrinsic.json  (or camera_intrinsic.json)         Open3D PinholeCameraIntrinsic JSON:
+        {"width": W, "height": H, "intrinsic_matrix": [fx, 0, 0, 0, fy, 0, cx, cy, 1]}
+        (column-major, as Open3D writes it); optional "depth_scale" (default 1000 = mm), "fps".
+
+Colour and depth are paired by file stem (000012.jpg with 000012.png); without matching stems,
+by sorted position. A folder with colour only is read too (depth None).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from o3dface.capture import Frame, Source, SourceError, check_frame_images, depth_to_mm
+
+__all__ = ["FolderSource", "read_intrinsic_json", "COLOR_DIRS", "INTRINSIC_NAMES"]
+
+COLOR_DIRS = ("color", "image", "rgb")
+INTRINSIC_NAMES = ("intrinsic.json", "camera_intrinsic.json")
+IMAGE_ENDINGS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def read_intrinsic_json(path):
+    """(K (3, 3) float64, (W, H), extras dict) from an Open3D intrinsic JSON; SourceError if bad."""
+    try:
+        doc = json.loads(Path(path).read_text())
+        m = np.asarray(doc["intrinsic_matrix"], np.float64)
+        if m.shape != (9,):
+            raise ValueError
+        K = m.reshape(3, 3).T  # Open3D writes it column-major
+        size = (int(doc["width"]), int(doc["height"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        raise SourceError(f"{path}: not an Open3D intrinsic JSON (needs width, height and a "
+                          f"9-number intrinsic_matrix)") from None
+    if not (K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] == 1):
+        raise SourceError(f"{path}: intrinsic_matrix has no positive focal lengths")
+    return K, size, {k: v for k, v in doc.items() if k not in ("intrinsic_matrix", "width", "height")}
+
+
+def _images(folder):
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_ENDINGS)
+
+
+class FolderSource(Source):
+    """Frames of an image-folder RGB-D sequence (see the module docstring)."""
+
+    kind = "folder"
+
+    def __init__(self, path, depth_scale=None, fps=None):
+        super().__init__()
+        self.path = Path(path)
+        color_dir = next((self.path / d for d in COLOR_DIRS if (self.path / d).is_dir()), None)
+        if color_dir is None:
+            raise SourceError(f"{self.path}: no color/ (or image/, rgb/) folder of images")
+        self.colors = _images(color_dir)
+        if not self.colors:
+            raise SourceError(f"{color_dir}: no images")
+        self.K, self.size, extras = None, None, {}
+        ij = next((self.path / n for n in INTRINSIC_NAMES if (self.path / n).is_file()), None)
+        if ij is not None:
+            self.K, self.size, extras = read_intrinsic_json(ij)
+        self.depth_scale = float(depth_scale or extras.get("depth_scale", 1000.0))
+        self.fps = float(fps or extras.get("fps", 30.0))
+        depth_dir = self.path / "depth"
+        self.depths = None
+        if depth_dir.is_dir():
+            found = {p.stem: p for p in _images(depth_dir)}
+            if all(c.stem in found for c in self.colors) or len(found) != len(self.colors):
+                self.depths = [found.get(c.stem, depth_dir / (c.stem + ".png")) for c in self.colors]
+            else:
+                self.depths = sorted(found.values())
+
+    def __len__(self):
+        return len(self.colors)
+
+    def read(self, i):
+        """Frame i, or (None, reason) when it is unusable."""
+        import cv2
+
+        bgr = cv2.imread(str(self.colors[i]), cv2.IMREAD_COLOR)
+        color = None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        depth = None
+        if self.depths is not None:
+            dp = self.depths[i]
+            if not dp.is_file():
+                return None, "missing depth file"
+            raw = cv2.imread(str(dp), cv2.IMREAD_ANYDEPTH)
+            if raw is None:
+                return None, "unreadable depth image"
+            if raw.ndim != 2:
+                return None, "depth image is not single-channel"
+            depth = depth_to_mm(raw, self.depth_scale)
+        size = None if self.size is None else (self.size[1], self.size[0])
+        reason = check_frame_images(color, depth, size)
+        if reason:
+            return None, reason
+        return Frame(color=color, depth=depth, intrinsics=None if self.K is None else self.K.copy(),
+                     timestamp=i / self.fps, index=i,
+                     depth_source="sensor" if depth is not None else None), None
+
+    def __iter__(self):
+        for i in range(len(self.colors)):
+            frame, reason = self.read(i)
+            if frame is None:
+                self._skip(i, reason)
+                continue
+            yield frame
+
+
+def write_intrinsic_json(path, K, width, height, **extras):
+    """Write an Open3D intrinsic JSON (column-major matrix) atomically; extras added as keys."""
+    from o3dface import atomic
+
+    K = np.asarray(K, np.float64)
+    doc = {"width": int(width), "height": int(height), "intrinsic_matrix": K.T.ravel().tolist()}
+    doc.update(extras)
+    return atomic.write_json(path, doc)

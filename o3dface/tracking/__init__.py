@@ -1,0 +1,16 @@
+"""Face tracking: frame -> 468 landmarks -> 3D (depth) -> head space -> filtered source mesh.
+
+    from o3dface.tracking import FaceTracker, canonical_mesh
+    V, F = canonical_mesh()        # (468, 3) float64 mm, (898, 3) int64: the source topology
+    tr = FaceTracker(filter=True, neutral_frames=10)
+    lm = tr.detect(rgb)            # (468, 3) pixels (z relative) or None
+    r = tr.process(frame)          # TrackResult: ok, reason, landmarks_px, points, pose, head,
+                                   # displacement (head - neutral), ms
+
+MediaPipe's BlazeFace detector and face-mesh model run through OpenCV's DNN module (imported
+on first use, so `import o3dface.tracking` stays light).
+"""
+
+from o3dface.tracking.tracker import NUM_LANDMARKS, FaceTracker, TrackResult, canonical_mesh, procrustes_weights
+
+__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "NUM_LANDMARKS"]

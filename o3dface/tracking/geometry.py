@@ -1,0 +1,120 @@
+"""Pure array functions of the tracker: lifting landmarks to 3D, weighted rigid fits.
+
+Camera space: x right, y down, z away from the camera (OpenCV / Open3D pinhole), mm.
+Head space: the canonical face's frame, +y up, +z towards the viewer, +x the face's own left, mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics"]
+
+
+def default_intrinsics(width, height):
+    """(3, 3) float64 pinhole guess for a camera of unknown intrinsics (about 53 deg across)."""
+    f = float(max(width, height))
+    return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)
+
+
+def _fit_line(z, d, w=None):
+    """Least-squares d = a + b z (with weights); returns (a, b)."""
+    w = np.ones_like(z) if w is None else w
+    A = np.column_stack([np.ones_like(z), z]) * w[:, None]
+    (a, b), *_ = np.linalg.lstsq(A, d * w, rcond=None)
+    return a, b
+
+
+def lift_landmarks(landmarks_px, depth, K, radius=2, tolerance=15.0):
+    """3D camera-space points of landmarks from a depth image, robust to holes and edges.
+
+    landmarks_px : (n, 3) float64 pixels (x, y, relative z in pixel units).
+    depth : (H, W) float32 mm, 0 = no data.      K : (3, 3) float64 intrinsics.
+    For each landmark: the median of the valid depths in a (2 radius + 1)^2 window that lie
+    within `tolerance` mm of the depth the model's relative z predicts (a robust line fit of
+    depth against relative z over all landmarks); landmarks with no such depth get the
+    prediction. Returns (points (n, 3) float64 mm, measured (n,) bool) or None when fewer than
+    10 landmarks have depth.
+    """
+    H, W = depth.shape
+    n = len(landmarks_px)
+    u = np.clip(np.round(landmarks_px[:, 0]).astype(np.int64), 0, W - 1)
+    v = np.clip(np.round(landmarks_px[:, 1]).astype(np.int64), 0, H - 1)
+    r = np.arange(-radius, radius + 1)
+    uu = np.clip(u[:, None, None] + r[None, None, :], 0, W - 1)
+    vv = np.clip(v[:, None, None] + r[None, :, None], 0, H - 1)
+    win = depth[vv, uu].reshape(n, -1).astype(np.float64)          # (n, k)
+    win[win <= 0] = np.nan
+    inside = (landmarks_px[:, 0] >= 0) & (landmarks_px[:, 0] < W) & (landmarks_px[:, 1] >= 0) & (landmarks_px[:, 1] < H)
+    win[~inside] = np.nan
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            first = np.nanmedian(win, axis=1)
+    ok = np.isfinite(first)
+    if ok.sum() < 10:
+        return None
+    z = landmarks_px[:, 2]
+    # robust line: depth ~ a + b z, reweighted twice against outliers (edges, background)
+    a, b = np.nanmedian(first[ok]), 0.0
+    for _ in range(3):
+        res = first[ok] - (a + b * z[ok])
+        s = max(1.4826 * np.median(np.abs(res - np.median(res))), 2.0)
+        wts = 1.0 / (1.0 + (res / (2.5 * s)) ** 2)
+        a, b = _fit_line(z[ok], first[ok], np.sqrt(wts))
+    pred = a + b * z
+    near = np.abs(win - pred[:, None]) <= tolerance
+    win = np.where(near, win, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        d = np.nanmedian(win, axis=1)
+    measured = np.isfinite(d)
+    d = np.where(measured, d, pred)
+    return _backproject(landmarks_px, d, K), measured
+
+
+def _backproject(landmarks_px, d, K):
+    x = (landmarks_px[:, 0] - K[0, 2]) * d / K[0, 0]
+    y = (landmarks_px[:, 1] - K[1, 2]) * d / K[1, 1]
+    return np.column_stack([x, y, d])
+
+
+def lift_without_depth(landmarks_px, K, reference):
+    """3D camera-space points from landmarks alone: scale from a reference face.
+
+    reference : (n, 3) float64 mm of a face of the performer's size (the canonical mesh or
+    the neutral). The distance is chosen so the landmarks' spread matches the reference;
+    depth differences come from the model's relative z. Returns (n, 3) float64 mm.
+    """
+    f = 0.5 * (K[0, 0] + K[1, 1])
+    P = landmarks_px.astype(np.float64)
+    spread_px = np.sqrt(((P - P.mean(0)) ** 2).sum(1).mean())
+    spread_mm = np.sqrt(((reference - reference.mean(0)) ** 2).sum(1).mean())
+    Z0 = f * spread_mm / max(spread_px, 1e-9)
+    d = Z0 + (P[:, 2] - P[:, 2].mean()) * Z0 / f
+    return _backproject(P, d, K)
+
+
+def similarity_fit(A, B, w=None, scale=True):
+    """Weighted fit B ~ s R A + t (Umeyama). A, B : (n, 3) float64; w : (n,) float64 >= 0.
+
+    Returns (s float, R (3, 3) float64 proper rotation, t (3,) float64).
+    """
+    w = np.ones(len(A)) if w is None else np.asarray(w, np.float64)
+    w = w / w.sum()
+    ca, cb = w @ A, w @ B
+    A0, B0 = A - ca, B - cb
+    C = (B0 * w[:, None]).T @ A0
+    U, S, Vt = np.linalg.svd(C)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    s = float((S * np.diag(D)).sum() / (w @ (A0 ** 2).sum(1))) if scale else 1.0
+    return s, R, cb - s * R @ ca
+
+
+def rigid_fit(A, B, w=None):
+    """Weighted rigid fit B ~ R A + t: (R (3, 3), t (3,)), float64."""
+    _, R, t = similarity_fit(A, B, w, scale=False)
+    return R, t

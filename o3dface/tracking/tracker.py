@@ -1,0 +1,280 @@
+"""FaceTracker: frames -> 468 landmarks -> 3D (depth) -> head pose -> filtered source mesh.
+
+Thread role: a FaceTracker is used by one thread at a time (the app runs it in a worker
+thread); it holds the ROI, filter and neutral state of one performer.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from o3dface.tracking import geometry
+from o3dface.tracking.filters import OneEuroFilter
+from o3dface.tracking.models import model_path
+
+__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "NUM_LANDMARKS"]
+
+NUM_LANDMARKS = 468
+
+
+@lru_cache(maxsize=None)
+def _canonical():
+    V, F = [], []
+    for line in model_path("canonical_face_model.obj").read_text().splitlines():
+        if line.startswith("v "):
+            V.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
+    V = np.array(V, np.float64) * 10.0  # cm -> mm
+    F = np.array(F, np.int64)
+    V.setflags(write=False)
+    F.setflags(write=False)
+    return V, F
+
+
+def canonical_mesh():
+    """MediaPipe's canonical face: (V (468, 3) float64 mm, head space; F (898, 3) int64).
+
+    Vertex i is landmark i: this is the topology of the source tracking mesh.
+    """
+    V, F = _canonical()
+    return V.copy(), F.copy()
+
+
+@lru_cache(maxsize=None)
+def _procrustes():
+    text = model_path("geometry_pipeline_metadata_landmarks.pbtxt").read_text()
+    w = np.zeros(NUM_LANDMARKS)
+    for i, x in re.findall(r"landmark_id:\s*(\d+)\s+weight:\s*([0-9.eE+-]+)", text):
+        w[int(i)] = float(x)
+    return w
+
+
+def procrustes_weights():
+    """(468,) float64: MediaPipe's Procrustes landmark weights (head pose), 0 elsewhere."""
+    return _procrustes().copy()
+
+
+@dataclass
+class TrackResult:
+    """What the tracker made of one frame.
+
+    ok : whether a face was tracked; reason : why not ('no face', 'bad frame', ...) or None.
+    landmarks_px : (468, 3) float64 pixels (x, y, relative z), or None.
+    points : (468, 3) float64 camera-space mm (x right, y down, z away), or None.
+    pose : (4, 4) float64 camera_from_head, or None.
+    head : (468, 3) float64 head-space mm (the source tracking mesh this frame), or None.
+    displacement : (468, 3) float64 mm, head - neutral; None until a neutral exists.
+    depth_source : 'depth' (sensor depth), 'model' (relative z, no depth), 'landmarks' (stream).
+    measured : (468,) bool, landmarks whose depth came from the depth image.
+    ms : {stage: milliseconds}.
+    """
+
+    ok: bool
+    reason: str | None = None
+    index: int = 0
+    timestamp: float = 0.0
+    landmarks_px: np.ndarray | None = None
+    points: np.ndarray | None = None
+    pose: np.ndarray | None = None
+    head: np.ndarray | None = None
+    displacement: np.ndarray | None = None
+    depth_source: str | None = None
+    measured: np.ndarray | None = None
+    presence: float = 0.0
+    detected: bool = False
+    ms: dict = field(default_factory=dict)
+
+
+def _check_rgb(rgb):
+    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError("rgb must be an (H, W, 3) uint8 array")
+    if rgb.shape[0] < 32 or rgb.shape[1] < 32:
+        raise ValueError("rgb must be at least 32x32 pixels")
+    return np.ascontiguousarray(rgb)
+
+
+class FaceTracker:
+    """The source-side face tracker (MediaPipe models through cv2.dnn, no mediapipe package).
+
+        tr = FaceTracker()                 # filter=True: One Euro on head-space points
+        lm = tr.detect(rgb)                # (468, 3) pixels or None: one image, no state
+        for frame in open_source(path):
+            r = tr.process(frame)          # TrackResult: ROI tracking, lifting, pose, filter
+            if r.ok and r.displacement is not None: ...
+
+    Options: filter (bool), min_cutoff / beta / d_cutoff (One Euro, Hz and mm/s),
+    neutral_frames N (the neutral is the median head shape of the first N tracked frames;
+    0 = only set_neutral), min_presence (face-presence threshold), depth_radius (pixels of the
+    depth window around each landmark), pose_weights ((468,) weights of the head-pose fit;
+    default MediaPipe's Procrustes weights).
+    """
+
+    def __init__(self, filter=True, min_cutoff=1.0, beta=0.05, d_cutoff=1.0, neutral_frames=10,
+                 min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None):
+        if int(neutral_frames) < 0:
+            raise ValueError("neutral_frames must be >= 0")
+        self.filter_on = bool(filter)
+        self.filter = OneEuroFilter(min_cutoff, beta, d_cutoff)
+        self.neutral_frames = int(neutral_frames)
+        self.min_presence, self.min_detection = float(min_presence), float(min_detection)
+        self.depth_radius = int(depth_radius)
+        w = procrustes_weights() if pose_weights is None else np.asarray(pose_weights, np.float64)
+        if w.shape != (NUM_LANDMARKS,) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError("pose_weights must be (468,) non-negative with a positive sum")
+        self.pose_weights = w
+        self._detector = self._landmarker = None
+        self.reset()
+
+    # -- models ---------------------------------------------------------------------------
+    def _models(self):
+        if self._detector is None:
+            from o3dface.tracking.models import FaceDetector, FaceLandmarker
+
+            self._detector = FaceDetector(self.min_detection)
+            self._landmarker = FaceLandmarker(self.min_presence)
+        return self._detector, self._landmarker
+
+    def reset(self, keep_neutral=False):
+        """Forget the ROI, the filter and (unless keep_neutral) the neutral."""
+        self._prev_px = None
+        self.filter.reset()
+        if not keep_neutral:
+            self.neutral = None
+            self._scale = None
+            self._calib = []
+
+    def detect(self, rgb):
+        """(468, 3) float64 landmarks of the most confident face in `rgb` ((H, W, 3) uint8 RGB):
+        x, y in pixels, z relative (pixel scale, smaller = nearer); None when there is no face.
+        Stateless: runs the detector, then the landmark model twice (the second time on the
+        ROI from the first landmarks, as tracking would)."""
+        rgb = _check_rgb(rgb)
+        det, lmk = self._models()
+        found = det(rgb)
+        if not found:
+            return None
+        presence, lm = lmk(rgb, det.roi(found[0]))
+        if presence < self.min_presence:
+            return None
+        presence, lm2 = lmk(rgb, lmk.roi(lm))
+        return lm2 if presence >= self.min_presence else lm
+
+    def _landmarks(self, rgb, ms):
+        """Track from the previous ROI; detect when there is none or the face was lost."""
+        det, lmk = self._models()
+        detected = False
+        if self._prev_px is not None:
+            t = time.perf_counter()
+            presence, lm = lmk(rgb, lmk.roi(self._prev_px))
+            ms["landmarks"] = (time.perf_counter() - t) * 1e3
+            if presence >= self.min_presence:
+                return presence, lm, detected
+        t = time.perf_counter()
+        found = det(rgb)
+        ms["detect"] = (time.perf_counter() - t) * 1e3
+        if not found:
+            return 0.0, None, True
+        t = time.perf_counter()
+        presence, lm = lmk(rgb, det.roi(found[0]))
+        if presence >= self.min_presence:  # refine once on the landmark ROI
+            p2, lm2 = lmk(rgb, lmk.roi(lm))
+            if p2 >= self.min_presence:
+                presence, lm = p2, lm2
+        ms["landmarks"] = ms.get("landmarks", 0.0) + (time.perf_counter() - t) * 1e3
+        return presence, (lm if presence >= self.min_presence else None), True
+
+    # -- per frame ------------------------------------------------------------------------
+    def process(self, frame):
+        """TrackResult for one capture Frame (colour [+ depth, intrinsics], or landmarks)."""
+        t0 = time.perf_counter()
+        ms = {}
+        res = TrackResult(ok=False, index=int(getattr(frame, "index", 0)),
+                          timestamp=float(getattr(frame, "timestamp", 0.0)), ms=ms)
+        if getattr(frame, "landmarks", None) is not None and getattr(frame, "color", None) is None:
+            P = np.asarray(frame.landmarks, np.float64)
+            if P.shape != (NUM_LANDMARKS, 3):
+                res.reason = f"landmark stream has {len(P)} points; this tracker needs 468"
+                return res
+            res.points, res.depth_source = P.copy(), "landmarks"
+        else:
+            try:
+                rgb = _check_rgb(frame.color)
+            except (ValueError, AttributeError):
+                res.reason = "bad frame"
+                return res
+            res.presence, lm, res.detected = self._landmarks(rgb, ms)
+            if lm is None:
+                self._prev_px = None
+                res.reason = "no face"
+                ms["total"] = (time.perf_counter() - t0) * 1e3
+                return res
+            self._prev_px = lm
+            res.landmarks_px = lm
+            t = time.perf_counter()
+            H, W = rgb.shape[:2]
+            K = frame.intrinsics if frame.intrinsics is not None else geometry.default_intrinsics(W, H)
+            lifted = None
+            depth = getattr(frame, "depth", None)
+            if depth is not None and depth.shape == (H, W):
+                lifted = geometry.lift_landmarks(lm, depth, K, self.depth_radius)
+            if lifted is not None:
+                res.points, res.measured = lifted
+                res.depth_source = "depth"
+            else:
+                ref = self.neutral if self.neutral is not None else _canonical()[0] * (self._scale or 1.0)
+                res.points = geometry.lift_without_depth(lm, K, ref)
+                res.measured = np.zeros(NUM_LANDMARKS, bool)
+                res.depth_source = "model"
+            ms["lift"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        res.pose, head = self._pose(res.points)
+        ms["pose"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        res.head = self.filter(head, res.timestamp) if self.filter_on else head
+        R, tr = res.pose[:3, :3], res.pose[:3, 3]
+        res.points = res.head @ R.T + tr if self.filter_on else res.points
+        ms["filter"] = (time.perf_counter() - t) * 1e3
+        if self.neutral is None and self.neutral_frames > 0:
+            self._calib.append(res.head)
+            if len(self._calib) >= self.neutral_frames:
+                self.set_neutral(np.median(np.stack(self._calib), axis=0))
+        if self.neutral is not None:
+            res.displacement = res.head - self.neutral
+        res.ok = True
+        ms["total"] = (time.perf_counter() - t0) * 1e3
+        return res
+
+    def _pose(self, P):
+        """(camera_from_head (4, 4), head points (468, 3)) for camera-space points P."""
+        w = self.pose_weights
+        if self.neutral is not None:
+            ref = self.neutral
+        else:
+            C = _canonical()[0]
+            if self._scale is None:
+                self._scale = similarity_scale = geometry.similarity_fit(C, P, w)[0]
+                del similarity_scale
+            ref = C * self._scale
+        wi = w.copy()
+        for _ in range(3):  # reweight landmarks that moved (expression) out of the pose fit
+            R, t = geometry.rigid_fit(ref, P, wi)
+            r = np.linalg.norm(ref @ R.T + t - P, axis=1)
+            wi = w / (1.0 + (r / 3.0) ** 2)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, t
+        return T, (P - t) @ R
+
+    def set_neutral(self, head_points):
+        """Use `head_points` ((468, 3) mm, head space, e.g. a chosen frame's TrackResult.head)
+        as the neutral face: displacements are measured from it and the pose is fitted to it."""
+        N = np.asarray(head_points, np.float64)
+        if N.shape != (NUM_LANDMARKS, 3) or not np.all(np.isfinite(N)):
+            raise ValueError("neutral must be a finite (468, 3) array")
+        self.neutral = N.copy()
+        self._calib = []
