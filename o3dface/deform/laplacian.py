@@ -177,7 +177,7 @@ class LaplacianDeformer(LinearDeformer):
             R, tol, self.exact_controls = Rh, 0.0, True
             w_used = None
         else:
-            w_used = _default_w(Kc, DEFAULT_TOLERANCE) if w is None else w
+            w_used = _default_w(Kc, 0.999 * DEFAULT_TOLERANCE) if w is None else w
             w2 = w_used * w_used
             G = w2 * np.linalg.inv(Kc + w2 * np.eye(k))
             Err = np.eye(k) - G

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from o3dface.deform import make_deformer
+from o3dface.deform.laplacian import edge_weights, laplacian_matrix
+
+
+def _fan():
+    """A centre vertex 0 with a ring of 6 at unit distance (hexagon) in the z=0 plane."""
+    ang = np.arange(6) * np.pi / 3
+    V = np.vstack([[0, 0, 0], np.stack([np.cos(ang), np.sin(ang), 0 * ang], 1)])
+    F = np.array([[0, 1 + i, 1 + (i + 1) % 6] for i in range(6)])
+    return V, F
+
+
+def test_uniform_is_I_minus_Dinv_A():
+    V, F = _fan()
+    L = laplacian_matrix(V, F, "uniform").toarray()
+    assert L[0, 0] == 1 and np.allclose(L[0, 1:], -1 / 6)
+    assert np.allclose(L[1, [0, 2, 6]], -1 / 3) and L[1, 1] == 1
+    np.testing.assert_allclose(L.sum(axis=1), 0, atol=1e-15)
+
+
+def test_convex_weights_are_mean_value_weights():
+    V, F = _fan()
+    W = edge_weights(V, F, "convex").toarray()
+    # at the centre: angles of 60 degrees on both sides of each spoke of length 1
+    np.testing.assert_allclose(W[0, 1:], 2 * np.tan(np.pi / 6))
+    # at a ring vertex the spoke to the centre sees two 60 degree angles too
+    np.testing.assert_allclose(W[1, 0], 2 * np.tan(np.pi / 6))
+    L = laplacian_matrix(V, F, "convex")
+    np.testing.assert_allclose((L @ V)[0], 0, atol=1e-12)  # a flat, symmetric fan: delta = 0
+
+
+def test_cotan_weights_are_clamped_and_symmetric():
+    V, F = _fan()
+    V = V.copy()
+    V[0] = [0.9, 0, 0]  # pushes obtuse angles into some triangles
+    W = edge_weights(V, F, "cotan")
+    assert (W.data >= 0).all()
+    assert abs(W - W.T).max() < 1e-12
+
+
+def test_soft_solution_is_the_papers_least_squares(face):
+    """R from the Schur complement equals a direct solve of eqs. (4)-(7)'s normal equations."""
+    t, c = face
+    d = make_deformer("laplacian", t.V, t.F, c)
+    D = (t.expression("sad") - t.V)[c]
+    L = laplacian_matrix(t.V, t.F, "convex")
+    n, k, w = len(t.V), len(c), d.options["w"]
+    S = sp.coo_matrix((np.ones(k), (np.arange(k), c)), shape=(k, n))
+    A = (L.T @ L + w * w * S.T @ S).tocsc()
+    delta = L @ t.V
+    V_direct = sp.linalg.spsolve(A, L.T @ delta + w * w * S.T @ (t.V[c] + D))
+    np.testing.assert_allclose(d(D), V_direct, atol=1e-4)
+
+
+def test_default_w_lands_controls_within_one_percent_and_w_trades_it(face):
+    t, c = face
+    D = (t.expression("fear") - t.V)[c]
+    soft = make_deformer("laplacian", t.V, t.F, c)
+    stiff = make_deformer("laplacian", t.V, t.F, c, w=10 * soft.options["w"])
+    hard = make_deformer("laplacian", t.V, t.F, c, hard=True)
+    assert 0.009 < soft.control_tolerance <= 0.01
+    assert stiff.control_tolerance < soft.control_tolerance / 50
+    assert hard.control_tolerance == 0.0 and hard.options["w"] is None
+    scale = np.linalg.norm(D, axis=1).max()
+    for d in (soft, stiff):
+        err = np.linalg.norm(d(D)[c] - t.V[c] - D, axis=1).max()
+        assert err <= d.control_tolerance * scale * 1.001
+    np.testing.assert_allclose(hard(D)[c], t.V[c] + D, atol=1e-12)
+    np.testing.assert_allclose(stiff(D), hard(D), atol=0.05)
+
+
+@pytest.mark.parametrize("weights", ["convex", "uniform", "cotan"])
+def test_degenerate_geometry_is_repaired_not_nan(grid, weights):
+    V, F, c = grid
+    n = len(V)
+    # a duplicate of vertex 20 (zero-length edge), a sliver with a zero angle, an isolated
+    # vertex, and a separate triangle with no control
+    extra = np.array([V[20], (V[0] + V[1]) / 2, [999.0, 0, 0], [0, 0, 300], [10, 0, 300], [0, 10, 300]])
+    Vd = np.vstack([V, extra])
+    Fd = np.vstack([F, [[20, 21, n]], [[0, 1, n + 1]], [[n + 3, n + 4, n + 5]]])
+    for hard in (False, True):
+        d = make_deformer("laplacian", Vd, Fd, c, weights=weights, hard=hard, unit=1.0)
+        D = np.random.default_rng(4).normal(0, 4, (len(c), 3))
+        out = d(D)
+        assert np.isfinite(out).all()
+        assert np.array_equal(out[n + 2:], Vd[n + 2:])  # isolated vertex, control-free piece: at rest
+        assert np.linalg.norm(out[n] - out[20]) < 1.0  # the duplicate follows its twin
+        assert d.info["fixed"] == 4
+
+
+def test_a_control_on_an_isolated_vertex_moves_alone(grid):
+    V, F, c = grid
+    Vd = np.vstack([V, [[999.0, 0, 0]]])
+    cc = np.r_[c, len(V)]
+    d = make_deformer("laplacian", Vd, F, cc, unit=1.0)
+    D = np.zeros((len(cc), 3))
+    D[-1] = [1.0, 2.0, 3.0]
+    out = d(D)
+    np.testing.assert_allclose(out[-1], Vd[-1] + D[-1], atol=1e-6)
+    np.testing.assert_allclose(out[:-1], V, atol=1e-6)
