@@ -79,6 +79,16 @@ class TargetRig:
         self.method, self.options, self.deformer = method, dict(options), deformer
         return deformer
 
+    def set_source_neutral(self, source_neutral):
+        """Re-fit the retargeting similarity to a new source neutral ((468, 3) head space, mm),
+        e.g. the performer's tracked neutral; the deformer is kept (it depends on the target only)."""
+        N = np.asarray(source_neutral, np.float64)
+        if N.ndim != 2 or N.shape[1] != 3 or len(N) <= self.source_ids.max():
+            raise ValueError(f"{self.name}: source neutral must be a (468, 3) array, got {N.shape}")
+        self.source_neutral = N
+        self.retargeter = Retargeter(N[self.source_ids], self.V[self.target_ids])
+        return self.retargeter
+
     def target_displacements(self, source_displacements):
         """(468, 3) source displacements (head space) -> (k, 3) target control displacements."""
         return self.retargeter(np.asarray(source_displacements)[self.source_ids])

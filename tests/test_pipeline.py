@@ -1,0 +1,223 @@
+import json
+
+import numpy as np
+import pytest
+
+from o3dface import cli, pipeline
+from o3dface.capture.landmarks import write_landmark_stream
+from o3dface.controls import source_vertices
+from o3dface.export import load_animation
+from o3dface.sample import load_target
+from o3dface.tracking import canonical_mesh
+
+CAM = np.diag([1.0, -1.0, -1.0])      # head (+y up, +z to viewer) -> camera (y down, z away)
+
+
+def jaw_amounts(T):
+    """mm of jaw drop per frame: 12 neutral frames, then a ramp to 8 mm and back."""
+    a = np.zeros(T)
+    k = np.arange(T - 12)
+    a[12:] = 8.0 * np.sin(np.pi * k / max(1, T - 13))
+    return a
+
+
+def make_stream(path, T=30, bad=(), seed=0):
+    """A landmark stream: the canonical face opening its jaw (chin and lower lip move down,
+    proportionally to how low they sit), with a gentle head turn. Frames in `bad` are NaN."""
+    V, _ = canonical_mesh()
+    low = np.clip((V[:, 1].max() - V[:, 1]) / np.ptp(V[:, 1]) - 0.55, 0, None) / 0.45   # 0 above the nose
+    P = []
+    for t, a in enumerate(jaw_amounts(T)):
+        head = V.copy()
+        head[:, 1] -= a * low
+        yaw = 0.05 * np.sin(t / 5.0)
+        R = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+        p = head @ R.T @ CAM.T + [10.0, -5.0, 550.0]
+        if t in bad:
+            p = np.full_like(p, np.nan)
+        P.append(p)
+    write_landmark_stream(path, np.array(P), fps=30.0)
+    return path, low
+
+
+def run_cli(argv, capsys):
+    rc = cli.main(["retarget"] + argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_single_take_writes_every_format(tmp_path, capsys):
+    rec, low = make_stream(tmp_path / "take.npz", T=30, bad=(20,))
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--target", "target-b",
+                             "--method", "rbf", "--formats", "obj,ply,npz,glb,csv", "--out", str(out),
+                             "--no-filter", "--quiet"], capsys)
+    assert rc == 0, err
+    assert "30 frames, 29 tracked, skipped: non-finite points 1" in text
+    s = json.loads((out / "run.json").read_text())
+    assert s["tracked"] == 29 and s["skipped"] == {"non-finite points": 1} and s["fps"] == 30.0
+    assert set(s["ms_median"]) >= {"pose", "total"} and set(s["deform_ms"]) == {"target-a", "target-b"}
+    assert not (out / pipeline.PARTIAL).exists()
+    rows = (out / "frames.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    assert head[:4] == ["frame", "timestamp", "ok", "reason"] and "ms_total" in head and "qw" in head
+    assert len(rows) == 1 + 29                    # a frame the source skipped has no row
+    for name in ("target-a", "target-b"):
+        t = load_target(name)
+        a = load_animation(out / name / f"{name}.npz")
+        assert len(a["frames"]) == 29 and 20 not in a["frame_index"].tolist()
+        assert np.allclose(a["times"], a["frame_index"] / 30.0)
+        objs = sorted((out / name / "frames").glob("*.obj"))
+        assert len(objs) == 29 == len(list((out / name / "frames").glob("*.ply")))
+        assert objs[0].name == "frame_000000.obj"
+        assert (out / name / f"{name}.glb").stat().st_size > 29 * len(t.V) * 12
+        # the neutral frames stay at rest; the open-jaw frame moves the chin down, not the brow
+        c = pipeline.load_target_spec(pipeline.TargetSpec(name)).correspondences
+        chin = c.target_vertices[c.index(next(n for n in c.names if "chin" in n))]
+        brow = c.target_vertices[[i for i, r in enumerate(c.regions) if r == "top"]]
+        assert np.abs(a["frames"][:10] - t.V).max() < 0.05
+        peak = int(np.argmax(jaw_amounts(30)[a["frame_index"]]))
+        drop = a["frames"][peak, chin] - t.V[chin]
+        assert drop[1] < -4.0 and abs(drop[0]) < 1.0
+        assert np.abs(a["frames"][peak, brow] - t.V[brow]).max() < 0.5
+
+
+def test_bad_input_one_message_nothing_written(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=4)
+    out = tmp_path / "out"
+    (tmp_path / "notamesh.ply").write_bytes(b"ply\nnonsense\n")
+    (tmp_path / "garbage.npz").write_bytes(b"not a zip")
+    corr_b = str(pipeline.resources.files("o3dface").joinpath("data", "sample-correspondences-target-b.json"))
+    cases = [
+        (["--recording", str(rec), "--target", "target-a", "--correspondences", corr_b],
+         "correspondences .*sample-correspondences-target-b.json: made for another target mesh"),
+        (["--recording", str(rec), "--target", str(tmp_path / "notamesh.ply"), "--correspondences", corr_b],
+         "target .*notamesh.ply: no triangles could be read"),
+        (["--recording", str(tmp_path / "garbage.npz"), "--target", "target-a"],
+         "garbage.npz: not a landmark NPZ"),
+        (["--recording", str(tmp_path / "none"), "--target", "target-a"], "no such file or folder"),
+        (["--recording", str(rec), "--target", "target-a", "--method", "spline"],
+         "unknown method 'spline'; known: laplacian, rbf, rbf-regions"),
+        (["--recording", str(rec), "--target", "target-a", "--formats", "fbx"],
+         "unknown output format 'fbx'; known: obj, ply, npz, glb, csv"),
+        (["--recording", str(rec), "--target", "target-a", "--option", "sigma=-3"], "method 'rbf' on target-a: "),
+    ]
+    import re
+
+    for argv, message in cases:
+        rc, text, err = run_cli(argv + ["--out", str(out), "--quiet"], capsys)
+        assert rc == 2, (argv, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("o3dface retarget: error: "), err
+        assert re.search(message, lines[0]), lines[0]
+        assert not out.exists(), argv
+
+
+def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=40)
+    monkeypatch.setattr(pipeline, "CHUNK", 8)
+    spec = pipeline.TakeSpec(str(rec), [pipeline.TargetSpec("target-a")], str(tmp_path / "a"),
+                             formats=("obj", "npz", "glb", "csv"), filter=False)
+    full = pipeline.run_take(spec)
+
+    def stop_at_21(done, total, seconds, what):
+        if done == 21:
+            raise KeyboardInterrupt
+
+    spec_b = pipeline.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.run_take(spec_b, report=stop_at_21)
+    b = tmp_path / "b"
+    assert not (b / "run.json").exists() and not (b / "target-a" / "target-a.npz").exists()
+    chunks = sorted((b / pipeline.PARTIAL).glob("track-*.npz"))
+    assert [c.name for c in chunks] == ["track-0000000.npz", "track-0000008.npz", "track-0000016.npz"]
+    assert not [p for p in b.rglob("*") if ".tmp" in p.name]
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--formats", "obj,npz,glb,csv",
+                             "--out", str(b), "--no-filter", "--resume", "--quiet"], capsys)
+    assert rc == 0, err
+    assert "resumed after 21 saved frames" in text
+    s = json.loads((b / "run.json").read_text())
+    assert s["resumed_from_frame"] == 21 and s["tracked"] == 40
+    A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
+    B = load_animation(b / "target-a" / "target-a.npz")
+    assert np.array_equal(A["frame_index"], B["frame_index"])
+    assert np.abs(A["frames"] - B["frames"]).max() < 1e-3
+    assert (tmp_path / "a" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
+    # a finished run resumed again does nothing; other settings refuse to resume
+    assert pipeline.run_take(pipeline.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
+    spec_c = pipeline.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "c")})
+    with pytest.raises(KeyboardInterrupt):
+        pipeline.run_take(spec_c, report=stop_at_21)
+    with pytest.raises(pipeline.PipelineError, match="made with other settings"):
+        pipeline.run_take(pipeline.TakeSpec(**{**spec_c.__dict__, "resume": True, "method": "laplacian"}))
+
+
+def _manifest(tmp_path, n=2):
+    recs = [make_stream(tmp_path / "recs" / f"take{i}.npz", T=14 + i)[0] for i in range(n)]
+    doc = {"format": "o3dface.manifest", "version": 1,
+           "defaults": {"targets": ["target-a"], "formats": ["npz", "csv"], "filter": False},
+           "takes": [{"recording": f"recs/take{i}.npz"} for i in range(n)]}
+    doc["takes"][-1].update({"targets": [{"target": "target-b"}], "method": "laplacian",
+                             "options": {"weights": "cotan"}, "name": "last"})
+    p = tmp_path / "takes.json"
+    p.write_text(json.dumps(doc))
+    return p, doc
+
+
+def test_manifest_matches_schema_and_runs_on_local_processes(tmp_path, capsys):
+    jsonschema = pytest.importorskip("jsonschema")
+    p, doc = _manifest(tmp_path)
+    schema = json.loads((pipeline.Path(__file__).parents[1] / "data_schema" / "manifest.schema.json").read_text())
+    jsonschema.validate(doc, schema)
+    rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "2", "--quiet"], capsys)
+    assert rc == 0, err
+    assert "2 takes on local processes" in err
+    a = load_animation(tmp_path / "out" / "take0" / "target-a" / "target-a.npz")
+    b = load_animation(tmp_path / "out" / "last" / "target-b" / "target-b.npz")
+    assert len(a["frames"]) == 14 and len(b["frames"]) == 15 and b["meta"]["method"] == "laplacian"
+    run_schema = json.loads((pipeline.Path(__file__).parents[1] / "data_schema" / "run.schema.json").read_text())
+    jsonschema.validate(json.loads((tmp_path / "out" / "last" / "run.json").read_text()), run_schema)
+
+
+def test_folder_of_recordings_on_a_local_dask_cluster(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    for i in range(2):
+        make_stream(tmp_path / "recs" / f"r{i}.npz", T=13)
+    (tmp_path / "recs" / "notes.txt").write_text("not a recording")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://", host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        rc, text, err = run_cli(["--manifest", str(tmp_path / "recs"), "--target", "target-a", "--formats", "npz",
+                                 "--out", str(tmp_path / "out"), "--scheduler", cluster.scheduler_address,
+                                 "--no-filter", "--quiet"], capsys)
+    assert rc == 0, err
+    assert f"2 takes on the Dask scheduler at {cluster.scheduler_address}" in err
+    for i in range(2):
+        a = load_animation(tmp_path / "out" / f"r{i}" / "target-a" / "target-a.npz")
+        assert len(a["frames"]) == 13
+    assert sorted(x.name for x in (tmp_path / "out").iterdir()) == ["r0", "r1"]
+
+
+def test_a_failing_take_is_reported_and_the_others_finish(tmp_path, capsys):
+    p, doc = _manifest(tmp_path)
+    doc["takes"].append({"recording": "recs/missing.npz"})
+    p.write_text(json.dumps(doc))
+    rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"], capsys)
+    assert rc == 1
+    assert "missing: FAILED: no such file or folder:" in text and "1 of 3 takes failed" in err
+    assert (tmp_path / "out" / "take0" / "run.json").is_file()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("{", "not valid JSON"),
+    ('{"format": "x"}', 'not an o3dface manifest'),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": []}', "'takes' must be a non-empty list"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"targets": ["target-a"]}]}', "take 0: has no 'recording'"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz"}]}',
+     "take 0: 'targets' must be a non-empty list"),
+])
+def test_manifest_errors(tmp_path, capsys, text, message):
+    p = tmp_path / "m.json"
+    p.write_text(text)
+    rc, out, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out")], capsys)
+    assert rc == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
