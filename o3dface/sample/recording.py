@@ -146,7 +146,8 @@ def render_frame(V_cam, F, colors, rng=None, K=INTRINSICS, width=WIDTH, height=H
     rgb[widx] = np.array([178.0, 180.0, 186.0]) * (0.30 + 0.75 * max(float(np.array([0, 0, -1.0]) @ light), 0))
     depth = np.where(hit, t, 0.0)  # rays have z = 1: t is the depth along the camera axis
     if rng is not None:
-        depth = depth + rng.normal(0.0, 1.0, len(depth)) * 0.6 * (depth / 600.0) ** 2
+        noise = rng.normal(0.0, 1.0, len(depth)) * 0.6 * (depth / 600.0) ** 2
+        depth = depth + np.where(head, noise, 0.0)  # the flat wall stays clean (small files)
         grazing = np.zeros(len(depth), bool)
         grazing[idx] = np.abs(facing) < 0.12
         depth[grazing | (rng.random(len(depth)) < 0.005)] = 0.0
@@ -291,11 +292,13 @@ def _as_recording(recording):
     return recording if isinstance(recording, Recording) else load_recording(recording)
 
 
-def anchor_points(recording, anchors_px, frame=0):
-    """Surface points under pixels of one frame: (triangle ids (k,), barycentric (k, 3)).
+def anchor_points(recording, anchors, frame=0):
+    """Surface points of the performer under anchors in one frame: (triangle ids (k,),
+    barycentric (k, 3)) on the performer's mesh.
 
-    anchors_px : (k, 2) float64 pixel positions (x, y) in that frame. A pixel that misses the
-    head takes the closest surface point to its ray at the head's depth.
+    anchors : (k, 2) float64 pixels (x, y): the surface hit by each pixel's ray (a ray that
+    misses takes the surface point closest to it at the head's depth); or (k, 3) float64
+    camera-space mm (e.g. lifted landmarks): the closest surface point to each.
     """
     import open3d as o3d
 
@@ -303,24 +306,30 @@ def anchor_points(recording, anchors_px, frame=0):
 
     rec = _as_recording(recording)
     perf = load_performer()
+    A = np.asarray(anchors, np.float64)
+    if A.ndim != 2 or A.shape[1] not in (2, 3):
+        raise ValueError(f"anchors must be (k, 2) pixels or (k, 3) camera-space mm, got {A.shape}")
     pose = rec.pose[frame]
     V = perf.shape(rec.weights[frame]) @ pose[:3, :3].T + pose[:3, 3]
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(V.astype(np.float32), perf.F.astype(np.uint32))
-    K = rec.intrinsics
-    px = np.asarray(anchors_px, np.float64)[:, :2]
-    d = np.column_stack([(px[:, 0] - K[0, 2]) / K[0, 0], (px[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(px))])
-    rays = np.concatenate([np.zeros_like(d), d], 1).astype(np.float32)
-    ans = scene.cast_rays(o3d.core.Tensor(rays))
-    t = ans["t_hit"].numpy()
-    tri = ans["primitive_ids"].numpy().astype(np.int64)
-    uv = ans["primitive_uvs"].numpy().astype(np.float64)
-    miss = ~np.isfinite(t)
-    if miss.any():
-        q = d[miss] * pose[2, 3]
-        c = scene.compute_closest_points(o3d.core.Tensor(q.astype(np.float32)))
-        tri[miss] = c["primitive_ids"].numpy()
-        uv[miss] = c["primitive_uvs"].numpy()
+    if A.shape[1] == 3:
+        c = scene.compute_closest_points(o3d.core.Tensor(A.astype(np.float32)))
+        tri = c["primitive_ids"].numpy().astype(np.int64)
+        uv = c["primitive_uvs"].numpy().astype(np.float64)
+    else:
+        K = rec.intrinsics
+        d = np.column_stack([(A[:, 0] - K[0, 2]) / K[0, 0], (A[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(A))])
+        rays = np.concatenate([np.zeros_like(d), d], 1).astype(np.float32)
+        ans = scene.cast_rays(o3d.core.Tensor(rays))
+        t = ans["t_hit"].numpy()
+        tri = ans["primitive_ids"].numpy().astype(np.int64)
+        uv = ans["primitive_uvs"].numpy().astype(np.float64)
+        miss = ~np.isfinite(t)
+        if miss.any():
+            c = scene.compute_closest_points(o3d.core.Tensor((d[miss] * pose[2, 3]).astype(np.float32)))
+            tri[miss] = c["primitive_ids"].numpy()
+            uv[miss] = c["primitive_uvs"].numpy()
     bary = np.column_stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
     return tri, bary
 
@@ -334,30 +343,30 @@ def true_surface_points(recording, triangles, barycentric):
     return np.stack([perf.points(w, triangles, barycentric) for w in rec.weights])
 
 
-def true_control_displacements(recording, anchors_px=None, frame=0, controls=None):
+def true_control_displacements(recording, anchors=None, frame=0, controls=None):
     """(T, 38, 3) float64 mm: the TRUE head-space displacement of each control point.
 
     A control point's true motion is that of the performer's surface point under its landmark
     in the neutral frame `frame` (carried along by barycentric coordinates on the performer's
     mesh), relative to that frame, in the performer's head space (+y up, +z to the viewer).
-    anchors_px : (38, 2) pixel positions of the control landmarks in that frame (e.g. the
-    tracker's neutral landmarks); None = FaceTracker().detect on that frame's colour image.
+    anchors : the control landmarks in that frame, as (38, 3) camera-space mm (e.g. the
+    tracker's lifted neutral points: the closest surface point is used, robust at the chin's
+    silhouette) or (38, 2) pixels (the surface hit by each pixel's ray); None = the lifted
+    landmarks of FaceTracker on that frame.
     controls : (38,) source vertex ids (default o3dface.controls.source_vertices()).
     """
     rec = _as_recording(recording)
-    if anchors_px is None:
-        import cv2
-
+    if anchors is None:
         from o3dface.controls import source_vertices
         from o3dface.tracking import FaceTracker
 
-        bgr = cv2.imread(str(sorted((rec.path / "color").iterdir())[frame]))
-        lm = FaceTracker().detect(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-        if lm is None:
-            raise ValueError(f"no face found in frame {frame} of {rec.path}")
+        frame_data, reason = rec.source().read(frame)
+        r = FaceTracker(filter=False).process(frame_data) if frame_data is not None else None
+        if r is None or not r.ok:
+            raise ValueError(f"no face tracked in frame {frame} of {rec.path}")
         ids = source_vertices() if controls is None else np.asarray(controls, np.int64)
-        anchors_px = lm[ids, :2]
-    tri, bary = anchor_points(rec, anchors_px, frame)
+        anchors = r.points[ids]
+    tri, bary = anchor_points(rec, anchors, frame)
     P = true_surface_points(rec, tri, bary)
     return P - P[frame]
 

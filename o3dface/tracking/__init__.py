@@ -11,6 +11,8 @@ MediaPipe's BlazeFace detector and face-mesh model run through OpenCV's DNN modu
 on first use, so `import o3dface.tracking` stays light).
 """
 
-from o3dface.tracking.tracker import NUM_LANDMARKS, FaceTracker, TrackResult, canonical_mesh, procrustes_weights
+from o3dface.tracking.tracker import (NUM_LANDMARKS, STABLE_LANDMARKS, FaceTracker, TrackResult, canonical_mesh,
+                                     pose_weights, procrustes_weights)
 
-__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "NUM_LANDMARKS"]
+__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "pose_weights",
+           "STABLE_LANDMARKS", "NUM_LANDMARKS"]

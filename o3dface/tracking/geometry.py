@@ -17,6 +17,18 @@ def default_intrinsics(width, height):
     return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)
 
 
+def _nanmedian_rows(a):
+    """(n,) median of each row of (n, k) float64 ignoring NaN (NaN where a row has none)."""
+    valid = ~np.isnan(a)
+    k = valid.sum(1)
+    s = np.sort(np.where(valid, a, np.inf), axis=1)
+    rows = np.arange(len(a))
+    lo, hi = s[rows, np.maximum(k - 1, 0) // 2], s[rows, k // 2]
+    out = 0.5 * (lo + hi)
+    out[k == 0] = np.nan
+    return out
+
+
 def _fit_line(z, d, w=None):
     """Least-squares d = a + b z (with weights); returns (a, b)."""
     w = np.ones_like(z) if w is None else w
@@ -47,12 +59,7 @@ def lift_landmarks(landmarks_px, depth, K, radius=2, tolerance=15.0):
     win[win <= 0] = np.nan
     inside = (landmarks_px[:, 0] >= 0) & (landmarks_px[:, 0] < W) & (landmarks_px[:, 1] >= 0) & (landmarks_px[:, 1] < H)
     win[~inside] = np.nan
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            first = np.nanmedian(win, axis=1)
+    first = _nanmedian_rows(win)
     ok = np.isfinite(first)
     if ok.sum() < 10:
         return None
@@ -67,9 +74,7 @@ def lift_landmarks(landmarks_px, depth, K, radius=2, tolerance=15.0):
     pred = a + b * z
     near = np.abs(win - pred[:, None]) <= tolerance
     win = np.where(near, win, np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        d = np.nanmedian(win, axis=1)
+    d = _nanmedian_rows(win)
     measured = np.isfinite(d)
     d = np.where(measured, d, pred)
     return _backproject(landmarks_px, d, K), measured

@@ -17,7 +17,8 @@ from o3dface.tracking import geometry
 from o3dface.tracking.filters import OneEuroFilter
 from o3dface.tracking.models import model_path
 
-__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "NUM_LANDMARKS"]
+__all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "pose_weights",
+           "STABLE_LANDMARKS", "NUM_LANDMARKS"]
 
 NUM_LANDMARKS = 468
 
@@ -60,6 +61,24 @@ def procrustes_weights():
     return _procrustes().copy()
 
 
+# Landmarks that expressions hardly move: forehead, temples, nose bridge and tip, eye corners.
+STABLE_LANDMARKS = (10, 151, 9, 8, 168, 6, 197, 195, 5, 4, 3, 248, 33, 133, 362, 263, 103, 67, 109,
+                    338, 297, 332, 127, 356, 234, 454, 162, 389, 21, 251, 71, 301, 193, 417, 122, 351,
+                    196, 419)
+
+
+def pose_weights():
+    """(468,) float64 weights of the head-pose fit (sum 1): 2/3 spread evenly over
+    STABLE_LANDMARKS, 1/3 MediaPipe's Procrustes weights without the jaw and cheek landmarks
+    (136, 365, 205, 425) that the mouth moves. On the sample this halves the pose's share of
+    the control-point error against MediaPipe's weights alone (`o3dface evaluate tracking`)."""
+    w = procrustes_weights()
+    w[[136, 365, 205, 425]] = 0.0
+    s = np.zeros(NUM_LANDMARKS)
+    s[list(STABLE_LANDMARKS)] = 1.0
+    return (2.0 / 3.0) * s / s.sum() + (1.0 / 3.0) * w / w.sum()
+
+
 @dataclass
 class TrackResult:
     """What the tracker made of one frame.
@@ -99,6 +118,9 @@ def _check_rgb(rgb):
     return np.ascontiguousarray(rgb)
 
 
+default_pose_weights = pose_weights
+
+
 class FaceTracker:
     """The source-side face tracker (MediaPipe models through cv2.dnn, no mediapipe package).
 
@@ -112,10 +134,10 @@ class FaceTracker:
     neutral_frames N (the neutral is the median head shape of the first N tracked frames;
     0 = only set_neutral), min_presence (face-presence threshold), depth_radius (pixels of the
     depth window around each landmark), pose_weights ((468,) weights of the head-pose fit;
-    default MediaPipe's Procrustes weights).
+    default `pose_weights()`: stable upper-face landmarks plus MediaPipe's Procrustes weights).
     """
 
-    def __init__(self, filter=True, min_cutoff=1.0, beta=0.05, d_cutoff=1.0, neutral_frames=10,
+    def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
@@ -124,7 +146,7 @@ class FaceTracker:
         self.neutral_frames = int(neutral_frames)
         self.min_presence, self.min_detection = float(min_presence), float(min_detection)
         self.depth_radius = int(depth_radius)
-        w = procrustes_weights() if pose_weights is None else np.asarray(pose_weights, np.float64)
+        w = default_pose_weights() if pose_weights is None else np.asarray(pose_weights, np.float64)
         if w.shape != (NUM_LANDMARKS,) or np.any(w < 0) or w.sum() <= 0:
             raise ValueError("pose_weights must be (468,) non-negative with a positive sum")
         self.pose_weights = w
@@ -257,9 +279,8 @@ class FaceTracker:
             ref = self.neutral
         else:
             C = _canonical()[0]
-            if self._scale is None:
-                self._scale = similarity_scale = geometry.similarity_fit(C, P, w)[0]
-                del similarity_scale
+            if self._scale is None:  # the performer's size, from the first frame
+                self._scale = geometry.similarity_fit(C, P, w)[0]
             ref = C * self._scale
         wi = w.copy()
         for _ in range(3):  # reweight landmarks that moved (expression) out of the pose fit

@@ -1,0 +1,207 @@
+"""`o3dface evaluate tracking`: how well the tracker follows a recording with ground truth.
+
+    o3dface evaluate tracking [--recording R] [--json OUT] [--min-cutoff HZ] [--beta B]
+
+On the sample recording (the default) or any recording in its layout (data_schema/recording.md)
+it prints: the share of frames tracked; the head-pose error (degrees, relative to the first
+frame, median); each control point's head-space displacement from the neutral against the true
+displacement of the same surface point (mm, median, all / moving / per region); the jitter the
+One Euro filter removes on the still segment and the lag it adds; and timings (ms per frame,
+median: tracking alone, reading + tracking + lifting). Timings are measured, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+__all__ = ["track_recording", "evaluate", "format_report", "main"]
+
+
+def track_recording(recording, **tracker_options):
+    """Track every frame of a recording: (results list (one per frame, None where the reader
+    skipped it), read ms list). tracker_options go to FaceTracker."""
+    from o3dface.tracking import FaceTracker
+
+    src = recording.source()
+    tr = FaceTracker(**tracker_options)
+    results, read_ms = [None] * len(recording), []
+    for i in range(len(src)):
+        t = time.perf_counter()
+        frame, reason = src.read(i)
+        read_ms.append((time.perf_counter() - t) * 1e3)
+        if frame is None:
+            src.skipped[reason] = src.skipped.get(reason, 0) + 1
+            continue
+        results[i] = tr.process(frame)
+    return results, read_ms, tr
+
+
+def _angle_deg(R):
+    return np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+
+def _nearest_rotation(M):
+    U, _, Vt = np.linalg.svd(M)
+    return U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+
+
+def _lag_frames(f, u, max_shift=8.0, step=0.05):
+    """Shift s >= 0 (frames, to `step`) minimising mean |f(t) - u(t - s)|^2, u linearly
+    interpolated between frames: how far f lags behind u. f, u : (T, ...) float64."""
+    T = len(f)
+    best, best_err = 0.0, np.inf
+    for s in np.arange(0.0, max_shift + step / 2, step):
+        k, frac = int(np.floor(s)), s - np.floor(s)
+        if T - k - 1 < 2:
+            break
+        us = (1 - frac) * u[1: T - k] + frac * u[: T - k - 1]  # u(t - s) for t = k+1 .. T-1
+        err = np.mean((f[k + 1:] - us) ** 2)
+        if err < best_err:
+            best, best_err = s, err
+    return float(best)
+
+
+def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=None):
+    """Figures of the tracker on a recording with ground truth (a dict; see format_report)."""
+    from o3dface.controls import REGIONS, region_labels, source_vertices
+    from o3dface.sample.recording import load_recording, true_control_displacements
+
+    rec = load_recording(recording)
+    T = len(rec)
+    ctrl, regions = source_vertices(), region_labels()
+    runs = {}
+    for name, flt in (("filtered", True), ("raw", False)):
+        if log:
+            log(f"tracking {T} frames of {rec.path} ({name})...")
+        runs[name] = track_recording(rec, filter=flt, neutral_frames=neutral_frames,
+                                     min_cutoff=min_cutoff, beta=beta)
+    res, read_ms, _ = runs["filtered"]
+    raw, _, _ = runs["raw"]
+    ok = np.array([r is not None and r.ok for r in res])
+    out = {"recording": str(rec.path), "frames": T, "tracked": int(ok.sum()),
+           "tracked_percent": 100.0 * ok.mean(), "neutral_frames": neutral_frames,
+           "filter": {"min_cutoff": min_cutoff, "beta": beta}}
+    if ok.sum() < neutral_frames + 2:
+        return out
+    okf = np.nonzero(ok)[0]
+    # head pose, relative to the first tracked frame, compared with the truth
+    Rt = np.array([r.pose[:3, :3] if r is not None and r.ok else np.eye(3) for r in res])
+    Rg = rec.pose[:, :3, :3]
+    f0 = okf[0]
+    pose_err = np.array([_angle_deg((Rg[t] @ Rg[f0].T).T @ (Rt[t] @ Rt[f0].T)) for t in okf])
+    out["pose_error_deg"] = {"median": float(np.median(pose_err)), "p95": float(np.percentile(pose_err, 95)),
+                             "max": float(pose_err.max())}
+    # the tracker's head space -> the performer's: fixed, from still frames after calibration
+    still = [t for t in okf if rec.still[t] and t >= neutral_frames and res[t].displacement is not None]
+    if not still:
+        still = [t for t in okf if res[t].displacement is not None][:5]
+    R_align = _nearest_rotation(sum(Rg[t].T @ Rt[t] for t in still))
+    # the true displacement of the surface points under the neutral landmarks
+    calib = [t for t in okf[:neutral_frames]]
+    anchors = np.median(np.stack([raw[t].points[ctrl] for t in calib if raw[t] is not None and raw[t].ok]), axis=0)
+    true = true_control_displacements(rec, anchors, frame=int(calib[0]))
+    have = np.array([r is not None and r.ok and r.displacement is not None for r in res])
+    idx = np.nonzero(have)[0]
+
+    def control_errors(results):
+        D = np.stack([results[t].displacement[ctrl] @ R_align.T for t in idx])
+        return np.linalg.norm(D - true[idx], axis=2), D  # (k, 38)
+
+    err, D = control_errors(res)
+    err_raw, D_raw = control_errors(raw) if all(raw[t] is not None and raw[t].ok for t in idx) else (None, None)
+    mag = np.linalg.norm(true[idx], axis=2)
+    moving = mag > 1.0
+    out["control_error_mm"] = {
+        "median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
+        "median_moving": float(np.median(err[moving])) if moving.any() else None,
+        "true_motion_median_moving": float(np.median(mag[moving])) if moving.any() else None,
+        "median_unfiltered": None if err_raw is None else float(np.median(err_raw)),
+        "by_region": {REGIONS[k]: float(np.median(err[:, regions == k])) for k in range(3)},
+        "by_point": {str(i): float(np.median(err[:, i])) for i in range(len(ctrl))},
+    }
+    # jitter on the still segment (after calibration): spread of head-space points over time
+    st = [t for t in still if raw[t] is not None and raw[t].ok]
+    if len(st) >= 3:
+        jit = {}
+        for name, rr in (("raw", raw), ("filtered", res)):
+            H = np.stack([rr[t].head for t in st])
+            jit[name] = float(np.median(np.linalg.norm(H - H.mean(0), axis=2).mean(0)))
+        jit["removed_percent"] = 100.0 * (1 - jit["filtered"] / jit["raw"]) if jit["raw"] > 0 else 0.0
+        out["jitter_mm"] = jit
+    # lag the filter adds on the expression segments (filtered vs raw control displacements)
+    if D_raw is not None:
+        moving_frames = ~rec.still[idx]
+        lag = _lag_frames(D[moving_frames], D_raw[moving_frames])
+        out["filter_lag_ms"] = 1000.0 * lag / rec.fps
+    tr_ms = [r.ms["total"] for r in res if r is not None and "total" in r.ms]
+    full = [read_ms[t] + res[t].ms["total"] for t in okf]
+    stages = {}
+    for r in res:
+        for k, v in (r.ms.items() if r is not None else ()):
+            stages.setdefault(k, []).append(v)
+    out["ms"] = {"track_median": float(np.median(tr_ms)), "read_track_lift_median": float(np.median(full)),
+                 "read_median": float(np.median(read_ms)),
+                 "stages_median": {k: float(np.median(v)) for k, v in stages.items()}}
+    return out
+
+
+def format_report(r):
+    """The figures as the lines the command prints."""
+    from o3dface.controls import preset
+
+    L = [f"recording: {r['recording']}",
+         f"frames tracked: {r['tracked']}/{r['frames']} ({r['tracked_percent']:.1f}%)   target >= 98%"]
+    if "pose_error_deg" not in r:
+        return "\n".join(L + ["too few frames tracked for the other figures"])
+    p, c = r["pose_error_deg"], r["control_error_mm"]
+    L.append(f"head pose error: median {p['median']:.2f} deg, p95 {p['p95']:.2f}, max {p['max']:.2f}   target <= 2 deg median")
+    L.append(f"control displacement error: median {c['median']:.2f} mm (p95 {c['p95']:.2f}); on moving points "
+             f"(true motion > 1 mm, median {c['true_motion_median_moving']:.1f} mm): median {c['median_moving']:.2f} mm   "
+             f"target <= 1.5 mm median")
+    if c["median_unfiltered"] is not None:
+        L.append(f"  without the filter: median {c['median_unfiltered']:.2f} mm")
+    L.append("  by region: " + ", ".join(f"{k} {v:.2f}" for k, v in c["by_region"].items()))
+    worst = sorted(c["by_point"].items(), key=lambda kv: -kv[1])[:5]
+    pts = preset()
+    L.append("  worst points: " + ", ".join(f"{pts[int(i)].fdp} {pts[int(i)].name} {v:.2f}" for i, v in worst))
+    if "jitter_mm" in r:
+        j = r["jitter_mm"]
+        L.append(f"jitter on the still segment: {j['raw']:.3f} mm raw -> {j['filtered']:.3f} mm filtered "
+                 f"({j['removed_percent']:.0f}% removed; min_cutoff {r['filter']['min_cutoff']} Hz, beta {r['filter']['beta']})")
+    if "filter_lag_ms" in r:
+        L.append(f"lag the filter adds on the expressions: {r['filter_lag_ms']:.1f} ms")
+    m = r["ms"]
+    L.append(f"time per 640x480 frame (median): tracking {m['track_median']:.1f} ms (target <= 7), "
+             f"reading + tracking + lifting {m['read_track_lift_median']:.1f} ms (target <= 15)")
+    L.append("  stages: " + ", ".join(f"{k} {v:.2f}" for k, v in m["stages_median"].items()))
+    return "\n".join(L)
+
+
+def main(argv=None):
+    from o3dface.cli import UserError
+
+    ap = argparse.ArgumentParser(prog="o3dface evaluate tracking", description=__doc__.splitlines()[0])
+    ap.add_argument("--recording", default="sample", help="a recording with ground_truth.npz (default: the sample)")
+    ap.add_argument("--neutral-frames", type=int, default=10)
+    ap.add_argument("--min-cutoff", type=float, default=1.0, help="One Euro min cutoff, Hz")
+    ap.add_argument("--beta", type=float, default=0.5, help="One Euro speed coefficient, 1/mm")
+    ap.add_argument("--threads", type=int, help="OpenCV threads for the models (default: OpenCV's choice)")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    import cv2
+
+    if args.threads:
+        cv2.setNumThreads(args.threads)
+    try:
+        r = evaluate(args.recording, args.neutral_frames, args.min_cutoff, args.beta, log=print)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    print(format_report(r))
+    if args.json:
+        from o3dface import atomic
+
+        atomic.write_json(args.json, r)
+    return 0
