@@ -53,8 +53,8 @@ class LinearDeformer:
         if self.exact_controls:
             R = R.copy()
             R[self.controls] = np.eye(len(self.controls))
-        # stored transposed (k, n): the frame product D.T @ R.T has the long axis innermost,
-        # which OpenBLAS runs 1.5-2x faster than R @ D with its 3 columns (measured, bench).
+        # stored transposed (k, n): in the frame product the long axis is innermost for BLAS,
+        # which OpenBLAS runs 1.4-2.5x faster than R (n, k) C-order @ D (measured: o3dface bench deform).
         self._RT = _frozen(np.ascontiguousarray(R.T, dtype=np.float32))
 
     @property
@@ -77,15 +77,15 @@ class LinearDeformer:
         modified.
         """
         D = check_displacements(displacements, self.k)
-        DT = np.ascontiguousarray(D.T, dtype=np.float32)
+        D32 = np.ascontiguousarray(D.T, dtype=np.float32).T  # (k, 3) Fortran order
         RT, rest, n = self._RT, self.rest, self.n
         out = np.empty((n, 3), np.float64)
-        tmp = np.empty((3, min(n, _BLOCK)), np.float32)
+        tmp = np.empty((min(n, _BLOCK), 3), np.float32)
         for s in range(0, n, _BLOCK):
             e = min(n, s + _BLOCK)
-            t = tmp[:, : e - s]
-            np.matmul(DT, RT[:, s:e], out=t)
-            np.add(rest[s:e], t.T, out=out[s:e])
+            t = tmp[: e - s]
+            np.matmul(RT[:, s:e].T, D32, out=t)  # BLAS sees (3, k) @ (k, b): long axis innermost
+            np.add(rest[s:e], t, out=out[s:e])
         if self.exact_controls:
             out[self.controls] = rest[self.controls] + D
         return out
