@@ -52,11 +52,14 @@ def edge_weights(V, F, weights="convex"):
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     n = len(V)
-    E = unique_edges(F, n)
-    U = sp.coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-                      shape=(n, n)).tocsr()
+
+    def uniform():
+        E = unique_edges(F, n)
+        return sp.coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                             shape=(n, n)).tocsr()
+
     if weights == "uniform":
-        return U
+        return uniform()
     rows, cols, vals = [], [], []
     P = V[F]  # (m, 3 corners, 3)
     for c in range(3):
@@ -84,10 +87,10 @@ def edge_weights(V, F, weights="convex"):
     W.sum_duplicates()
     W.data = np.maximum(W.data, 0.0)  # cotan: clamp negative (obtuse) weights; convex: no-op
     W.eliminate_zeros()
-    empty = (np.asarray(W.sum(axis=1)).ravel() <= 0) & (np.diff(U.indptr) > 0)
+    in_triangle = np.bincount(F.ravel(), minlength=n) > 0
+    empty = (np.asarray(W.sum(axis=1)).ravel() <= 0) & in_triangle
     if np.any(empty):  # repair: uniform weights for vertices with no usable triangle
-        D = sp.diags(empty.astype(np.float64))
-        W = (W + D @ U).tocsr()
+        W = (W + sp.diags(empty.astype(np.float64)) @ uniform()).tocsr()
     return W
 
 
