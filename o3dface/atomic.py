@@ -15,6 +15,15 @@ from pathlib import Path
 __all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "save_npz"]
 
 
+def _umask():
+    mask = os.umask(0o022)   # read it (at import, in the importing thread) and put it back
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix=None):
     """Yield a temporary path next to `path`; on success rename it onto `path`.
@@ -33,6 +42,8 @@ def atomic_path(path, suffix=None):
         yield Path(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        # mkstemp makes 0600 files; give the result the mode a plain open() would have
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
