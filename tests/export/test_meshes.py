@@ -41,3 +41,14 @@ def test_csv_writer(tmp_path):
                                                                                   "reason": "no face"}],
                   ["frame", "ok", "reason", "ms"])
     assert p.read_text() == "frame,ok,reason,ms\n0,1,,1.23457\n1,0,no face,\n"
+
+
+def test_written_files_get_the_umask_mode_not_mkstemp_0600(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    t = load_target("target-a")
+    p = write_mesh(tmp_path / "f.ply", t.V, t.F)
+    assert stat.S_IMODE(os.stat(p).st_mode) == 0o666 & ~mask
