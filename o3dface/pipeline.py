@@ -313,10 +313,11 @@ def run_take(spec, report=None):
         summary["resumed"] = "already complete"
         return summary
     else:
-        if partial.exists():
-            shutil.rmtree(partial)
+        _start_over(out, targets)
         atomic.write_json(partial / "config.json", config)
         log = TrackLog(partial)
+    for p in out.rglob(".*.tmp*") if out.is_dir() else ():
+        p.unlink(missing_ok=True)       # temp files of a killed writer (never a finished name)
 
     # -- capture + tracking ------------------------------------------------------------
     tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
@@ -365,12 +366,14 @@ def run_take(spec, report=None):
         files = []
         for ending in ("obj", "ply"):
             if ending in formats:
-                for k, V in zip(idx, frames):
+                t2 = time.perf_counter()
+                for j, (k, V) in enumerate(zip(idx, frames), 1):
                     p = tdir / "frames" / f"frame_{k:06d}.{ending}"
                     if not (spec.resume and p.is_file()):
                         write_mesh(p, V, t.F)
+                    if j % 25 == 0 or j == len(idx):
+                        _progress(report, j, len(idx), t2, f"{t.name} .{ending}")
                 files.append(str((tdir / "frames").relative_to(out)) + f"/frame_*.{ending}")
-                _progress(report, len(idx), len(idx), t1, f"{t.name} meshes")
         meta = {"target": t.name, "method": spec.method, "options": spec.options, "fps": fps,
                 "recording": config["recording"]}
         if "npz" in formats:
@@ -393,6 +396,19 @@ def run_take(spec, report=None):
     atomic.write_json(out / "run.json", summary)
     shutil.rmtree(partial, ignore_errors=True)
     return summary
+
+
+def _start_over(out, targets):
+    """A fresh run in an old folder: first drop what would make it look complete or mixed
+    (run.json, the partial state, this run's targets' frame files and animations)."""
+    (out / "run.json").unlink(missing_ok=True)
+    shutil.rmtree(out / PARTIAL, ignore_errors=True)
+    for t in targets:
+        for p in (out / t.name / "frames").glob("frame_*.*") if (out / t.name / "frames").is_dir() else ():
+            if p.suffix in (".obj", ".ply"):
+                p.unlink()
+        for ending in (".npz", ".glb"):
+            (out / t.name / f"{t.name}{ending}").unlink(missing_ok=True)
 
 
 def _skipped(log):

@@ -221,3 +221,16 @@ def test_manifest_errors(tmp_path, capsys, text, message):
     rc, out, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out")], capsys)
     assert rc == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_fresh_run_in_an_old_folder_leaves_nothing_stale(tmp_path, capsys):
+    out = tmp_path / "out"
+    long_rec, _ = make_stream(tmp_path / "long.npz", T=16)
+    short_rec, _ = make_stream(tmp_path / "short.npz", T=13)
+    base = ["--target", "target-a", "--formats", "obj,csv", "--out", str(out), "--quiet"]
+    assert run_cli(["--recording", str(long_rec)] + base, capsys)[0] == 0
+    (out / "target-a" / "frames" / ".frame_000001.abc.tmp.obj").write_text("torn")
+    assert run_cli(["--recording", str(short_rec)] + base, capsys)[0] == 0
+    names = sorted(p.name for p in (out / "target-a" / "frames").iterdir())
+    assert names == [f"frame_{i:06d}.obj" for i in range(13)]
+    assert json.loads((out / "run.json").read_text())["tracked"] == 13
