@@ -8,7 +8,7 @@ data_schema/landmark_stream.schema.json (JSON; CSV and NPZ are described there t
     NPZ   points (T, N, 3); optional timestamps (T,), fps (), units ()
 
 Coordinates are camera space (x right, y down, z away from the camera), converted to mm from
-`units` (mm, cm or m). A frame with the wrong number of points or non-finite values is skipped
+`units` (mm, cm or m). Without an fps, it comes from the timestamps. A frame with the wrong number of points or non-finite values is skipped
 and counted. Frames carry `landmarks` (N, 3) float64 and no images.
 """
 
@@ -113,7 +113,10 @@ class LandmarkSource(Source):
         super().__init__()
         self.path = Path(path)
         self.frames, file_fps, self.scale = read_landmark_stream(path, units)
-        self.fps = float(fps or file_fps or 30.0)
+        ts = np.array([t for _, t, _ in self.frames], np.float64)
+        steps = np.diff(ts[np.isfinite(ts)])
+        from_times = 1.0 / np.median(steps) if len(steps) and np.median(steps) > 0 else None
+        self.fps = float(fps or file_fps or from_times or 30.0)
         sizes = [len(P) for _, _, P in self.frames if P is not None and P.ndim == 2]
         if not sizes:
             raise SourceError(f"{path}: no frames with points")

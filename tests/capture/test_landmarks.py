@@ -1,0 +1,62 @@
+import numpy as np
+import pytest
+
+from o3dface.capture import SourceError, open_source
+from o3dface.capture.landmarks import write_landmark_stream
+
+
+@pytest.mark.parametrize("ending", [".csv", ".json", ".npz"])
+def test_landmark_stream_round_trip(tmp_path, ending):
+    rng = np.random.default_rng(1)
+    P = rng.normal(0, 50, (5, 121, 3)) + [0, 0, 700]  # e.g. the Kinect SDK's 121 points
+    path = write_landmark_stream(tmp_path / f"s{ending}", P, fps=25.0)
+    src = open_source(path)
+    assert len(src) == 5 and src.num_points == 121 and src.fps == 25.0
+    frames = list(src)
+    assert [f.index for f in frames] == list(range(5))
+    np.testing.assert_allclose(np.stack([f.landmarks for f in frames]), P, atol=1e-4)
+    assert frames[3].timestamp == pytest.approx(3 / 25.0)
+    assert frames[0].color is None and frames[0].depth is None
+
+
+def test_units_are_converted_to_mm(tmp_path):
+    P = np.ones((2, 4, 3))
+    np.savez(tmp_path / "m.npz", points=P, units="m")
+    f = next(iter(open_source(tmp_path / "m.npz")))
+    np.testing.assert_allclose(f.landmarks, 1000.0)
+
+
+def test_bad_landmark_frames_are_skipped(tmp_path):
+    lines = ["frame,timestamp,point,x,y,z"]
+    for fr, n in enumerate([3, 3, 2, 3]):
+        lines += [f"{fr},{fr / 30:.4f},{k},{k},1,{'nan' if fr == 3 and k == 0 else 2}" for k in range(n)]
+    (tmp_path / "s.csv").write_text("\n".join(lines) + "\n")
+    src = open_source(tmp_path / "s.csv")
+    with pytest.warns(UserWarning, match="skipped frame"):
+        frames = list(src)
+    assert [f.index for f in frames] == [0, 1]
+    assert src.skipped == {"wrong point count": 1, "non-finite points": 1}
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("a.csv", "frame,x\n1,2\n", "a landmark CSV needs the header frame,timestamp,point,x,y,z"),
+    ("b.csv", "frame,timestamp,point,x,y,z\n0,0,0,a,b,c\n", "line 2: not numbers"),
+    ("c.json", "[1, 2]", 'not a landmark stream \\(needs "format": "o3dface-landmark-stream"'),
+    ("d.json", "{oops", "not a JSON file"),
+    ("e.npz", "not a zip", "not a landmark NPZ"),
+])
+def test_malformed_landmark_files(tmp_path, name, text, message):
+    (tmp_path / name).write_text(text)
+    with pytest.raises(SourceError, match=message):
+        open_source(tmp_path / name)
+
+
+def test_landmark_schema_describes_the_json_writer(tmp_path):
+    import json
+    from pathlib import Path
+
+    schema = json.loads((Path(__file__).parents[2] / "data_schema" / "landmark_stream.schema.json").read_text())
+    doc = json.loads(write_landmark_stream(tmp_path / "s.json", np.zeros((2, 3, 3))).read_text())
+    assert set(schema["required"]) <= set(doc)
+    assert doc["format"] == schema["properties"]["format"]["const"]
+    assert set(doc["frames"][0]) <= set(schema["properties"]["frames"]["items"]["properties"])

@@ -1,0 +1,70 @@
+import ctypes
+
+import cv2
+import numpy as np
+import pytest
+
+from o3dface.capture import SourceError, open_source
+
+
+def test_video_file_frames_are_rgb_without_depth(tmp_path):
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (64, 48))
+    for i in range(5):
+        img = np.zeros((48, 64, 3), np.uint8)
+        img[..., 2] = 200  # red in BGR
+        img[:, : 10 * (i + 1), 1] = 100
+        w.write(img)
+    w.release()
+    src = open_source(path)
+    assert src.fps == pytest.approx(20.0) and len(src) == 5
+    frames = list(src)
+    assert len(frames) == 5 and frames[0].depth is None and frames[0].intrinsics is None
+    assert frames[0].color[..., 0].mean() > 150 and frames[0].color[..., 2].mean() < 50  # RGB order
+    assert frames[4].timestamp == pytest.approx(4 / 20.0)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("missing.mp4", "no such file or folder: "),
+    ("notes.txt", "unknown file ending '.txt' \\(known: a folder, .bag, .mkv"),
+    ("broken.mp4", "cannot open .*broken.mp4 with OpenCV"),
+    ("broken.bag", "cannot open .*broken.bag as a RealSense .bag recording"),
+])
+def test_unreadable_sources_are_one_clear_error(tmp_path, name, message):
+    if name != "missing.mp4":
+        (tmp_path / name).write_bytes(b"\x00garbage" * 10)
+    with pytest.raises(SourceError, match=message):
+        open_source(tmp_path / name)
+
+
+def _have(lib):
+    try:
+        ctypes.CDLL(lib)
+        return True
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(_have("libk4a.so"), reason="the Azure Kinect runtime is installed here")
+@pytest.mark.parametrize("what", ["azure-kinect", "mkv"])
+def test_missing_azure_kinect_runtime_is_a_message_not_a_crash(tmp_path, what):
+    target = "azure-kinect"
+    if what == "mkv":
+        target = tmp_path / "take.mkv"
+        target.write_bytes(b"\x1aE\xdf\xa3 not really")
+    with pytest.raises(SourceError, match=r"libk4a.so not found: the Azure Kinect runtime \(libk4a 1.4\) is needed"):
+        open_source(target)
+
+
+def test_no_realsense_camera_is_a_message():
+    import open3d as o3d
+
+    if len(o3d.t.io.RealSenseSensor.enumerate_devices()) > 0:
+        pytest.skip("a RealSense camera is connected")
+    with pytest.raises(SourceError, match="no RealSense camera found: connect one"):
+        open_source("realsense")
+
+
+def test_missing_webcam_is_a_message():
+    with pytest.raises(SourceError, match="cannot open webcam 7 with OpenCV"):
+        open_source("webcam:7")
