@@ -1,0 +1,77 @@
+import numpy as np
+
+from o3dface.tracking.geometry import lift_landmarks, lift_without_depth, rigid_fit, similarity_fit
+
+K = np.array([[500.0, 0, 160], [0, 500.0, 120], [0, 0, 1]])
+
+
+def _scene():
+    """A tilted plane z = 600 + 0.1 x (mm) seen by K, and landmarks on it."""
+    H, W = 240, 320
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    # depth of the plane along each pixel's ray: z = 600 + 0.1 * (u - cx) * z / f
+    z = 600.0 / (1 - 0.1 * (u - K[0, 2]) / K[0, 0])
+    rng = np.random.default_rng(0)
+    px = np.column_stack([rng.uniform(60, 260, 40), rng.uniform(40, 200, 40), np.zeros(40)])
+    zt = 600.0 / (1 - 0.1 * (px[:, 0] - K[0, 2]) / K[0, 0])
+    px[:, 2] = (zt - 600.0) * K[0, 0] / 600.0  # the model's relative z, pixel units
+    truth = np.column_stack([(px[:, 0] - K[0, 2]) * zt / K[0, 0], (px[:, 1] - K[1, 2]) * zt / K[1, 1], zt])
+    return z.astype(np.float32), px, truth
+
+
+def test_lift_on_clean_depth_is_exact():
+    depth, px, truth = _scene()
+    P, measured = lift_landmarks(px, depth, K)
+    assert measured.all()
+    np.testing.assert_allclose(P, truth, atol=0.6)
+
+
+def test_lift_is_robust_to_holes_and_edges():
+    depth, px, truth = _scene()
+    u, v = np.round(px[:, 0]).astype(int), np.round(px[:, 1]).astype(int)
+    depth[v[0] - 3: v[0] + 4, u[0] - 3: u[0] + 4] = 0           # a hole under landmark 0
+    depth[v[1] - 3: v[1] + 4, u[1]: u[1] + 4] = 1500.0           # background on one side of 1
+    depth[v[2], u[2]] = 0                                        # a dropped pixel under 2
+    P, measured = lift_landmarks(px, depth, K)
+    assert not measured[0] and measured[1] and measured[2]
+    err = np.linalg.norm(P - truth, axis=1)
+    assert err[1:].max() < 0.8
+    assert err[0] < 3.0  # from the line fit of depth against the model's relative z
+
+
+def test_lift_gives_none_without_depth():
+    depth, px, _ = _scene()
+    assert lift_landmarks(px, np.zeros_like(depth), K) is None
+
+
+def test_lift_without_depth_matches_the_reference_size():
+    depth, px, truth = _scene()
+    P = lift_without_depth(px, K, truth)
+    spread = lambda X: np.sqrt(((X - X.mean(0)) ** 2).sum(1).mean())  # noqa: E731
+    assert abs(spread(P) - spread(truth)) < 0.03 * spread(truth)
+    assert abs(P[:, 2].mean() - truth[:, 2].mean()) < 30
+
+
+def test_rigid_and_similarity_fits_recover_the_transform():
+    rng = np.random.default_rng(5)
+    A = rng.normal(0, 50, (30, 3))
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    t = np.array([10.0, -5.0, 600.0])
+    B = 1.2 * A @ R.T + t
+    s, R2, t2 = similarity_fit(A, B)
+    assert abs(s - 1.2) < 1e-9
+    np.testing.assert_allclose(R2, R, atol=1e-9)
+    np.testing.assert_allclose(t2, t, atol=1e-6)
+    B[0] += 200  # an outlier with zero weight changes nothing
+    wts = np.ones(30)
+    wts[0] = 0
+    R3, t3 = rigid_fit(A * 1.2, B, wts)
+    np.testing.assert_allclose(R3, R, atol=1e-9)
+    A0 = A.copy()
+    rigid_fit(A, B)
+    np.testing.assert_array_equal(A, A0)  # inputs not mutated

@@ -1,0 +1,142 @@
+import numpy as np
+import pytest
+
+from o3dface.capture import Frame, open_source
+from o3dface.controls import preset, region_labels, source_vertices
+from o3dface.sample.recording import load_recording, true_control_displacements
+from o3dface.tracking import FaceTracker, canonical_mesh, pose_weights, procrustes_weights
+
+
+def test_canonical_mesh_is_the_468_vertex_source_topology():
+    V, F = canonical_mesh()
+    assert V.shape == (468, 3) and V.dtype == np.float64 and F.shape == (898, 3) and F.dtype == np.int64
+    assert F.min() == 0 and F.max() == 467
+    assert 140 < np.ptp(V[:, 0]) < 170 and 160 < np.ptp(V[:, 1]) < 190  # mm, an adult face
+    assert int(np.argmax(V[:, 2])) == 4                               # the nose tip is nearest the viewer
+    V[0] = 0
+    assert canonical_mesh()[0][0, 1] != 0                             # callers get copies
+
+
+def test_the_38_control_vertices_sit_where_their_names_say_on_the_canonical_mesh():
+    V, _ = canonical_mesh()
+    pts = {p.name: V[p.source_vertex] for p in preset()}
+    for name, x in pts.items():  # +x is the face's own left
+        if name.endswith("_l"):
+            mate = pts[name[:-2] + "_r"]
+            assert x[0] > 5 and mate[0] < -5, name
+            np.testing.assert_allclose(x * [-1, 1, 1], mate, atol=1.0, err_msg=name)  # mirror pairs
+    mid = [n for n in pts if not n.endswith(("_l", "_r"))]
+    assert all(abs(pts[n][0]) < 1e-6 for n in mid)
+    y = np.array([V[v, 1] for v in source_vertices()])
+    reg = region_labels()
+    assert y[reg == 0].min() > y[reg == 1].max() - 5 and y[reg == 1].min() > y[reg == 2].max() - 5
+    order = ["brow_top_l", "upper_eyelid_l", "lower_eyelid_l", "cheekbone_l", "nostril_l",
+             "mouth_corner_l", "chin_l"]
+    assert all(pts[a][1] > pts[b][1] for a, b in zip(order, order[1:])), "top-to-bottom order"
+    assert pts["outer_upper_lip"][1] > pts["inner_upper_lip"][1] >= pts["inner_lower_lip"][1] > pts["outer_lower_lip"][1]
+    assert pts["nose_tip"][2] > pts["nose_bridge"][2] and pts["chin_boss"][1] > pts["chin_bottom"][1]
+    assert pts["eye_outer_l"][0] > pts["eye_inner_l"][0] and pts["brow_outer_l"][0] > pts["brow_inner_l"][0]
+
+
+def test_pose_weights():
+    w, mp = pose_weights(), procrustes_weights()
+    assert w.shape == (468,) and abs(w.sum() - 1) < 1e-12 and np.all(w >= 0)
+    assert (mp > 0).sum() == 33 and w[[136, 365, 205, 425]].max() == 0 and mp[136] > 0
+
+
+@pytest.fixture(scope="module")
+def tracked(short_recording):
+    rec = load_recording(short_recording)
+    tr = FaceTracker(neutral_frames=10)
+    results = [tr.process(f) for f in open_source(short_recording)]
+    return rec, tr, results
+
+
+def test_tracks_every_frame_with_neutral_after_n_frames(tracked):
+    rec, tr, res = tracked
+    assert len(res) == len(rec) and all(r.ok and r.reason is None for r in res)
+    assert all(r.displacement is None for r in res[:9]) and all(r.displacement is not None for r in res[9:])
+    assert tr.neutral.shape == (468, 3)
+    r = res[-1]
+    assert r.landmarks_px.shape == r.points.shape == r.head.shape == r.displacement.shape == (468, 3)
+    assert r.pose.shape == (4, 4) and r.depth_source == "depth" and r.measured.mean() > 0.9
+    np.testing.assert_allclose(r.points, r.head @ r.pose[:3, :3].T + r.pose[:3, 3], atol=1e-9)
+    assert {"landmarks", "lift", "pose", "filter", "total"} <= set(r.ms)
+    assert res[0].detected and not res[5].detected  # detect once, then track the ROI
+
+
+def test_lifted_points_lie_on_the_rendered_surface(tracked, short_recording):
+    rec, _, res = tracked
+    f = next(iter(open_source(short_recording)))
+    P = FaceTracker(filter=False).process(f).points
+    K = rec.intrinsics
+    u = np.round(P[:, 0] / P[:, 2] * K[0, 0] + K[0, 2]).astype(int)
+    v = np.round(P[:, 1] / P[:, 2] * K[1, 1] + K[1, 2]).astype(int)
+    d = f.depth[v, u]
+    ok = d > 0
+    assert np.median(np.abs(P[ok, 2] - d[ok])) < 1.0  # mm
+
+
+def test_head_space_motion_follows_the_truth(tracked):
+    """The short recording's expression is disgust (the first of the six): the upper lip, mouth
+    corners and nostrils rise, the brows come down."""
+    rec, _, res = tracked
+    ctrl = source_vertices()
+    anchors = np.median(np.stack([r.points[ctrl] for r in res[:10]]), axis=0)
+    true = true_control_displacements(rec, anchors)
+    still = np.stack([r.displacement[ctrl] for r in res[10:20]])
+    assert np.median(np.linalg.norm(still, axis=2)) < 0.5          # still neutral: ~no motion
+    held = [t for t in range(len(rec)) if rec.amount[t] == 1.0]
+    assert set(rec.expression[held]) == {"disgust"}
+    # the tracker's head frame -> the performer's model frame (fixed, from the still frames)
+    M = sum(rec.pose[t, :3, :3].T @ res[t].pose[:3, :3] for t in range(10, 20))
+    U, _, Vt = np.linalg.svd(M)
+    D = np.stack([res[t].displacement[ctrl] for t in held]) @ (U @ Vt).T
+    names = [p.name for p in preset()]
+    for name in ("mouth_corner_l", "mouth_corner_r", "brow_inner_l", "brow_inner_r"):
+        i = names.index(name)
+        got, want = np.median(D[:, i], 0), np.median(true[held, i], 0)
+        assert abs(want[1]) > 3.5, (name, want)                       # a real motion ...
+        assert abs(got[1] - want[1]) < 1.5, (name, got, want)         # ... followed, vertically
+    err = np.linalg.norm(D - true[held], axis=2)
+    mag = np.linalg.norm(true[held], axis=2)
+    assert np.median(mag) > 3.0 and np.median(err) < 0.9 * np.median(mag) + 0.5
+    cos = (D * true[held]).sum(2) / np.maximum(np.linalg.norm(D, axis=2) * mag, 1e-9)
+    assert np.median(cos[mag > 3]) > 0.8                               # same directions
+
+
+def test_bad_and_faceless_frames_give_reasons_not_errors():
+    tr = FaceTracker()
+    assert tr.process(Frame(color=np.zeros((480, 640), np.uint8))).reason == "bad frame"
+    assert tr.process(Frame(color=None)).reason == "bad frame"
+    r = tr.process(Frame(color=np.full((480, 640, 3), 90, np.uint8), index=3))
+    assert not r.ok and r.reason == "no face" and r.index == 3
+    r = tr.process(Frame(landmarks=np.zeros((121, 3))))
+    assert r.reason == "landmark stream has 121 points; this tracker needs 468"
+
+
+def test_468_point_landmark_streams_skip_the_models():
+    V, _ = canonical_mesh()
+    cam = V * [1, -1, -1] + [0, 0, 600]  # the canonical face, facing the camera
+    tr = FaceTracker(neutral_frames=2, filter=False)
+    res = [tr.process(Frame(landmarks=cam + [0, 0, 5 * i], timestamp=i / 30, index=i)) for i in range(4)]
+    assert all(r.ok and r.depth_source == "landmarks" for r in res)
+    np.testing.assert_allclose(res[3].displacement, 0, atol=1e-6)    # pure head motion: no expression
+    np.testing.assert_allclose(res[3].pose[:3, 3] - res[1].pose[:3, 3], [0, 0, 10], atol=1e-6)
+
+
+def test_colour_only_frames_are_lifted_from_the_model_and_flagged(short_recording):
+    f = next(iter(open_source(short_recording)))
+    r = FaceTracker().process(Frame(color=f.color, intrinsics=f.intrinsics))
+    assert r.ok and r.depth_source == "model" and not r.measured.any()
+    assert 400 < np.median(r.points[:, 2]) < 650  # from the canonical face's size
+
+
+def test_set_neutral_checks_its_input():
+    tr = FaceTracker()
+    with pytest.raises(ValueError, match=r"neutral must be a finite \(468, 3\) array"):
+        tr.set_neutral(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="neutral_frames must be >= 0"):
+        FaceTracker(neutral_frames=-1)
+    with pytest.raises(ValueError, match=r"pose_weights must be \(468,\) non-negative with a positive sum"):
+        FaceTracker(pose_weights=np.zeros(468))
