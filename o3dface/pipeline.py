@@ -84,6 +84,7 @@ class TakeSpec:
     neutral_frames: int = 10
     filter: bool = True
     resume: bool = False
+    glb_basis: str = "frames"
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -158,6 +159,10 @@ def check_formats(formats):
 def open_recording(path):
     from .capture import SourceError, open_source
 
+    if str(path) == "sample":
+        from .sample.recording import ensure_sample_recording
+
+        path = ensure_sample_recording()
     try:
         return open_source(path)
     except SourceError as exc:
@@ -167,6 +172,8 @@ def open_recording(path):
 def prepare(spec):
     """Everything a take needs that can fail on bad input, before any file is written."""
     formats = check_formats(spec.formats)
+    if spec.glb_basis not in ("frames", "pca"):
+        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: frames, pca")
     check_method(spec.method, spec.options)
     if not spec.targets:
         _fail("no target given (--target)")
@@ -379,7 +386,8 @@ def run_take(spec, report=None):
         if "npz" in formats:
             files.append(str(save_animation(tdir / f"{t.name}.npz", t.V, t.F, frames, times, idx, meta).relative_to(out)))
         if "glb" in formats:
-            files.append(str(write_glb(tdir / f"{t.name}.glb", t.V, t.F, frames, times, name=t.name).relative_to(out)))
+            files.append(str(write_glb(tdir / f"{t.name}.glb", t.V, t.F, frames, times, name=t.name,
+                                       basis=spec.glb_basis).relative_to(out)))
         outputs[t.name] = files
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
@@ -491,7 +499,8 @@ def _take_from_doc(doc, where, base, out, defaults):
         formats = formats.split(",")
     return TakeSpec(str(rec), tspecs, str(take_out), method=str(d.get("method", "rbf")),
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
-                    neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)))
+                    neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
+                    glb_basis=str(d.get("glb_basis", "frames")))
 
 
 def load_manifest(path, out, defaults=None):
@@ -593,7 +602,8 @@ def _parse_option(text):
 def _parser():
     ap = argparse.ArgumentParser(prog="o3dface retarget", description=__doc__.splitlines()[0])
     src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--recording", help="a recording: image folder, .bag, .mkv, video, landmark stream")
+    src.add_argument("--recording", help="a recording: image folder, .bag, .mkv, video, landmark stream; "
+                                         "'sample' = the embedded sample (made on first use)")
     src.add_argument("--manifest", help="a manifest JSON of many takes, or a folder of recordings")
     ap.add_argument("--target", action="append", default=[], metavar="T",
                     help="target mesh file or sample name (target-a, target-b); repeat for several")
@@ -605,6 +615,9 @@ def _parser():
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
                     help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")
+    ap.add_argument("--glb-basis", choices=("frames", "pca"), default="frames",
+                    help="glTF morph targets: one per frame (exact; default) or 114 principal "
+                         "components (compact for long takes)")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
@@ -675,7 +688,7 @@ def main(argv=None):
         if args.recording:
             spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
-                            filter=not args.no_filter, resume=args.resume)
+                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:
@@ -684,7 +697,8 @@ def main(argv=None):
             _print_summary(summary)
             return 0
         defaults = {"method": args.method, "options": options, "formats": list(formats),
-                    "neutral_frames": args.neutral_frames, "filter": not args.no_filter}
+                    "neutral_frames": args.neutral_frames, "filter": not args.no_filter,
+                    "glb_basis": args.glb_basis}
         if tspecs:
             defaults["targets"] = [dict(t.__dict__) for t in tspecs]
         m = Path(args.manifest)

@@ -234,3 +234,44 @@ def test_a_fresh_run_in_an_old_folder_leaves_nothing_stale(tmp_path, capsys):
     names = sorted(p.name for p in (out / "target-a" / "frames").iterdir())
     assert names == [f"frame_{i:06d}.obj" for i in range(13)]
     assert json.loads((out / "run.json").read_text())["tracked"] == 13
+
+
+@pytest.fixture(scope="session")
+def rendered_recording(tmp_path_factory):
+    """The sample recording's first 36 frames (20 neutral, then its first expression, disgust,
+    ramping up and held), rendered once per session (the same folder tests/evaluate uses)."""
+    from o3dface.sample import recording as sr
+
+    n = sr.STILL + sr.RAMP + sr.HOLD
+    path = tmp_path_factory.getbasetemp() / f"sample-short-{n}"
+    if not (path / "ground_truth.npz").is_file():
+        sr.make_recording(path, frames=n, log=None)
+    return path
+
+
+def test_rendered_rgbd_recording_end_to_end(rendered_recording, tmp_path, capsys):
+    pygltflib = pytest.importorskip("pygltflib")
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rendered_recording), "--target", "target-b", "--method",
+                             "laplacian", "--option", "weights=cotan", "--formats", "npz,glb,csv",
+                             "--glb-basis", "pca", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0, err
+    s = json.loads((out / "run.json").read_text())
+    assert s["tracked"] == 36 and s["options"] == {"weights": "cotan"}
+    assert {"detect", "landmarks", "lift", "pose", "total"} <= set(s["ms_median"])
+    a = load_animation(out / "target-b" / "target-b.npz")
+    t = load_target("target-b")
+    # held disgust: the upper lip pulls the mouth corners up ~7-8 mm (ground truth), tracked too
+    c = pipeline.load_target_spec(pipeline.TargetSpec("target-b")).correspondences
+    corners = c.target_vertices[[c.index("mouth_corner_l"), c.index("mouth_corner_r")]]
+    held = a["frames"][-4:].mean(axis=0)
+    true = t.expression("disgust")
+    assert np.all(held[corners, 1] - t.V[corners, 1] > 4.0)
+    assert np.abs(held[corners, 1] - true[corners, 1]).max() < 3.0
+    still = np.linalg.norm(a["frames"][:18] - t.V, axis=2)         # the still neutral frames stay put,
+    assert still.mean() < 0.5 and still.max() < 4.0                 # up to the tracker's jitter
+    g = pygltflib.GLTF2().load(str(out / "target-b" / "target-b.glb"))
+    assert 1 <= len(g.meshes[0].primitives[0].targets) <= 36
+    assert g.meshes[0].extras["targetNames"][0] == "pc_000"
+    rows = (out / "frames.csv").read_text().splitlines()
+    assert len(rows) == 37 and all(r.split(",")[2] == "1" for r in rows[1:])

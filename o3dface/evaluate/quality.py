@@ -614,7 +614,8 @@ def recording_cases(recording, targets, ctrl, sources, log=None):
             rt = Retargeter(P[0], t.V[ctrl[name]])
             Vt = _truth_from_weights(t, rec.expression_names, rec.weights[idx])
             cases.append(Case(name, "true-source", labels, Vt, rt(P[idx] - P[0]),
-                              note=f"recording performer truth, {len(idx)} frames, s = {rt.scale:.3f}"))
+                              note=f"recording performer truth, {len(idx)} frames, s = {rt.scale:.3f}",
+                              frames=[int(i) for i in idx]))
     if "tracked" in sources:
         heads, neutral, ok = track_recording(rec, log)
         keep = idx[ok[idx]]
@@ -624,5 +625,6 @@ def recording_cases(recording, targets, ctrl, sources, log=None):
             Vt = _truth_from_weights(t, rec.expression_names, rec.weights[keep])
             cases.append(Case(name, "tracked", [str(e) for e in rec.expression[keep]], Vt, rt(D),
                               note=f"FaceTracker on {rec.path.name}: {int(ok.sum())}/{len(ok)} frames "
-                                   f"tracked, {len(keep)}/{len(idx)} evaluated, s = {rt.scale:.3f}"))
+                                   f"tracked, {len(keep)}/{len(idx)} evaluated, s = {rt.scale:.3f}",
+                              frames=[int(i) for i in keep]))
     return cases

@@ -114,3 +114,32 @@ def test_command_bad_input(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert rc == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "q").exists()
+
+
+@pytest.fixture(scope="session")
+def rendered_recording(tmp_path_factory):
+    """The sample recording's first 36 frames (20 neutral, disgust ramping up and held)."""
+    from o3dface.sample import recording as sr
+
+    n = sr.STILL + sr.RAMP + sr.HOLD
+    path = tmp_path_factory.getbasetemp() / f"sample-short-{n}"
+    if not (path / "ground_truth.npz").is_file():
+        sr.make_recording(path, frames=n, log=None)
+    return path
+
+
+def test_recording_sources_true_and_tracked(rendered_recording, geo_a):
+    t, geo = geo_a
+    cases = q.recording_cases(str(rendered_recording), {"target-a": t}, {"target-a": geo.controls},
+                              ["true-source", "tracked"])
+    assert [c.source for c in cases] == ["true-source", "tracked"]
+    for c in cases:
+        assert c.labels == ["disgust"] * 9 and c.frames == list(range(27, 36))   # ramp end + hold
+        assert np.allclose(c.V_true, t.expression("disgust"), atol=1e-3)
+    rows, errors, failed = q.evaluate(cases, {"target-a": geo}, methods=["rbf"])
+    s = {(r["method"], r["source"]): r for r in q.summarize(rows)}
+    # the chain must do better than no deformation where the face moves, truth or tracked
+    # (tracked disgust is the sample's hardest case: about 15 % better than rest, 4.2 vs 4.9 mm)
+    assert s[("rbf", "true-source")]["err_moving"] < 0.6 * s[("rest", "true-source")]["err_moving"]
+    assert s[("rbf", "tracked")]["err_moving"] < 0.95 * s[("rest", "tracked")]["err_moving"]
+    assert s[("rbf", "true-source")]["err_moving"] < s[("rbf", "tracked")]["err_moving"]
