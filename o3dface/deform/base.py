@@ -30,11 +30,15 @@ class LinearDeformer:
       control_tolerance : float, controls land within this fraction of the largest control
         displacement (0.0: exactly, up to float64 rounding).
 
+    Class attributes for option choosers: OPTIONS (names), DEFAULTS ({name: default}, None =
+    decided from the mesh), CHOICES ({name: allowed values}) for the options that are a choice.
+
     Thread role: building runs on any one thread; a built deformer is immutable, and
     `__call__` touches only its own locals, so it may be called from several threads at once.
     """
 
     name = None
+    OPTIONS, DEFAULTS, CHOICES = (), {}, {}
     exact_controls = True  # subclasses where the controls do not land exactly set False
 
     def __init__(self, V, F, controls, options, response, info=None, control_tolerance=0.0):

@@ -134,6 +134,8 @@ class LaplacianDeformer(LinearDeformer):
 
     name = "laplacian"
     OPTIONS = ("weights", "w", "hard", "unit")
+    DEFAULTS = {"weights": "convex", "w": None, "hard": False, "unit": None}
+    CHOICES = {"weights": WEIGHTS}
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp

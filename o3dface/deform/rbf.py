@@ -110,6 +110,9 @@ class RBFDeformer(LinearDeformer):
     """
 
     name = "rbf"
+    OPTIONS = RBF_OPTIONS
+    DEFAULTS = {"kernel": "exp", "sigma": 64.0, "affine": None, "unit": None}
+    CHOICES = {"kernel": KERNELS}
 
     def __init__(self, V, F, controls, **options):
         check_options(self.name, options, RBF_OPTIONS)

@@ -26,7 +26,7 @@ import numpy as np
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._graph import unique_edges
 from .base import LinearDeformer, prepare
-from .rbf import RBF_OPTIONS, rbf_response, resolve_rbf_options
+from .rbf import KERNELS, RBF_OPTIONS, rbf_response, resolve_rbf_options
 
 __all__ = ["RegionRBFDeformer", "default_regions", "blend_weights", "REGION_NAMES"]
 
@@ -110,6 +110,9 @@ class RegionRBFDeformer(LinearDeformer):
 
     name = "rbf-regions"
     OPTIONS = ("regions", "blend", "overlap") + RBF_OPTIONS
+    DEFAULTS = {"regions": None, "blend": "smooth", "overlap": 25.0, "kernel": "exp", "sigma": 64.0,
+                "affine": None, "unit": None}
+    CHOICES = {"blend": BLENDS, "kernel": KERNELS}
 
     def __init__(self, V, F, controls, **options):
         check_options(self.name, options, self.OPTIONS)

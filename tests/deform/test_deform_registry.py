@@ -149,3 +149,15 @@ def test_open_boundary_behaves(built, grid):
     assert np.isfinite(out).all()
     # no collapse: the deformed patch keeps most of its extent
     assert np.ptp(out[:, 0]) > 0.8 * np.ptp(V[:, 0]) and np.ptp(out[:, 1]) > 0.8 * np.ptp(V[:, 1])
+
+
+@pytest.mark.parametrize("name", list(DEFORMERS))
+def test_option_tables_for_choosers_match_what_is_accepted(name, grid):
+    V, F, c = grid
+    cls = DEFORMERS[name]
+    assert set(cls.DEFAULTS) == set(cls.OPTIONS)
+    d = make_deformer(name, V, F, c, **{k: v for k, v in cls.DEFAULTS.items() if v is not None})
+    for option, choices in cls.CHOICES.items():
+        assert d.options[option] == cls.DEFAULTS[option] and cls.DEFAULTS[option] in choices
+        for value in choices:
+            make_deformer(name, V, F, c, **{option: value})

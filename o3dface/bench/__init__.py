@@ -1,0 +1,1 @@
+"""Benchmarks: thin commands that measure the library and write CSV + PNG (matplotlib lazily)."""
