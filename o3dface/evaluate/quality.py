@@ -8,6 +8,7 @@ deltas at its vertices, so the same expression weights give the true target shap
   cross-target  the other sample target performs (target-b for target-a and the reverse): its
                 true control displacements retargeted by the similarity s * R of the control
                 points (o3dface.retarget.Retargeter): retargeting + deformation, no recording.
+  cross-target-raw  (on request) the same displacements applied as they are, without s * R.
   true-source   with --recording: the recording performer's true control displacements (the
                 surface points under the control landmarks of frame 0, o3dface.sample.recording),
                 retargeted; frames that hold an expression at full strength.
@@ -58,7 +59,7 @@ METHODS = (
 )
 BASELINES = ("nearest", "rest")
 MOVING_MM = 1.0     # err_moving: vertices whose true displacement exceeds this
-SOURCES = ("true-target", "cross-target", "true-source", "tracked")
+SOURCES = ("true-target", "cross-target", "cross-target-raw", "true-source", "tracked")
 REGION_NAMES = ("top", "middle", "bottom")
 METRICS = ("err_mean", "err_moving", "err_p95", "err_max", "normal_deg_mean", "normal_deg_p95", "detail_mean",
            "seam_mean", "seam_p95")
@@ -234,17 +235,20 @@ def true_target_cases(target, controls, expressions=None, amount=1.0):
     return Case(target.name, "true-target", exprs, Vt, Vt[:, controls] - target.V[controls])
 
 
-def cross_target_cases(target, controls, performer, performer_controls, expressions=None, amount=1.0):
-    """Case from another identity's true control displacements, retargeted by s * R."""
+def cross_target_cases(target, controls, performer, performer_controls, expressions=None, amount=1.0,
+                       adjust=True):
+    """Case from another identity's true control displacements, retargeted by s * R
+    (adjust=False: applied as they are, source 'cross-target-raw', to show what s * R buys)."""
     from ..retarget import Retargeter
 
     exprs = _expressions(expressions)
-    rt = Retargeter(performer.V[performer_controls], target.V[controls])
+    rt = Retargeter(performer.V[performer_controls], target.V[controls], scale=adjust, rotate=adjust)
     src = np.stack([performer.expression(e, amount)[performer_controls] - performer.V[performer_controls]
                     for e in exprs])
     Vt = np.stack([target.expression(e, amount) for e in exprs])
-    return Case(target.name, "cross-target", exprs, Vt, rt(src),
-                note=f"performer {performer.name} (the other sample target), s = {rt.scale:.3f}")
+    return Case(target.name, "cross-target" if adjust else "cross-target-raw", exprs, Vt, rt(src),
+                note=f"performer {performer.name} (the other sample target), s = {rt.scale:.3f}"
+                     + ("" if adjust else ", not applied"))
 
 
 def build_methods(geo, methods=None):
@@ -481,7 +485,7 @@ def main(argv=None):
         if e not in EXPRESSIONS:
             raise UserError(f"unknown expression {e!r}; known: {', '.join(EXPRESSIONS)}")
     if args.sources is None:
-        args.sources = list(SOURCES) if args.recording else ["true-target", "cross-target"]
+        args.sources = ["true-target", "cross-target"] + (["true-source", "tracked"] if args.recording else [])
     need = [s for s in args.sources if s in ("true-source", "tracked")]
     if need and not args.recording:
         raise UserError(f"source {need[0]!r} needs --recording (a recording with ground truth, or 'sample')")
@@ -507,9 +511,11 @@ def main(argv=None):
     for n, t in targets.items():
         if "true-target" in args.sources:
             cases.append(true_target_cases(t, ctrl[n], args.expressions, args.amount))
-        if "cross-target" in args.sources:
-            perf = next(all_targets[m] for m in TARGET_NAMES if m != n)
-            cases.append(cross_target_cases(t, ctrl[n], perf, ctrl[perf.name], args.expressions, args.amount))
+        perf = next(all_targets[m] for m in TARGET_NAMES if m != n)
+        for src in ("cross-target", "cross-target-raw"):
+            if src in args.sources:
+                cases.append(cross_target_cases(t, ctrl[n], perf, ctrl[perf.name], args.expressions, args.amount,
+                                                adjust=src == "cross-target"))
     if args.recording and ({"true-source", "tracked"} & set(args.sources)):
         cases += recording_cases(args.recording, targets, ctrl, args.sources, log)
     t0 = time.perf_counter()
@@ -521,7 +527,8 @@ def main(argv=None):
     sources = list(dict.fromkeys(r["source"] for r in rows))
     cols = ["target", "source", "method", "expression", "frame", "region"] + list(METRICS)
     write_csv(out / "quality.csv", rows, cols)
-    write_csv(out / "summary.csv", summary, ["method", "source", "frames"] + list(METRICS))
+    by_region = [{"region": reg, **r} for reg in ("all",) + REGION_NAMES for r in summarize(rows, reg)]
+    write_csv(out / "summary.csv", by_region, ["method", "source", "region", "frames"] + list(METRICS))
     print(f"# o3dface evaluate quality {' '.join(argv if argv is not None else sys.argv[1:])}")
     print(f"# targets {', '.join(targets)}; medians over frames x targets (column 'frames'); mm and degrees")
     for c in cases:

@@ -81,6 +81,8 @@ def test_cross_target_case_retargets_by_the_size_ratio(geo_a):
     assert case.source == "cross-target" and case.displacements.shape == (1, 38, 3)
     ratio = np.linalg.norm(case.displacements[0]) / np.linalg.norm(raw)
     assert 0.9 < ratio < 1.0                     # target-a is the smaller face (s = 0.95)
+    raw = q.cross_target_cases(t, geo.controls, b, cb, ["surprise"], adjust=False)
+    assert raw.source == "cross-target-raw" and np.allclose(raw.displacements[0], b.expression("surprise")[cb] - b.V[cb])
 
 
 def test_command_writes_table_csv_and_pictures(tmp_path, capsys):
@@ -94,7 +96,8 @@ def test_command_writes_table_csv_and_pictures(tmp_path, capsys):
     assert {r["region"] for r in rows} == {"all", "top", "middle", "bottom"}
     assert {r["source"] for r in rows} == {"true-target", "cross-target"}
     summary = list(csv.DictReader(open(tmp_path / "summary.csv")))
-    assert len(summary) == 2 * (len(q.METHODS) + 2)
+    assert len(summary) == 4 * 2 * (len(q.METHODS) + 2)            # regions x sources x methods
+    assert {r["region"] for r in summary} == {"all", "top", "middle", "bottom"}
     import matplotlib.image as mpimg
 
     for name in ("heatmap-target-a-true-target.png", "heatmap-target-a-cross-target.png", "bars-target-a.png"):
