@@ -120,6 +120,9 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
         "true_motion_median_moving": float(np.median(mag[moving])) if moving.any() else None,
         "median_unfiltered": None if err_raw is None else float(np.median(err_raw)),
         "by_region": {REGIONS[k]: float(np.median(err[:, regions == k])) for k in range(3)},
+        "by_expression_peak": {e: float(np.median(err[(rec.expression[idx] == e) & (rec.amount[idx] == 1.0)]))
+                               for e in dict.fromkeys(rec.expression[idx])
+                               if e != "neutral" and np.any((rec.expression[idx] == e) & (rec.amount[idx] == 1.0))},
         "by_point": {str(i): float(np.median(err[:, i])) for i in range(len(ctrl))},
     }
     # jitter on the still segment (after calibration): spread of head-space points over time
@@ -164,6 +167,8 @@ def format_report(r):
     if c["median_unfiltered"] is not None:
         L.append(f"  without the filter: median {c['median_unfiltered']:.2f} mm")
     L.append("  by region: " + ", ".join(f"{k} {v:.2f}" for k, v in c["by_region"].items()))
+    if c["by_expression_peak"]:
+        L.append("  at each expression's peak: " + ", ".join(f"{k} {v:.2f}" for k, v in c["by_expression_peak"].items()))
     worst = sorted(c["by_point"].items(), key=lambda kv: -kv[1])[:5]
     pts = preset()
     L.append("  worst points: " + ", ".join(f"{pts[int(i)].fdp} {pts[int(i)].name} {v:.2f}" for i, v in worst))
