@@ -330,7 +330,10 @@ def run_take(spec, report=None):
     tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
     if log.neutral is not None:
         tracker.set_neutral(log.neutral)
-    total = len(src) if hasattr(src, "__len__") else None
+    try:
+        total = len(src)
+    except TypeError:                  # live sources and some streams have no length
+        total = None
     t0 = time.perf_counter()
     try:
         with src, warnings.catch_warnings():
