@@ -170,8 +170,8 @@ class RealSenseSource(Source):
         if len(devices) <= device:
             raise SourceError(_RS_HELP)
         self.sensor = o3d.t.io.RealSenseSensor()
-        cfg = o3d.t.io.RealSenseSensorConfig({"serial": devices[device].serial})
-        self.sensor.init_sensor(cfg, 0)
+        if not self.sensor.init_sensor(o3d.t.io.RealSenseSensorConfig(), device):
+            raise SourceError(f"cannot start RealSense camera {device}: {_RS_HELP}")
         md = self.sensor.get_metadata()
         self.fps = float(md.fps or 30.0)
         self.depth_scale = float(md.depth_scale or 1000.0)
