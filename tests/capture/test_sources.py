@@ -68,3 +68,31 @@ def test_no_realsense_camera_is_a_message():
 def test_missing_webcam_is_a_message():
     with pytest.raises(SourceError, match="cannot open webcam 7 with OpenCV"):
         open_source("webcam:7")
+
+
+def test_open3d_rgbd_images_become_frames_in_mm():
+    """What the .bag / .mkv / sensor readers hand over (legacy and tensor RGBDImage)."""
+    import open3d as o3d
+
+    from o3dface.capture import Source
+    from o3dface.capture.sensors import _make_frame
+
+    color = np.zeros((48, 64, 3), np.uint8)
+    color[..., 0] = 200
+    raw = np.full((48, 64), 4000, np.uint16)  # 4000 units at 4000 per metre = 1 m
+    K = np.array([[50.0, 0, 32], [0, 50.0, 24], [0, 0, 1]])
+    legacy = o3d.geometry.RGBDImage()
+    legacy.color, legacy.depth = o3d.geometry.Image(color), o3d.geometry.Image(raw)
+    tensor = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(color), o3d.t.geometry.Image(raw))
+    src = Source()
+    for rgbd in (legacy, tensor):
+        f = _make_frame(src, 3, rgbd, 4000.0, K, 0.1)
+        assert f.index == 3 and f.timestamp == 0.1 and f.depth_source == "sensor"
+        np.testing.assert_array_equal(f.color, color)
+        np.testing.assert_allclose(f.depth, 1000.0)
+        np.testing.assert_allclose(f.intrinsics, K)
+    empty = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(color), o3d.t.geometry.Image(np.zeros_like(raw)))
+    src.kind = "bag"
+    with pytest.warns(UserWarning, match="bag: skipped frame 4: all-zero depth"):
+        assert _make_frame(src, 4, empty, 1000.0, K, 0.0) is None
+    assert src.skipped == {"all-zero depth": 1}
