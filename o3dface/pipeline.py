@@ -20,8 +20,9 @@ Output of a take (DIR, or DIR/<take> for many):
     .o3dface-partial/           tracking state in chunks while running (removed at the end)
 
 Every file is written atomically. A run killed half-way leaves complete chunks and complete
-frame files only; `--resume` keeps them and goes on from the last saved frame (the tracker's
-filter restarts there; the neutral is kept).
+frame files only; `--resume` keeps them and goes on from the last saved frame (the neutral is
+kept; the tracker re-tracks the last WARMUP saved frames, dropping their results, so its
+filter and face ROI are warm again; later frames match an uninterrupted run up to tracker noise).
 
 Retargeting: displacements are measured from the performer's neutral (the tracker's median
 of its first frames) in head space and mapped onto each target by the similarity s * R
@@ -53,6 +54,7 @@ FORMATS = ("obj", "ply", "npz", "glb", "csv")
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
 CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
+WARMUP = 10                     # saved frames re-tracked (results dropped) when resuming
 MANIFEST_FORMAT = "o3dface.manifest"
 
 
@@ -340,6 +342,8 @@ def run_take(spec, report=None):
             warnings.simplefilter("ignore")      # skipped frames are counted and summarised
             for frame in src:
                 if frame.index <= log.last_index:
+                    if frame.index > log.last_index - WARMUP:
+                        tracker.process(frame)   # resuming: warm the filter and ROI up, keep the saved result
                     continue
                 r = tracker.process(frame)
                 if tracker.neutral is not None and log.neutral is None:
