@@ -145,7 +145,10 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
     for r in res:
         for k, v in (r.ms.items() if r is not None else ()):
             stages.setdefault(k, []).append(v)
-    out["ms"] = {"track_median": float(np.median(tr_ms)), "read_track_lift_median": float(np.median(full)),
+    import os
+
+    out["ms"] = {"load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+                 "cpus": os.cpu_count(), "track_median": float(np.median(tr_ms)), "read_track_lift_median": float(np.median(full)),
                  "read_median": float(np.median(read_ms)),
                  "stages_median": {k: float(np.median(v)) for k, v in stages.items()}}
     return out
@@ -181,7 +184,8 @@ def format_report(r):
     m = r["ms"]
     L.append(f"time per 640x480 frame (median): tracking {m['track_median']:.1f} ms (target <= 7), "
              f"reading + tracking + lifting {m['read_track_lift_median']:.1f} ms (target <= 15)")
-    L.append("  stages: " + ", ".join(f"{k} {v:.2f}" for k, v in m["stages_median"].items()))
+    L.append("  stages: " + ", ".join(f"{k} {v:.2f}" for k, v in m["stages_median"].items())
+             + (f"   (machine load {m['load_average_1min']:.1f} on {m['cpus']} CPUs)" if m["load_average_1min"] is not None else ""))
     return "\n".join(L)
 
 
