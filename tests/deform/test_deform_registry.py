@@ -161,3 +161,16 @@ def test_option_tables_for_choosers_match_what_is_accepted(name, grid):
         assert d.options[option] == cls.DEFAULTS[option] and cls.DEFAULTS[option] in choices
         for value in choices:
             make_deformer(name, V, F, c, **{option: value})
+
+
+@pytest.mark.parametrize("name", list(DEFORMERS))
+def test_degenerate_triangles_and_isolated_vertices_never_give_nan(name, grid):
+    V, F, c = grid
+    n = len(V)
+    Vd = np.vstack([V, V[20], (V[0] + V[1]) / 2, [[999.0, 0, 0]]])  # duplicate, collinear, isolated
+    Fd = np.vstack([F, [[20, 21, n]], [[0, 1, n + 1]], [[5, 5, 6]]])  # zero-length edges, zero angles
+    d = make_deformer(name, Vd, Fd, c, unit=1.0)
+    D = np.random.default_rng(5).normal(0, 4, (len(c), 3))
+    out = d(D)
+    assert np.isfinite(out).all() and np.isfinite(d.response).all()
+    np.testing.assert_allclose(out[c], Vd[c] + D, atol=d.control_tolerance * np.abs(D).max() * 2 + 1e-9)
