@@ -25,7 +25,7 @@ import numpy as np
 
 from . import correspondence as corr
 
-__all__ = ["PickingSession", "PlaybackClock", "autosave_path_for", "STATUS"]
+__all__ = ["PickingSession", "PlaybackClock", "autosave_path_for", "suggested_from_meta", "STATUS"]
 
 STATUS = ("unpicked", "picked", "suggested")
 MAX_UNDO = 500
@@ -218,7 +218,7 @@ class PickingSession:
         """Replace the points with a file's (refused if made for another target); undoable."""
         c = corr.load_correspondences(path, target=self.target, source=self.source)
         self._check_names(c, path)
-        return self._push(c, _suggested_from_meta(c))
+        return self._push(c, suggested_from_meta(c))
 
     def _check_names(self, c, path):
         if c.names != self.c.names:
@@ -255,10 +255,10 @@ class PickingSession:
             except corr.CorrespondenceError as exc:
                 note = f"ignored an unreadable autosave ({exc})"
             else:
-                if ca != c or _suggested_from_meta(ca) != _suggested_from_meta(c):
+                if ca != c or suggested_from_meta(ca) != suggested_from_meta(c):
                     note = f"restored unsaved picks from {auto.name} ({ca.n_picked} / {len(ca)} picked)"
                 c = ca
-        s = cls(c, source, target, autosave_path=auto, on_change=on_change, suggested=_suggested_from_meta(c))
+        s = cls(c, source, target, autosave_path=auto, on_change=on_change, suggested=suggested_from_meta(c))
         s.dirty = note is not None
         return s, note
 
@@ -275,7 +275,8 @@ def _with_meta(c, meta):
     return replace(c, meta=meta)
 
 
-def _suggested_from_meta(c):
+def suggested_from_meta(c):
+    """frozenset of point indices marked as unaccepted suggestions in a file's meta."""
     names = (c.meta or {}).get("suggested") or []
     return frozenset(c.names.index(n) for n in names if n in c.names and c.target_vertices[c.names.index(n)] >= 0)
 

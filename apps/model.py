@@ -1,0 +1,200 @@
+"""The app's state without widgets: targets (mesh + picking session + rig), methods, neutral.
+
+    m = AppModel.from_args(recording=None, targets=[], correspondences=[])   # the sample
+    m.targets[0].session.pick_target(123); m.set_method("Laplacian (cotan)")
+    V = m.targets[0].deform(frame_data.head - m.neutral)
+
+Thread role: built and edited on the main thread; `TargetState.deform` runs in the worker
+(it reads `rig`, which `rebuild` swaps in one assignment once a new deformer is built).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from o3dface import correspondence as corr
+from o3dface.picking import PickingSession, autosave_path_for
+
+from .sources import source_mesh
+
+__all__ = ["METHODS", "METHOD_LABELS", "TargetState", "AppModel", "cache_dir"]
+
+# label -> (registry name, options); the app's method chooser lists these in order
+METHODS = {
+    "RBF": ("rbf", {}),
+    "Per-region RBF (hard split)": ("rbf-regions", {"blend": "none"}),
+    "Per-region RBF (seam-free)": ("rbf-regions", {"blend": "smooth"}),
+    "Laplacian (uniform)": ("laplacian", {"weights": "uniform"}),
+    "Laplacian (convex)": ("laplacian", {"weights": "convex"}),
+    "Laplacian (cotan)": ("laplacian", {"weights": "cotan"}),
+}
+METHOD_LABELS = tuple(METHODS)
+
+
+def cache_dir():
+    """$O3DFACE_CACHE or ~/.cache/o3dface (created)."""
+    p = Path(os.environ.get("O3DFACE_CACHE") or Path.home() / ".cache" / "o3dface")
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+@dataclass
+class TargetState:
+    """One target: mesh, its picking session and the rig that deforms it.
+
+    V : (n, 3) float64 rest vertices.  F : (m, 3) int64.  regions : (n,) int64 or None.
+    path : where Save writes the correspondences.  note : a line for the user (autosave restored).
+    """
+
+    name: str
+    V: np.ndarray
+    F: np.ndarray
+    session: PickingSession
+    path: Path
+    regions: np.ndarray | None = None
+    note: str | None = None
+    rig: object = None
+    rig_error: str | None = None
+    _rig_for: object = field(default=None, repr=False)
+
+    def deform(self, displacement):
+        """(468, 3) source displacement -> (n, 3) deformed vertices (rest while no rig)."""
+        rig = self.rig
+        if rig is None or displacement is None:
+            return self.V
+        return rig.deform(displacement)
+
+    def rebuild(self, method, options, source_neutral):
+        """Build a rig for the current correspondences and method (worker or builder thread).
+
+        Keeps serving the old rig until the new one is ready; an incomplete or unusable set
+        of correspondences leaves the old rig and records why in `rig_error`.
+        """
+        from o3dface.retarget import TargetRig
+
+        c = self.session.c
+        if not c.complete:
+            self.rig_error = f"{self.name}: {c.n_picked} / {len(c)} picked: retargeting waits for all 38"
+            return False
+        try:
+            rig = TargetRig(self.name, self.V, self.F, c, source_neutral, method=method,
+                            options=options, regions=self.regions)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.rig_error = f"{self.name}: {exc}"
+            return False
+        self.rig, self.rig_error, self._rig_for = rig, None, (c, method, tuple(sorted(options.items())))
+        return True
+
+    def needs_rebuild(self, method, options):
+        return self._rig_for != (self.session.c, method, tuple(sorted(options.items())))
+
+
+class AppModel:
+    """Everything the window shows, minus the widgets.
+
+    source : (V (468, 3), F) source mesh.  targets : list of TargetState.  method : label in
+    METHODS.  sigma : RBF width (mm, None = the deformer's default).  neutral : (468, 3) or None.
+    """
+
+    def __init__(self, targets, method="RBF"):
+        self.source = source_mesh()
+        self.targets = targets
+        self.method = method
+        self.sigma = None
+        self.neutral = None
+        self.active = 0
+        self._build_lock = threading.Lock()
+        self.build_ms = {}
+
+    # ---- construction --------------------------------------------------------------------
+    @classmethod
+    def from_args(cls, targets=(), correspondences=(), on_change=None, picks_dir=None):
+        """Targets from mesh paths with their correspondence files (None: start unpicked),
+        or the two sample targets with their sample files when `targets` is empty (their edited
+        copies live in `picks_dir`, default <cache>/correspondences)."""
+        from o3dface import sample
+        from o3dface.mesh import load_mesh
+
+        out = []
+        src = source_mesh()
+        if not targets:
+            for name in sample.TARGET_NAMES:
+                t = sample.load_target(name)
+                shipped = resources.files("o3dface").joinpath("data", f"sample-correspondences-{name}.json")
+                work = Path(picks_dir or cache_dir() / "correspondences") / f"{name}.json"
+                out.append(_open_target(name, t.V, t.F, t.regions, work, shipped, src, on_change))
+        else:
+            correspondences = list(correspondences) + [None] * (len(targets) - len(correspondences))
+            for path, cpath in zip(targets, correspondences):
+                try:
+                    V, F = load_mesh(path)
+                except (ValueError, OSError) as exc:
+                    raise ValueError(f"{path}: {exc}") from None
+                name = Path(path).stem
+                work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
+                out.append(_open_target(name, V, F, None, work, work if work.exists() else None, src, on_change))
+        return cls(out)
+
+    # ---- methods -------------------------------------------------------------------------
+    def method_spec(self, label=None):
+        """(registry name, options) of a method label (default: the current one)."""
+        name, opts = METHODS[label or self.method]
+        opts = dict(opts)
+        if name.startswith("rbf") and self.sigma is not None:
+            opts["sigma"] = float(self.sigma)
+        return name, opts
+
+    def rebuild_rigs(self):
+        """Bring every target's rig up to date with its correspondences and the method.
+
+        Safe to call from a builder thread; returns {target: ms} of the rebuilt ones.
+        """
+        name, opts = self.method_spec()
+        done = {}
+        with self._build_lock:
+            for t in self.targets:
+                if t.needs_rebuild(name, opts):
+                    t0 = time.perf_counter()
+                    if t.rebuild(name, opts, self.source[0]):
+                        done[t.name] = (time.perf_counter() - t0) * 1e3
+        self.build_ms.update(done)
+        return done
+
+    def errors(self):
+        return [t.rig_error for t in self.targets if t.rig_error]
+
+
+def _open_target(name, V, F, regions, work, shipped, src, on_change):
+    """A TargetState whose session reads `work` (or its autosave) when it exists, else `shipped`
+    (a file to start from) or nothing (unpicked)."""
+    note = None
+    if Path(work).exists():
+        session, note = PickingSession.open(work, src, (V, F), on_change=on_change)
+    else:
+        auto = autosave_path_for(work)
+        if shipped is not None:
+            c = corr.load_correspondences(shipped, target=(V, F), source=src)
+        else:
+            c = corr.new_correspondences(target=(V, F), source=src)
+        restored = None
+        if auto.exists():
+            try:
+                restored = corr.load_correspondences(auto, target=(V, F), source=src)
+            except corr.CorrespondenceError as exc:
+                note = f"{name}: ignored an unreadable autosave ({exc})"
+        if restored is not None:
+            c = restored
+            note = f"{name}: restored unsaved picks from {auto} ({c.n_picked} / {len(c)} picked)"
+        from o3dface.picking import suggested_from_meta
+
+        session = PickingSession(c, src, (V, F), autosave_path=auto, on_change=on_change,
+                                 suggested=suggested_from_meta(c))
+    return TargetState(name, np.asarray(V, np.float64), np.asarray(F, np.int64), session, Path(work),
+                       regions=regions, note=note)

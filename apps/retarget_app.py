@@ -1,0 +1,636 @@
+"""`o3dface app`: live side-by-side retargeting and the 38-point correspondence picker.
+
+Left: the tracked 468-vertex source face (shaded or wireframe, optionally over the frame's
+point cloud, the colour frame as an inset). Right: every target, deformed every frame.
+Side panel: recording, method, picking, files, view and performance sections.
+
+    o3dface app                                  # the embedded sample recording + both targets
+    o3dface app --recording take/ --target head.obj --correspondences head.json
+    xvfb-run -a o3dface app --measure 20         # play 20 s, print where the time goes
+
+Threads: the recording is read and tracked in a worker (apps.sources.TrackedRecording), the
+targets are deformed in another (apps.worker.RetargetWorker), rigs are rebuilt in a third;
+only the main thread touches widgets, through `post_to_main_thread`.
+
+Test hook: with O3DFACE_APP_STATE=<path> the app writes a JSON state (frame, picks, camera
+matrices and widget rectangles) after every shown frame (at most 4 a second), pick and save.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "RetargetApp"]
+
+TITLE = "o3dface"
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="o3dface app", description=__doc__.split("\n\n")[0])
+    p.add_argument("--recording", help="a recording o3dface.capture reads (image folder, .bag, .mkv, video, "
+                                       "landmark file); default: the embedded sample recording")
+    p.add_argument("--target", action="append", default=[], help="a target mesh (repeatable); default: "
+                                                                 "the two sample targets")
+    p.add_argument("--correspondences", action="append", default=[],
+                   help="correspondence JSON for each --target, in order (made if missing)")
+    p.add_argument("--picks-dir", help="where edited sample-target correspondences are saved "
+                                       "(default: <cache>/correspondences)")
+    p.add_argument("--method", default="RBF", help="starting method label (see the Method section)")
+    p.add_argument("--synthetic", action="store_true",
+                   help="play the sample expressions on the canonical mesh instead of a tracked recording")
+    p.add_argument("--out", default="o3dface-out", help="folder for exported sequences and screenshots")
+    p.add_argument("--size", default="1280x800", help="window size WxH in pixels")
+    p.add_argument("--measure", type=float, default=0.0, metavar="SECONDS",
+                   help="play for SECONDS, print the frame rate and where the time goes, then quit")
+    p.add_argument("--paused", action="store_true", help="start paused")
+    return p
+
+
+def main(argv=None):
+    from o3dface.cli import UserError
+
+    args = _parser().parse_args(argv)
+    from .model import METHODS, AppModel
+
+    if args.method not in METHODS:
+        raise UserError(f"unknown method {args.method!r}; known: {', '.join(METHODS)}")
+    if args.correspondences and len(args.correspondences) > len(args.target):
+        raise UserError("--correspondences needs one --target per file")
+    try:
+        w, h = (int(x) for x in args.size.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size must look like 1280x800, got {args.size!r}") from None
+    try:
+        model = AppModel.from_args(args.target, args.correspondences, picks_dir=args.picks_dir)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    model.method = args.method
+    player, title = _open_player(args, UserError)
+    app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
+                      paused=args.paused)
+    return app.run()
+
+
+def _open_player(args, UserError):
+    from .sources import ExpressionSource, TrackedRecording
+
+    if args.synthetic:
+        return ExpressionSource(), "sample expressions on the canonical mesh (no tracking)"
+    path = args.recording
+    if path is None:
+        try:
+            from o3dface.sample.recording import ensure_sample_recording
+        except ImportError:
+            print("o3dface app: the sample recording module is not available; playing the sample "
+                  "expressions on the canonical mesh instead", file=sys.stderr)
+            return ExpressionSource(), "sample expressions (no recording available)"
+        print("o3dface app: opening the sample recording (made on first use, about a minute)", file=sys.stderr)
+        path = ensure_sample_recording()
+    try:
+        rec = TrackedRecording(path)
+    except ImportError as exc:
+        raise UserError(f"cannot read recordings here: {exc}") from None
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return rec.start(), f"{Path(path).name} (tracked live)"
+
+
+class RetargetApp:
+    """The window. model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
+
+    def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False):
+        self.model = model
+        self.player = player
+        self.source_title = source_title
+        self.out = Path(out)
+        self.size = size
+        self.measure = float(measure)
+        self.start_paused = paused
+        self.state_path = os.environ.get("O3DFACE_APP_STATE")
+        self.n_frames = max(len(player), 1) if not hasattr(player, "expected") else (player.expected or 1)
+        self.stats = {"interval": [], "apply": [], "deform": [], "track": []}
+        self._last_shown = None
+        self._last_state = 0.0
+        self._requested = (None, None, None)
+        self._current = None
+        self._message = ""
+        self._last_pick = None
+        self._saved = None
+        self._neutral_frame = None
+        self._want_redraw = True
+        self._deferred = []
+
+    # ---- building ------------------------------------------------------------------------
+    def run(self):
+        import open3d.visualization.gui as gui
+
+        from o3dface.picking import PlaybackClock
+
+        from .panel import build_panel
+        from .views import FaceView
+        from .worker import RetargetWorker
+
+        self.gui = gui
+        app = gui.Application.instance
+        app.initialize()
+        self.window = win = app.create_window(TITLE, *self.size)
+        em = win.theme.font_size
+        self.em = em
+        Vs, Fs = self.model.source
+        self.source_view = FaceView(win, "source", Vs, Fs, color=(0.62, 0.74, 0.86), on_pick=self.later(self._on_pick))
+        self.target_views = [FaceView(win, t.name, t.V, t.F, on_pick=self.later(self._on_pick)) for t in self.model.targets]
+        self.views = [self.source_view, *self.target_views]
+        for v in self.views:
+            win.add_child(v.widget)
+        import open3d as o3d
+
+        self.inset = gui.ImageWidget(o3d.geometry.Image(np.zeros((90, 120, 3), np.uint8)))
+        self.inset.visible = False
+        win.add_child(self.inset)
+        self.panel, self.w = build_panel(gui, self, em)
+        win.add_child(self.panel)
+        win.set_on_layout(self._on_layout)
+        win.set_on_close(self._on_close)
+        self.clock = PlaybackClock(max(len(self.player), 0), self.player.fps, loop=True)
+        self.w["method"].selected_text = self.model.method
+        if getattr(self.player, "neutral", None) is not None and not hasattr(self.player, "tracker"):
+            self.model.neutral = np.asarray(self.player.neutral, np.float64)
+        self.worker = RetargetWorker(self.model, self._deliver).start()
+        notes = [t.note for t in self.model.targets if t.note]
+        self._message = "; ".join(notes)
+        self._refresh_picking()
+        if not self.start_paused or self.measure:
+            self.clock.play()
+        self._t_start = time.perf_counter()
+        self._loop(app)
+        self.worker.stop()
+        if hasattr(self.player, "stop"):
+            self.player.stop()
+        return 0
+
+    def later(self, fn):
+        """Wrap a widget callback so it runs at the start of the next loop pass (main thread).
+
+        Widget callbacks fire while ImGui builds the frame; changing the scene or its labels
+        from there stopped the window from drawing again here, so the work waits one pass.
+        """
+        def queued(*args):
+            self._deferred.append((fn, args))
+        return queued
+
+    def _loop(self, app):
+        """The event loop, driven here so the window ticks at a steady rate whatever wakes it.
+
+        Each pass runs our tick, then one Open3D tick (events, posted functions, a redraw when
+        one was asked for), then yields the GIL briefly to the worker threads.
+        """
+        debug = os.environ.get("O3DFACE_DEBUG_LOOP")
+        n, t_dbg = 0, time.perf_counter()
+        while True:
+            while self._deferred:
+                fn, args = self._deferred.pop(0)
+                self._guard(fn, *args)
+            if self._tick():
+                self.window.post_redraw()
+            if not app.run_one_tick():
+                break
+            n += 1
+            if debug and time.perf_counter() - t_dbg > 2:
+                print(f"loop: {n / (time.perf_counter() - t_dbg):.1f} ticks/s", file=sys.stderr, flush=True)
+                n, t_dbg = 0, time.perf_counter()
+            time.sleep(0.002)
+
+    def _on_layout(self, ctx):
+        gui = self.gui
+        r = self.window.content_rect
+        pw = int(min(24 * self.em, r.width * 0.4))
+        vw = (r.width - pw) // len(self.views)
+        for k, v in enumerate(self.views):
+            v.widget.frame = gui.Rect(r.x + k * vw, r.y, vw, r.height)
+        self.panel.frame = gui.Rect(r.x + len(self.views) * vw, r.y, r.width - len(self.views) * vw, r.height)
+        iw = int(min(vw * 0.45, 12 * self.em))
+        self.inset.frame = gui.Rect(r.x + 4, r.y + r.height - int(iw * 0.75) - 4, iw, int(iw * 0.75))
+        if not getattr(self, "_framed", False):      # frame the faces once the widgets have sizes
+            self._framed = True
+            for v in self.views:
+                v.reset_camera()
+
+    def _on_close(self):
+        self.worker.stop()
+        return True
+
+    # ---- frames --------------------------------------------------------------------------
+    def _deliver(self, result):
+        """Worker thread: hand a result to the main thread."""
+        self.gui.Application.instance.post_to_main_thread(self.window, lambda: self._guard(self._apply, result))
+
+    def _guard(self, fn, *args):
+        """Run a main-thread callback; an unexpected error becomes one status line, not a dead view."""
+        try:
+            return fn(*args)
+        except Exception as exc:  # noqa: BLE001 - shown to the user and printed, never silent
+            import traceback
+
+            traceback.print_exc()
+            self._message = f"{type(exc).__name__}: {exc}"
+
+    def _tick(self):
+        p = self.player
+        n = len(p)
+        if n != self.clock.n_frames:
+            self.clock.set_available(n)
+            self.w["scrub"].set_limits(0, max(n - 1, 1))
+        if self.model.neutral is None and getattr(p, "neutral", None) is None and hasattr(p, "tracker"):
+            tr = p.tracker
+            if tr is not None and tr.neutral is not None:
+                self.model.neutral = np.asarray(tr.neutral, np.float64).copy()
+        if n:
+            i = self.clock.frame
+            key = (i, self.worker.version, id(self.model.neutral))
+            if key != self._requested:
+                self._requested = key
+                self.worker.request(p.frame(i))
+        for v in self.views:
+            if getattr(v, "moved", False):
+                v.moved = False
+                if self.w["link"].checked:
+                    for o in self.views:
+                        if o is not v:
+                            o.follow(v)
+        if self.measure and time.perf_counter() - self._t_start > self.measure:
+            self._report_measure()
+            self.measure = 0.0
+            self.gui.Application.instance.quit()
+        if self._want_redraw:          # returning True is what reliably redraws the window here
+            self._want_redraw = False
+            return True
+        return False
+
+    def _apply(self, res):
+        """Main thread: show one FrameResult."""
+        t0 = time.perf_counter()
+        try:
+            self._current = res
+            fd = res.frame
+            if res.source is not None:
+                self.source_view.set_vertices(res.source)
+            for v, V in zip(self.target_views, res.targets):
+                v.set_vertices(V)
+            if self.w["cloud"].checked:
+                self.source_view.set_cloud(getattr(fd, "cloud", None))
+            if getattr(fd, "color", None) is not None:
+                import open3d as o3d
+
+                self.inset.update_image(o3d.geometry.Image(np.ascontiguousarray(fd.color)))
+                self.inset.visible = True
+            now = time.perf_counter()
+            if self._last_shown is not None:
+                self.stats["interval"].append((now - self._last_shown) * 1e3)
+            self._last_shown = now
+            self.stats["deform"].append(res.deform_ms)
+            if getattr(fd, "track_ms", 0):
+                self.stats["track"].append(fd.track_ms)
+            self._update_labels(fd)
+            self._want_redraw = True
+            self.window.post_redraw()
+        finally:
+            self.stats["apply"].append((time.perf_counter() - t0) * 1e3)
+            self.worker.shown()
+        if self.state_path and time.perf_counter() - self._last_state > 0.25:
+            self._write_state()
+
+    def _update_labels(self, fd):
+        w = self.w
+        idx = getattr(fd, "index", 0)
+        w["frame_label"].text = f"frame {idx + 1} / {len(self.player)}" + (f"  {fd.reason}" if fd.reason else "")
+        if self.clock.playing:            # leave the slider alone while the user scrubs
+            w["scrub"].int_value = int(idx)
+        st = self.stats
+        med = lambda a: float(np.median(a[-30:])) if a else float("nan")   # noqa: E731
+        fps = 1e3 / med(st["interval"]) if st["interval"] else 0.0
+        w["perf"].text = f"track {med(st['track']):.0f} ms  deform {med(st['deform']):.1f} ms  {fps:.1f} fps"
+        errs = self.model.errors() + [e for e in (self.worker.error, getattr(self.player, "error", None)) if e]
+        w["status"].text = (self._message + ("  " if self._message and errs else "") + "; ".join(errs))[:160]
+
+    # ---- recording -----------------------------------------------------------------------
+    def _on_play(self):
+        self.w["play"].text = "Pause" if self.clock.toggle() else "Play"
+
+    def _on_step(self, k):
+        self.clock.step(k)
+        self.w["play"].text = "Play"
+
+    def _on_scrub(self, value):
+        self.clock.seek(int(value))
+
+    def _on_loop(self, on):
+        self.clock.loop = bool(on)
+
+    def _on_set_neutral(self):
+        res = self._current
+        if res is not None and res.source is not None:
+            self.model.neutral = np.asarray(res.source, np.float64).copy()
+            self._neutral_frame = res.frame.index
+            self._message = f"neutral set on frame {res.frame.index + 1}"
+
+    # ---- view ----------------------------------------------------------------------------
+    def _on_wireframe(self, on):
+        self.source_view.set_wireframe(on)
+
+    def _on_cloud(self, on):
+        if not on:
+            self.source_view.set_cloud(None)
+
+    def _on_link(self, on):
+        if on:
+            for v in self.target_views:
+                v.follow(self.source_view)
+
+    def _on_reset_cameras(self):
+        for v in self.views:
+            v.reset_camera()
+
+    # ---- method --------------------------------------------------------------------------
+    def _on_method(self, text, index):
+        self.model.method = text
+        self.worker.rebuild()
+
+    def _on_sigma(self, value):
+        self.model.sigma = float(value)
+        if self.model.method_spec()[0].startswith("rbf"):
+            self.worker.rebuild()
+
+    # ---- picking -------------------------------------------------------------------------
+    @property
+    def target(self):
+        return self.model.targets[self.model.active]
+
+    def _on_target(self, text, index):
+        self.model.active = int(index)
+        self._refresh_picking()
+
+    def _on_row(self, text, is_double):
+        i = self.w["list"].selected_index
+        if 0 <= i < len(self.target.session):
+            self.target.session.select(i)
+            self._refresh_picking(keep_list=True)
+            if self.state_path:
+                self._write_state()
+
+    def _on_pick(self, view, vertex):
+        from o3dface.correspondence import CorrespondenceError
+
+        s = self.target.session
+        try:
+            if view is self.source_view:
+                s.pick_source(vertex)
+                side = "source"
+            else:
+                k = self.target_views.index(view)
+                if k != self.model.active:
+                    self.model.active = k
+                    self.w["target"].selected_index = k
+                    s = self.target.session
+                s.pick_target(vertex)
+                side = "target"
+        except CorrespondenceError as exc:
+            self._message = str(exc)
+            return
+        name = s.names[s.selected]
+        self._last_pick = {"view": view.name, "side": side, "vertex": int(vertex), "point": name,
+                           "index": int(s.selected)}
+        self._message = f"{name}: {side} vertex {vertex}"
+        if side == "target":
+            s.select_next_unpicked() if s.n_picked < len(s) else None
+        self._after_edit()
+
+    def _after_edit(self):
+        self.worker.rebuild()
+        self._refresh_picking()
+        if self.state_path:
+            self._write_state()
+
+    def _refresh_picking(self, keep_list=False):
+        from o3dface.controls import REGION_COLORS
+
+        s = self.target.session
+        c = s.c
+        mark = {"picked": "[x]", "suggested": "[?]", "unpicked": "[ ]"}
+        if not keep_list:
+            self.w["list"].set_items([f"{mark[s.status(i)]} {i + 1:02d} {c.names[i]} ({c.regions[i][0].upper()})"
+                                      for i in range(len(c))])
+            self.w["list"].selected_index = s.selected
+        self.w["progress"].text = s.progress
+        colors = np.array([REGION_COLORS[r] for r in c.regions])
+        sel = s.selected
+        self.source_view.set_markers(c.source_vertices, colors, selected=sel, labels={sel: c.names[sel]})
+        for k, (t, v) in enumerate(zip(self.model.targets, self.target_views)):
+            tc = t.session.c
+            tcol = np.array([REGION_COLORS[r] for r in tc.regions])
+            for i in t.session.suggested:
+                tcol[i] = tcol[i] * 0.45 + 0.55   # pale: a suggestion not yet accepted
+            if k == self.model.active:
+                v.set_markers(tc.target_vertices, tcol, selected=sel, labels={sel: tc.names[sel]})
+            else:
+                v.set_markers(tc.target_vertices, tcol)
+        self.w["undo"].enabled = s.can_undo
+        self.w["redo"].enabled = s.can_redo
+        self.w["pick_hint"].text = f"{c.names[sel]}: click it on {self.target.name}"
+        self._want_redraw = True
+        self.window.post_redraw()
+
+    def _edit(self, fn):
+        from o3dface.correspondence import CorrespondenceError
+
+        try:
+            fn(self.target.session)
+        except (CorrespondenceError, ValueError) as exc:
+            self._message = str(exc)
+        self._after_edit()
+
+    def _on_undo(self):
+        self._edit(lambda s: s.undo())
+
+    def _on_redo(self):
+        self._edit(lambda s: s.redo())
+
+    def _on_clear(self):
+        self._edit(lambda s: s.clear())
+
+    def _on_clear_all(self):
+        self._edit(lambda s: s.clear_all())
+
+    def _on_suggest(self):
+        def go(s):
+            n = s.suggest()
+            self._message = f"suggested {n} points: accept or re-pick each"
+        self._edit(go)
+
+    def _on_accept(self):
+        self._edit(lambda s: (s.accept(), s.select_next_unpicked()))
+
+    def _on_accept_all(self):
+        self._edit(lambda s: s.accept_all())
+
+    # ---- files ---------------------------------------------------------------------------
+    def _on_save(self, path=None):
+        t = self.target
+        path = Path(path) if path else t.path
+        try:
+            t.session.save(path)
+        except OSError as exc:
+            self._message = f"cannot save {path}: {exc}"
+            return
+        t.path = path
+        self._saved = str(path)
+        self._message = f"saved {path.name}"
+        self.w["file_label"].text = str(path)
+        if self.state_path:
+            self._write_state()
+
+    def _dialog(self, mode, title, filters, done):
+        gui = self.gui
+        dlg = gui.FileDialog(gui.FileDialog.SAVE if mode == "save" else gui.FileDialog.OPEN, title, self.window.theme)
+        for ext, text in filters:
+            dlg.add_filter(ext, text)
+        dlg.set_path(str(self.target.path.parent))
+
+        def ok(path):
+            self.window.close_dialog()
+            done(path)
+        dlg.set_on_cancel(self.window.close_dialog)
+        dlg.set_on_done(ok)
+        self.window.show_dialog(dlg)
+
+    def _on_save_as(self):
+        self._dialog("save", "Save correspondences", [(".json", "Correspondences (.json)")], self._on_save)
+
+    def _on_load(self):
+        def done(path):
+            self._edit(lambda s: s.load(path))
+            if not self._message.startswith(str(path)):
+                self.target.path = Path(path)
+                self._message = f"loaded {Path(path).name}"
+        self._dialog("open", "Load correspondences", [(".json", "Correspondences (.json)")], done)
+
+    def _on_export_pp(self):
+        t = self.target
+        path = t.path.with_suffix(".pp")
+        t.session.export_pp(path, mesh_name=t.name)
+        self._message = f"wrote {path.name}"
+
+    def _on_import_pp(self):
+        def done(path):
+            from o3dface.meshlab_pp import MeshlabPPError
+
+            try:
+                self.target.session.import_pp(path)
+                self._message = f"imported {Path(path).name}"
+            except MeshlabPPError as exc:
+                self._message = str(exc)
+            self._after_edit()
+        self._dialog("open", "Import MeshLab picked points", [(".pp", "MeshLab picked points (.pp)")], done)
+
+    def _on_template(self):
+        from o3dface import meshlab_pp
+
+        path = self.target.path.parent / "o3dface-mpeg4-38.pptpl"
+        meshlab_pp.write_pptpl(path, list(self.target.session.names))
+        self._message = f"wrote {path}"
+
+    def _on_export_sequence(self):
+        """Deform every frame read so far for every target and write .npz + .glb (in a thread)."""
+        model, player, out = self.model, self.player, self.out
+        frames = [player.frame(i) for i in range(len(player))]
+        neutral = model.neutral
+        self._message = f"exporting {len(frames)} frames to {out}/ ..."
+
+        def work():
+            from o3dface.export import save_animation, write_glb
+
+            try:
+                times = np.arange(len(frames)) / player.fps
+                for t in model.targets:
+                    seq = np.stack([t.deform(None if f.head is None or neutral is None else f.head - neutral)
+                                    for f in frames])
+                    save_animation(out / f"{t.name}.npz", t.V, t.F, seq, times, meta={"method": model.method})
+                    write_glb(out / f"{t.name}.glb", t.V, t.F, seq, times, name=t.name)
+                msg = f"exported {len(frames)} frames per target to {out}/"
+            except (OSError, ValueError) as exc:
+                msg = f"export failed: {exc}"
+            self.gui.Application.instance.post_to_main_thread(self.window, lambda: setattr(self, "_message", msg))
+        threading.Thread(target=work, name="o3dface-export", daemon=True).start()
+
+    def _on_screenshot(self):
+        """One PNG of all views side by side, in --out."""
+        import open3d as o3d
+
+        from o3dface import atomic
+
+        images = [None] * len(self.views)
+        path = self.out / f"screenshot-{time.strftime('%Y%m%d-%H%M%S')}.png"
+
+        def got(k, img):
+            images[k] = np.asarray(img)
+            if all(i is not None for i in images):
+                h = min(i.shape[0] for i in images)
+                strip = np.ascontiguousarray(np.hstack([i[:h, :, :3] for i in images]))
+                with atomic.atomic_path(path) as tmp:
+                    o3d.io.write_image(str(tmp), o3d.geometry.Image(strip))
+                self.gui.Application.instance.post_to_main_thread(
+                    self.window, lambda: setattr(self, "_message", f"wrote {path}"))
+        self.out.mkdir(parents=True, exist_ok=True)
+        for k, v in enumerate(self.views):
+            v.scene.scene.render_to_image(lambda img, k=k: got(k, img))
+
+    # ---- measuring and the test hook -----------------------------------------------------
+    def summary(self):
+        st = self.stats
+        med = lambda a: round(float(np.median(a)), 2) if a else None   # noqa: E731
+        iv = st["interval"][5:] or st["interval"]
+        return {"frames_shown": len(st["apply"]), "median_frame_interval_ms": med(iv),
+                "fps": round(1e3 / float(np.median(iv)), 2) if iv else None,
+                "median_main_thread_update_ms": med(st["apply"]), "median_deform_ms_all_targets": med(st["deform"]),
+                "median_tracking_ms": med(st["track"]), "recording_fps": self.player.fps,
+                "targets": [f"{t.name} ({len(t.V)} vertices)" for t in self.model.targets],
+                "method": self.model.method, "window": list(self.size)}
+
+    def _report_measure(self):
+        print(json.dumps(self.summary(), indent=1))
+        sys.stdout.flush()
+
+    def _write_state(self):
+        from o3dface import atomic
+
+        self._last_state = time.perf_counter()
+
+        def rect(wd):
+            f = wd.frame
+            return [f.x, f.y, f.width, f.height]
+        views = {}
+        for v in self.views:
+            view, proj = v.matrices()
+            views[v.name] = {"rect": rect(v.widget), "view": view.tolist(), "proj": proj.tolist()}
+        s = self.target.session
+        res = self._current
+        state = {"frame": None if res is None else int(res.frame.index),
+                 "frames_shown": len(self.stats["apply"]), "available": len(self.player),
+                 "active_target": self.target.name, "selected": int(s.selected),
+                 "selected_name": s.names[s.selected], "progress": s.progress,
+                 "last_pick": self._last_pick, "saved": self._saved, "message": self._message,
+                 "method": self.model.method, "views": views,
+                 "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target")},
+                 "summary": self.summary()}
+        atomic.write_json(self.state_path, state)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,269 @@
+"""End to end: the real app in a real window under Xvfb, driven with the mouse like a person.
+
+Opens the sample (its expressions played on the source mesh: `--synthetic`, so the frames are
+deterministic), selects a control point in the list, clicks its vertex on the source and on
+target-a, presses Save, then Play. Checks the saved file (the clicked vertices, loadable for
+target-a), the autosave, the screenshots (yellow selected markers where clicked; target-a's
+pixels change between two frames) and the app's own state. Screenshots are kept in
+artifacts/gui/ (rerun this test to make them again).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.gui
+
+ROOT = Path(__file__).resolve().parents[2]
+ART = ROOT / "artifacts" / "gui"
+TOOLS = ("Xvfb", "xdotool", "import")
+
+
+def _missing():
+    return [t for t in TOOLS if shutil.which(t) is None]
+
+
+@pytest.fixture(scope="module")
+def display():
+    if _missing():
+        pytest.skip(f"needs {', '.join(_missing())} (apt-get install xvfb xdotool imagemagick)")
+    r, w = os.pipe()
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(w)
+    num = b""
+    deadline = time.time() + 20
+    while not num.endswith(b"\n") and time.time() < deadline:
+        chunk = os.read(r, 16)
+        if not chunk:
+            break
+        num += chunk
+    os.close(r)
+    if not num.strip():
+        xvfb.kill()
+        pytest.skip("Xvfb did not start")
+    yield f":{num.decode().strip()}"
+    xvfb.send_signal(signal.SIGTERM)
+    xvfb.wait(10)
+
+
+def _x(display, *args):
+    return subprocess.run(["xdotool", *map(str, args)], env={**os.environ, "DISPLAY": display},
+                          capture_output=True, text=True, timeout=20).stdout
+
+
+def _click(display, x, y):
+    # a software-rendered frame can take most of a second here: hold each step long enough
+    # for the app to see the hover, the press and the release in separate frames
+    _x(display, "mousemove", int(round(x)), int(round(y)))
+    time.sleep(0.6)
+    _x(display, "mousedown", 1)
+    time.sleep(0.5)
+    _x(display, "mouseup", 1)
+    time.sleep(0.4)
+
+
+def _click_until(display, x, y, state, cond, what, tries=3, timeout=20):
+    """Click, and click again (as a person would) if the app has not reacted yet."""
+    for i in range(tries):
+        _click(display, x, y)
+        try:
+            return _wait(state, cond, timeout, what)
+        except AssertionError:
+            if i == tries - 1:
+                raise
+
+
+def _shot(display, name):
+    ART.mkdir(parents=True, exist_ok=True)
+    path = ART / name
+    subprocess.run(["import", "-window", "root", str(path)], env={**os.environ, "DISPLAY": display},
+                   check=True, timeout=30)
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    return img[:, :, ::-1].astype(np.int32)   # RGB
+
+
+def _state(path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
+def _wait(path, cond, timeout, what):
+    deadline = time.time() + timeout
+    s = None
+    while time.time() < deadline:
+        s = _state(path)
+        if s is not None and cond(s):
+            return s
+        time.sleep(0.3)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}; last state: "
+                         f"{json.dumps({k: v for k, v in (s or {}).items() if k != 'views'})[:800]}")
+
+
+def _window_origin(display):
+    """Screen position of the app window's top-left corner (the window manager-less Xvfb centres it)."""
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        ids = _x(display, "search", "--name", "^o3dface$").split()
+        if ids:
+            geo = dict(line.split("=", 1) for line in _x(display, "getwindowgeometry", "--shell", ids[0]).split())
+            return int(geo["X"]), int(geo["Y"])
+        time.sleep(0.5)
+    raise AssertionError("no window named o3dface appeared")
+
+
+def _on_screen(s, origin):
+    """The state with every rectangle moved from window to screen coordinates."""
+    ox, oy = origin
+    for v in s["views"].values():
+        v["rect"] = [v["rect"][0] + ox, v["rect"][1] + oy, v["rect"][2], v["rect"][3]]
+    s["widgets"] = {k: [r[0] + ox, r[1] + oy, r[2], r[3]] for k, r in s["widgets"].items()}
+    return s
+
+
+def _project(view, P):
+    from apps.views import project
+
+    x, y, w, h = view["rect"]
+    px = project(np.array(view["view"]), np.array(view["proj"]), P, w, h)
+    return px + [x, y]
+
+
+def _visible_vertex(view, V, F, near_px):
+    """A vertex of V whose projection is near `near_px` and that the view ray hits first."""
+    from apps.views import pick_vertex, ray_from_pixel
+
+    x, y, w, h = view["rect"]
+    o, d = ray_from_pixel(np.array(view["view"]), np.array(view["proj"]), near_px[0] - x, near_px[1] - y, w, h)
+    return pick_vertex(V, F, o, d)
+
+
+def test_pick_a_pair_save_and_play(display, tmp_path):
+    from apps.sources import ExpressionSource, source_mesh
+    from o3dface import correspondence as corr, sample
+
+    state = tmp_path / "state.json"
+    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1000x640",
+                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    try:
+        s = _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
+        origin = _window_origin(display)
+        s = _on_screen(s, origin)
+
+        def drawn(img):
+            # faces in every view, not a black (never drawn) screen
+            for name in ("source", "target-a", "target-b"):
+                x, y, w, h = s["views"][name]["rect"]
+                if img[y + h // 4: y + 3 * h // 4, x + w // 4: x + 3 * w // 4].std() <= 8:
+                    return False
+            return True
+        deadline = time.time() + 90
+        while True:
+            before = _shot(display, "01-opened.png")
+            if drawn(before) or time.time() > deadline:
+                break
+            time.sleep(1.0)
+        assert drawn(before), "the views never showed the faces"
+        time.sleep(1.0)
+        s = _on_screen(_state(state), origin)
+        before = _shot(display, "01-opened.png")
+
+        # 1. select row 4 ("05 inner_lip_corner_r") in the list
+        lx, ly, lw, lh = s["widgets"]["list"]
+        row_h = lh / 9
+        k = 4
+        s = _on_screen(_click_until(display, lx + lw / 3, ly + row_h * (k + 0.5), state,
+                                    lambda s: s["selected"] == k, f"row {k} selected"), origin)
+        name = s["selected_name"]
+
+        # 2. click a vertex on the source: a little left of the mouth centre (frame 0 ~ neutral)
+        Vs, Fs = source_mesh()
+        src0 = ExpressionSource().frame(0).head
+        sv = s["views"]["source"]
+        target_src = src0[61] * 0.5 + src0[13] * 0.5           # between a mouth corner and the lip
+        click_s = _project(sv, target_src[None])[0]
+        want_s = _visible_vertex(sv, src0, Fs, click_s)
+        assert want_s is not None
+        s = _on_screen(_click_until(display, *click_s, state, lambda s: (s["last_pick"] or {}).get("side") == "source",
+                                    "the source pick"), origin)
+        assert s["last_pick"]["vertex"] == want_s and s["last_pick"]["point"] == name
+
+        # 3. click its match on target-a (cheek area, left of the mouth)
+        t = sample.load_target("target-a")
+        tv = s["views"]["target-a"]
+        c0 = corr.load_correspondences(ROOT / "o3dface/data/sample-correspondences-target-a.json", target=(t.V, t.F))
+        old_target = int(c0.target_vertices[k])
+        anchor = t.V[c0.target_vertices[c0.index("mouth_corner_r")]] + np.array([-8.0, 4.0, 0.0])
+        click_t = _project(tv, anchor[None])[0]
+        want_t = _visible_vertex(tv, t.V, t.F, click_t)
+        assert want_t is not None and want_t != old_target
+        s = _on_screen(_click_until(display, *click_t, state, lambda s: (s["last_pick"] or {}).get("side") == "target",
+                                    "the target pick"), origin)
+        assert s["last_pick"]["vertex"] == want_t and s["last_pick"]["view"] == "target-a"
+        # the picked vertex is where the user clicked (within a few pixels)
+        assert np.linalg.norm(_project(tv, t.V[want_t][None])[0] - click_t) < 6
+        auto = tmp_path / "picks" / "target-a.autosave.json"
+        assert auto.exists(), "every change autosaves"
+        doc = json.loads(auto.read_text())
+        assert doc["points"][k]["target_vertex"] == want_t
+
+        # 4. press Save
+        bx, by, bw, bh = s["widgets"]["save"]
+        s = _on_screen(_click_until(display, bx + bw / 2, by + bh / 2, state, lambda s: s["saved"] is not None,
+                                    "the save"), origin)
+        saved = Path(s["saved"])
+        assert saved == tmp_path / "picks" / "target-a.json"
+        c = corr.load_correspondences(saved, target=(t.V, t.F), source=(Vs, Fs))
+        assert c.names[k] == name
+        assert c.source_vertices[k] == want_s and c.target_vertices[k] == want_t
+        assert c.complete and s["progress"] == "38 / 38"
+        # only point k changed
+        assert (np.flatnonzero(c.target_vertices != c0.target_vertices) == [k]).all()
+        time.sleep(1.0)
+        picked = _shot(display, "02-picked-and-saved.png")
+        # yellow (selected) markers where the clicks were
+        for (px, py), side in ((click_s, "source"), (click_t, "target-a")):
+            px, py = int(round(px)), int(round(py))
+            def yellow(img):
+                patch = img[py - 3: py + 4, px - 3: px + 4].reshape(-1, 3)
+                return ((patch[:, 0] > 180) & (patch[:, 1] > 160) & (patch[:, 2] < 110)).mean()
+            assert yellow(picked) > 0.3, f"no yellow marker at the {side} click ({px}, {py})"
+            assert yellow(before) < 0.05, f"yellow at the {side} click before it was made"
+
+        # 5. Play: the target changes between two frames
+        px_, py_, pw_, ph_ = s["widgets"]["play"]
+        f0 = s["frame"]
+        s1 = _click_until(display, px_ + pw_ / 2, py_ + ph_ / 2, state,
+                          lambda s: s["frame"] is not None and s["frame"] > f0 + 5, "playback", timeout=40)
+        a = _shot(display, "03-playing-a.png")
+        s2 = _wait(state, lambda s: s["frame"] > s1["frame"] + 8, 60, "more playback")
+        b = _shot(display, "04-playing-b.png")
+        x, y, w, h = s["views"]["target-a"]["rect"]
+        diff = np.abs(a[y:y + h, x:x + w] - b[y:y + h, x:x + w]).sum(axis=2)
+        assert (diff > 30).mean() > 0.002, "target-a did not change between two frames"
+        print(json.dumps(s2["summary"]))
+    finally:
+        app.send_signal(signal.SIGTERM)
+        try:
+            app.wait(10)
+        except subprocess.TimeoutExpired:
+            app.kill()
+        log.close()
+        shutil.copy(tmp_path / "app.log", ART / "app.log") if (tmp_path / "app.log").exists() and ART.exists() else None
