@@ -19,6 +19,14 @@ with edge weights W_ij:
     to 0 (so each row stays a convex combination on obtuse meshes).
 Open boundaries need nothing special: the random-walk rows are defined at boundary vertices.
 
+anchors: with 38 controls and nothing else held, |L U|^2 lets the whole face follow the
+controls with no fall-off (measured by `o3dface evaluate quality`: worse than RBF away from
+the controls). `anchors="boundary"` holds the mesh's open boundary (for a face-area mesh:
+the cut around the neck, ears and scalp) at rest, the usual region-of-interest set-up of
+Laplacian editing; an array of vertex ids holds those instead. Anchors are hard (exact zero
+displacement); a control on an anchor stays a control. Default "none", the paper's set-up
+(and the one under which a translation of all controls translates the mesh).
+
 Documented repairs (never NaN): a triangle with 2 * area <= 1e-8 * (longest edge)^2 (zero-length
 edges, zero or straight angles) adds nothing to the convex / cotan weights; a vertex left with
 no weight uses uniform weights over its triangles' vertices. Vertices in no triangle, and whole
@@ -31,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
-from ._graph import unique_edges
+from ._graph import boundary_vertices, unique_edges
 from .base import LinearDeformer, prepare
 from .units import resolve_unit
 
@@ -126,16 +134,17 @@ class LaplacianDeformer(LinearDeformer):
     """Laplacian deformation (the paper's eqs. 4-7) with a precomputed response.
 
     V : (n, 3) float rest vertices.  F : (m, 3) int triangles.  controls : (k,) int vertex ids.
-    Options: weights ('convex' default, 'uniform', 'cotan'), w (soft constraint weight;
+    Options: weights ('convex' default, 'uniform', 'cotan'), anchors ('none' default,
+    'boundary', or (a,) int vertex ids held at rest), w (soft constraint weight;
     default: the smallest that lands every control within 1% of the largest control
     displacement), hard (bool: controls exact, default False), unit (recorded only: the
     Laplacian is scale-free). `control_tolerance` gives the bound for the w in use.
     """
 
     name = "laplacian"
-    OPTIONS = ("weights", "w", "hard", "unit")
-    DEFAULTS = {"weights": "convex", "w": None, "hard": False, "unit": None}
-    CHOICES = {"weights": WEIGHTS}
+    OPTIONS = ("weights", "anchors", "w", "hard", "unit")
+    DEFAULTS = {"weights": "convex", "anchors": "none", "w": None, "hard": False, "unit": None}
+    CHOICES = {"weights": WEIGHTS, "anchors": ("none", "boundary")}
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp
@@ -161,7 +170,10 @@ class LaplacianDeformer(LinearDeformer):
         movable = np.isin(comp, comp[controls])
         is_ctrl = np.zeros(n, bool)
         is_ctrl[controls] = True
-        free = np.flatnonzero(movable & ~is_ctrl)
+        anchor_ids, anchors_opt = _anchors(self.name, options.get("anchors", "none"), F, n)
+        is_anchor = np.zeros(n, bool)
+        is_anchor[anchor_ids] = True
+        free = np.flatnonzero(movable & ~is_ctrl & ~is_anchor)
         K = (L.T @ L).tocsr()
         Rh = np.zeros((n, k))
         Rh[controls, np.arange(k)] = 1.0
@@ -177,7 +189,8 @@ class LaplacianDeformer(LinearDeformer):
                 raise DeformError(f"{self.name}: the Laplacian system is singular for this mesh ({exc})") from None
             Rh[free] = -lu.solve(K_FC)
         Kc = (K[controls] @ Rh)  # (k, k) = K_CC + K_CF X: the Schur complement
-        info = {"free": int(len(free)), "fixed": int(n - len(free) - k)}
+        info = {"free": int(len(free)), "fixed": int(n - len(free) - k),
+                "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl))}
         if hard:
             R, tol, self.exact_controls = Rh, 0.0, True
             w_used = None
@@ -188,5 +201,22 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
-        super().__init__(V, F, controls, {"weights": weights, "w": w_used, "hard": bool(hard), "unit": unit},
+        super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, "w": w_used,
+                                          "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
+
+
+def _anchors(name, anchors, F, n):
+    """(a,) int64 anchored vertex ids and the option's resolved value."""
+    if isinstance(anchors, str):
+        check_choice(name, "anchors", anchors, ("none", "boundary"))
+        ids = boundary_vertices(F, n) if anchors == "boundary" else np.zeros(0, np.int64)
+        return ids, anchors
+    a = np.asarray(anchors)
+    if a.ndim != 1 or (a.size and not np.issubdtype(a.dtype, np.integer)):
+        raise DeformError(f"{name}: anchors must be 'none', 'boundary' or a 1-D array of vertex ids")
+    a = a.astype(np.int64)
+    bad = a[(a < 0) | (a >= n)]
+    if len(bad):
+        raise DeformError(f"{name}: anchor vertex id {int(bad[0])} out of range [0, {n})")
+    return np.unique(a), f"{len(np.unique(a))} vertices"

@@ -56,6 +56,8 @@ METHODS = (
     ("laplacian uniform", "laplacian", {"weights": "uniform"}),
     ("laplacian convex", "laplacian", {"weights": "convex"}),
     ("laplacian cotan", "laplacian", {"weights": "cotan"}),
+    ("laplacian convex anchored", "laplacian", {"weights": "convex", "anchors": "boundary"}),
+    ("laplacian cotan anchored", "laplacian", {"weights": "cotan", "anchors": "boundary"}),
 )
 BASELINES = ("nearest", "rest")
 MOVING_MM = 1.0     # err_moving: vertices whose true displacement exceeds this

@@ -81,7 +81,7 @@ def test_nan_and_misshapen_meshes(name, mesh):
      "laplacian: weights must be one of 'convex', 'uniform', 'cotan', got 'mvc'"),
     ("laplacian", {"w": 0}, "laplacian: w must be a positive number, got 0"),
     ("laplacian", {"hard": 1}, "laplacian: hard must be True or False, got 1"),
-    ("laplacian", {"sigma": 3}, "laplacian: unknown option 'sigma'; known: weights, w, hard, unit"),
+    ("laplacian", {"sigma": 3}, "laplacian: unknown option 'sigma'; known: weights, anchors, w, hard, unit"),
 ])
 def test_bad_options(mesh, name, option, message):
     V, F, c = mesh

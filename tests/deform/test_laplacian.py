@@ -102,3 +102,37 @@ def test_a_control_on_an_isolated_vertex_moves_alone(grid):
     out = d(D)
     np.testing.assert_allclose(out[-1], Vd[-1] + D[-1], atol=1e-6)
     np.testing.assert_allclose(out[:-1], V, atol=1e-6)
+
+
+def test_boundary_anchors_hold_the_rim_and_beat_the_free_solve_on_a_real_expression(face):
+    from o3dface.deform._graph import boundary_vertices
+
+    t, controls = face
+    rim = boundary_vertices(t.F, len(t.V))
+    assert 100 < len(rim) < 400  # the face-area cut: neck, ears, scalp
+    free = make_deformer("laplacian", t.V, t.F, controls)
+    held = make_deformer("laplacian", t.V, t.F, controls, anchors="boundary")
+    assert held.options["anchors"] == "boundary" and held.info["anchored"] == len(set(rim) - set(controls))
+    truth = t.expression("surprise")
+    D = truth[controls] - t.V[controls]
+    out = held(D)
+    np.testing.assert_allclose(out[np.setdiff1d(rim, controls)], t.V[np.setdiff1d(rim, controls)], atol=1e-9)
+    scale = np.abs(D).max()
+    assert np.abs(out[controls] - truth[controls]).max() <= 0.011 * scale
+    err_free = np.linalg.norm(free(D) - truth, axis=1).mean()
+    err_held = np.linalg.norm(out - truth, axis=1).mean()
+    assert err_held < 0.8 * err_free
+
+
+def test_anchor_ids_and_their_errors(grid):
+    V, F, c = grid
+    ids = np.setdiff1d(np.arange(len(V)), c)[:3]
+    d = make_deformer("laplacian", V, F, c, anchors=ids)
+    assert d.options["anchors"] == "3 vertices"
+    moved = d(np.ones((len(c), 3)))
+    np.testing.assert_allclose(moved[ids], V[ids], atol=1e-9)
+    assert np.abs(moved - V).max() > 0.5  # the rest still follows the controls
+    with pytest.raises(ValueError, match=r"laplacian: anchor vertex id 9999 out of range \[0, 320\)"):
+        make_deformer("laplacian", V, F, c, anchors=[9999])
+    with pytest.raises(ValueError, match="laplacian: anchors must be one of 'none', 'boundary', got 'rim'"):
+        make_deformer("laplacian", V, F, c, anchors="rim")
