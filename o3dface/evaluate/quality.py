@@ -333,7 +333,8 @@ def summarize(rows, region="all"):
 
 def format_table(summary):
     """Fixed-width text table of `summarize` rows."""
-    cols = [("method", 24), ("source", 16), ("frames", 6)] + [(m, max(8, len(m))) for m in METRICS]
+    method_w = max([6] + [len(r["method"]) for r in summary])
+    cols = [("method", method_w), ("source", 16), ("frames", 6)] + [(m, max(8, len(m))) for m in METRICS]
     head = " ".join(f"{c:>{w}}" if c not in ("method", "source") else f"{c:<{w}}" for c, w in cols)
     lines = [head, "-" * len(head)]
     for r in summary:
