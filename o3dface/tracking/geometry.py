@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics"]
+__all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics",
+           "vertex_normals", "view_cosines", "shrink_along_rays"]
 
 
 def default_intrinsics(width, height):
@@ -123,3 +124,43 @@ def rigid_fit(A, B, w=None):
     """Weighted rigid fit B ~ R A + t: (R (3, 3), t (3,)), float64."""
     _, R, t = similarity_fit(A, B, w, scale=False)
     return R, t
+
+
+def vertex_normals(V, F):
+    """(n, 3) float64 unit area-weighted vertex normals of V (n, 3) float64, F (m, 3) int64."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for j in range(3):
+        np.add.at(N, F[:, j], n)
+    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+
+
+def view_cosines(normals, points, floor=0.02):
+    """(n,) float64 |cos| of the angle between each surface normal and its viewing ray.
+
+    normals : (n, 3) float64 unit normals, camera space.  points : (n, 3) float64 camera-space
+    mm (the camera at the origin). Clipped below at `floor` (a ray grazing the surface).
+    A landmark lifted from a depth image on a surface seen at angle theta slides along the ray by
+    tan(theta) times its error in the image plane: cos^2 is the share of its error variance that
+    is not that slide, and 1 at a surface facing the camera.
+    """
+    rays = points / np.maximum(np.linalg.norm(points, axis=1, keepdims=True), 1e-12)
+    return np.clip(np.abs(np.einsum("ij,ij->i", normals, rays)), floor, 1.0)
+
+
+def shrink_along_rays(D, rays, cos, sigma_plane, sigma_motion):
+    """Displacements with their component along the viewing ray shrunk by its reliability.
+
+    D : (n, 3) float64 displacements from the neutral (mm).  rays : (n, 3) float64 unit viewing
+    rays in the same frame.  cos : (n,) float64 from view_cosines.  sigma_plane : (n,) or float,
+    a landmark's position error in the image plane (mm: pixel error * depth / focal length).
+    sigma_motion : float, the spread of real expression displacements (mm), the prior.
+    A depth-lifted landmark's error along its ray is sigma_plane * tan(theta); with a zero-mean
+    prior of spread sigma_motion, the best (MAP) estimate of the true along-ray displacement
+    keeps a share sigma_motion^2 / (sigma_motion^2 + (sigma_plane tan theta)^2) of the measured
+    one. The in-plane components are kept. Returns (n, 3) float64; inputs are not modified.
+    """
+    tan2 = (1.0 - cos ** 2) / cos ** 2
+    keep = sigma_motion ** 2 / (sigma_motion ** 2 + np.asarray(sigma_plane) ** 2 * tan2)
+    a = np.einsum("ij,ij->i", D, rays)
+    return D - ((1.0 - keep) * a)[:, None] * rays

@@ -38,6 +38,13 @@ def _canonical():
     return V, F
 
 
+@lru_cache(maxsize=None)
+def _canonical_normals():
+    N = geometry.vertex_normals(*_canonical())
+    N.setflags(write=False)
+    return N
+
+
 def canonical_mesh():
     """MediaPipe's canonical face: (V (468, 3) float64 mm, head space; F (898, 3) int64).
 
@@ -91,6 +98,8 @@ class TrackResult:
     displacement : (468, 3) float64 mm, head - neutral; None until a neutral exists.
     depth_source : 'depth' (sensor depth), 'model' (relative z, no depth), 'landmarks' (stream).
     measured : (468,) bool, landmarks whose depth came from the depth image.
+    view_cos : (468,) float64 |cos| of the angle between the face's normal at each landmark
+        and its viewing ray (1 facing the camera, ~0 on the silhouette), or None (no depth).
     ms : {stage: milliseconds}.
     """
 
@@ -105,6 +114,7 @@ class TrackResult:
     displacement: np.ndarray | None = None
     depth_source: str | None = None
     measured: np.ndarray | None = None
+    view_cos: np.ndarray | None = None
     presence: float = 0.0
     detected: bool = False
     ms: dict = field(default_factory=dict)
@@ -135,10 +145,25 @@ class FaceTracker:
     0 = only set_neutral), min_presence (face-presence threshold), depth_radius (pixels of the
     depth window around each landmark), pose_weights ((468,) weights of the head-pose fit;
     default `pose_weights()`: stable upper-face landmarks plus MediaPipe's Procrustes weights).
+
+    Depth-lifted landmarks on surfaces seen at a slant (the jaw, temples, cheekbones and brow
+    ends near the silhouette) are ill-conditioned along their viewing ray: a landmark error of
+    e pixels in the image slides the lifted point along the surface, by e * depth / f * tan(theta)
+    along the ray (theta: the angle between the face's normal and the ray, from the neutral or
+    canonical mesh at the current pose). So, for frames lifted from a depth image (a landmark in a
+    depth hole gets a depth predicted from the model, no better along the ray):
+      view_weights (bool, default True): each landmark's head-pose weight is multiplied by
+        cos^2(theta), the share of its error that is not that slide;
+      motion_sigma_mm (default 3.0; None = off): the along-ray part of each displacement from the
+        neutral is shrunk to its MAP estimate under a zero-mean prior of this spread (mm), with
+        landmark_sigma_px (default 1.5) the landmark error in the image (geometry.shrink_along_rays).
+        A landmark facing the camera keeps its motion; one on the silhouette keeps its motion in
+        the image plane only.
     """
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
-                 min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None):
+                 min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
+                 view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -150,6 +175,13 @@ class FaceTracker:
         if w.shape != (NUM_LANDMARKS,) or np.any(w < 0) or w.sum() <= 0:
             raise ValueError("pose_weights must be (468,) non-negative with a positive sum")
         self.pose_weights = w
+        if motion_sigma_mm is not None and not float(motion_sigma_mm) > 0:
+            raise ValueError("motion_sigma_mm must be > 0 (or None: no shrinking along the rays)")
+        if not float(landmark_sigma_px) >= 0:
+            raise ValueError("landmark_sigma_px must be >= 0")
+        self.view_weights = bool(view_weights)
+        self.motion_sigma = None if motion_sigma_mm is None else float(motion_sigma_mm)
+        self.landmark_sigma_px = float(landmark_sigma_px)
         self._detector = self._landmarker = None
         self.reset()
 
@@ -168,6 +200,7 @@ class FaceTracker:
         self.filter.reset()
         if not keep_neutral:
             self.neutral = None
+            self._neutral_normals = None
             self._scale = None
             self._calib = []
 
@@ -224,6 +257,7 @@ class FaceTracker:
                 res.reason = f"landmark stream has {len(P)} points; this tracker needs 468"
                 return res
             res.points, res.depth_source = P.copy(), "landmarks"
+            K = None
         else:
             try:
                 rgb = _check_rgb(frame.color)
@@ -255,7 +289,10 @@ class FaceTracker:
                 res.depth_source = "model"
             ms["lift"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
-        res.pose, head = self._pose(res.points)
+        from_depth = res.depth_source == "depth"
+        res.pose, head, res.view_cos = self._pose(res.points, from_depth)
+        if from_depth and self.neutral is not None and self.motion_sigma is not None:
+            head = self._shrink(res.points, head, res.pose[:3, :3], res.view_cos, K)
         ms["pose"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         res.head = self.filter(head, res.timestamp) if self.filter_on else head
@@ -272,24 +309,40 @@ class FaceTracker:
         ms["total"] = (time.perf_counter() - t0) * 1e3
         return res
 
-    def _pose(self, P):
-        """(camera_from_head (4, 4), head points (468, 3)) for camera-space points P."""
+    def _pose(self, P, from_depth=False):
+        """(camera_from_head (4, 4), head points (468, 3), view cosines (468,) or None) for
+        camera-space points P (468, 3) mm. from_depth: P was lifted from a depth image, so each
+        landmark's pose weight is scaled by cos^2 of its view angle (view_weights)."""
         w = self.pose_weights
         if self.neutral is not None:
-            ref = self.neutral
+            ref, N = self.neutral, self._neutral_normals
         else:
             C = _canonical()[0]
             if self._scale is None:  # the performer's size, from the first frame
                 self._scale = geometry.similarity_fit(C, P, w)[0]
-            ref = C * self._scale
-        wi = w.copy()
+            ref, N = C * self._scale, _canonical_normals()
+        R, t = geometry.rigid_fit(ref, P, w)
+        cos = None
         for _ in range(3):  # reweight landmarks that moved (expression) out of the pose fit
-            R, t = geometry.rigid_fit(ref, P, wi)
+            base = w
+            if from_depth:
+                cos = geometry.view_cosines(N @ R.T, P)
+                if self.view_weights:
+                    base = w * cos ** 2
             r = np.linalg.norm(ref @ R.T + t - P, axis=1)
-            wi = w / (1.0 + (r / 3.0) ** 2)
+            R, t = geometry.rigid_fit(ref, P, base / (1.0 + (r / 3.0) ** 2))
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, t
-        return T, (P - t) @ R
+        return T, (P - t) @ R, cos
+
+    def _shrink(self, P, head, R, cos, K):
+        """Head points (468, 3) with each landmark's along-ray displacement from the neutral
+        shrunk by its view angle (geometry.shrink_along_rays). P : (468, 3) camera-space points
+        lifted from depth (measured or, in a hole, predicted: no better along the ray)."""
+        rays = (P / np.linalg.norm(P, axis=1, keepdims=True)) @ R       # head frame
+        sigma_plane = self.landmark_sigma_px * P[:, 2] / K[0, 0]
+        D = head - self.neutral
+        return self.neutral + geometry.shrink_along_rays(D, rays, cos, sigma_plane, self.motion_sigma)
 
     def set_neutral(self, head_points):
         """Use `head_points` ((468, 3) mm, head space, e.g. a chosen frame's TrackResult.head)
@@ -298,4 +351,5 @@ class FaceTracker:
         if N.shape != (NUM_LANDMARKS, 3) or not np.all(np.isfinite(N)):
             raise ValueError("neutral must be a finite (468, 3) array")
         self.neutral = N.copy()
+        self._neutral_normals = geometry.vertex_normals(self.neutral, _canonical()[1])
         self._calib = []

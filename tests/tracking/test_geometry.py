@@ -1,6 +1,7 @@
 import numpy as np
 
-from o3dface.tracking.geometry import lift_landmarks, lift_without_depth, rigid_fit, similarity_fit
+from o3dface.tracking.geometry import (lift_landmarks, lift_without_depth, rigid_fit, shrink_along_rays,
+                                      similarity_fit, vertex_normals, view_cosines)
 
 K = np.array([[500.0, 0, 160], [0, 500.0, 120], [0, 0, 1]])
 
@@ -75,3 +76,34 @@ def test_rigid_and_similarity_fits_recover_the_transform():
     A0 = A.copy()
     rigid_fit(A, B)
     np.testing.assert_array_equal(A, A0)  # inputs not mutated
+
+
+def test_vertex_normals_and_view_cosines_of_a_tilted_plane():
+    """A square in the plane through (0, 0, 600) tilted 60 deg about the y axis, seen from the
+    origin: every vertex normal is the plane's, and the ray along the axis meets it at 60 deg."""
+    n = np.array([np.sin(np.radians(60)), 0.0, -np.cos(np.radians(60))])
+    e1, e2 = np.cross(n, [0, 1.0, 0]), np.array([0, 1.0, 0])
+    V = np.array([600.0 * np.array([0, 0, 1]) + a * e1 + b * e2 for a, b in [(-20, -20), (20, -20), (20, 20), (-20, 20)]])
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    N = vertex_normals(V, F)
+    np.testing.assert_allclose(np.abs(N @ n), 1.0, atol=1e-12)
+    assert np.isclose(view_cosines(N[:1], np.array([[0, 0, 600.0]]))[0], 0.5)
+    assert np.isclose(view_cosines(-N[:1], np.array([[0, 0, 600.0]]))[0], 0.5)    # either side
+    assert view_cosines(np.array([[1.0, 0, 0]]), np.array([[0, 0, 600.0]]))[0] == 0.02  # grazing: the floor
+
+
+def test_shrink_along_rays_keeps_the_image_plane_and_shrinks_the_ray_by_the_map_share():
+    rng = np.random.default_rng(2)
+    D = rng.normal(0, 3, (5, 3))
+    rays = rng.normal(size=(5, 3))
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    cos = np.array([1.0, 0.8, 0.5, 0.2, 0.02])
+    D0 = D.copy()
+    S = shrink_along_rays(D, rays, cos, 1.2, 3.0)
+    assert np.array_equal(D, D0)                                                  # inputs untouched
+    a, a_s = (D * rays).sum(1), (S * rays).sum(1)
+    np.testing.assert_allclose(S - a_s[:, None] * rays, D - a[:, None] * rays, atol=1e-12)  # in-plane kept
+    tan2 = (1 - cos ** 2) / cos ** 2
+    np.testing.assert_allclose(a_s, a * 9.0 / (9.0 + 1.44 * tan2), atol=1e-12)
+    assert np.isclose(a_s[0], a[0]) and abs(a_s[-1]) < 0.01 * abs(a[-1])         # facing kept, grazing gone
+    np.testing.assert_allclose(shrink_along_rays(D, rays, cos, 0.0, 3.0), D)      # no landmark error: no shrink

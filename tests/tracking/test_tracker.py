@@ -105,6 +105,48 @@ def test_head_space_motion_follows_the_truth(tracked):
     assert np.median(cos[mag > 3]) > 0.8                               # same directions
 
 
+@pytest.fixture(scope="module")
+def unfiltered(short_recording):
+    """The short recording tracked without the filter, with and without the along-ray shrink."""
+    out = {}
+    for key, sigma in (("shrink", 3.0), ("plain", None)):
+        tr = FaceTracker(filter=False, neutral_frames=10, motion_sigma_mm=sigma)
+        out[key] = [tr.process(f) for f in open_source(short_recording)]
+    return out
+
+
+def test_view_cosines_are_low_on_the_silhouette_and_high_facing_the_camera(tracked):
+    _, _, res = tracked
+    names = [p.name for p in preset()]
+    cos = np.median(np.stack([r.view_cos for r in res]), axis=0)
+    assert cos.shape == (468,) and np.all((cos > 0) & (cos <= 1))
+    ctrl = dict(zip(names, source_vertices()))
+    assert cos[ctrl["jaw_l"]] < 0.35 and cos[ctrl["jaw_r"]] < 0.35           # the jaw corners: the silhouette
+    assert cos[ctrl["nose_tip"]] > 0.9 and cos[ctrl["upper_eyelid_l"]] > 0.85
+    assert cos[[234, 454]].max() < 0.3                                      # the face's sides
+
+
+def test_slanted_landmarks_move_less_along_their_rays_and_the_same_across(unfiltered):
+    """The shrink changes a displacement along the landmark's viewing ray only: by nearly
+    nothing where the face looks at the camera, most of it on the silhouette."""
+    on, off = unfiltered["shrink"], unfiltered["plain"]
+    np.testing.assert_allclose(on[9].displacement, off[9].displacement, atol=1e-12)  # same neutral
+    names = [p.name for p in preset()]
+    ctrl = dict(zip(names, source_vertices()))
+    kept = {n: [] for n in ("jaw_r", "jaw_l", "nose_tip", "outer_upper_lip")}
+    for r, q in zip(on[10:], off[10:]):
+        np.testing.assert_allclose(r.pose, q.pose, atol=1e-12)              # the shrink comes after the pose
+        rays = (r.points / np.linalg.norm(r.points, axis=1, keepdims=True)) @ r.pose[:3, :3]
+        a, b = (r.displacement * rays).sum(1), (q.displacement * rays).sum(1)
+        np.testing.assert_allclose(r.displacement - a[:, None] * rays, q.displacement - b[:, None] * rays, atol=1e-9)
+        assert np.all(np.abs(a) <= np.abs(b) + 1e-12)
+        for n in kept:
+            if abs(b[ctrl[n]]) > 0.3:
+                kept[n].append(a[ctrl[n]] / b[ctrl[n]])
+    assert np.median(kept["jaw_r"] + kept["jaw_l"]) < 0.5
+    assert np.median(kept["nose_tip"]) > 0.95 and np.median(kept["outer_upper_lip"]) > 0.95
+
+
 def test_bad_and_faceless_frames_give_reasons_not_errors():
     tr = FaceTracker()
     assert tr.process(Frame(color=np.zeros((480, 640), np.uint8))).reason == "bad frame"
@@ -128,7 +170,7 @@ def test_468_point_landmark_streams_skip_the_models():
 def test_colour_only_frames_are_lifted_from_the_model_and_flagged(short_recording):
     f = next(iter(open_source(short_recording)))
     r = FaceTracker().process(Frame(color=f.color, intrinsics=f.intrinsics))
-    assert r.ok and r.depth_source == "model" and not r.measured.any()
+    assert r.ok and r.depth_source == "model" and not r.measured.any() and r.view_cos is None
     assert 400 < np.median(r.points[:, 2]) < 650  # from the canonical face's size
 
 
@@ -140,3 +182,7 @@ def test_set_neutral_checks_its_input():
         FaceTracker(neutral_frames=-1)
     with pytest.raises(ValueError, match=r"pose_weights must be \(468,\) non-negative with a positive sum"):
         FaceTracker(pose_weights=np.zeros(468))
+    with pytest.raises(ValueError, match=r"motion_sigma_mm must be > 0 \(or None: no shrinking along the rays\)"):
+        FaceTracker(motion_sigma_mm=0)
+    with pytest.raises(ValueError, match="landmark_sigma_px must be >= 0"):
+        FaceTracker(landmark_sigma_px=-1)
