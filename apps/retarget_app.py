@@ -51,6 +51,8 @@ def _parser():
     p.add_argument("--measure", type=float, default=0.0, metavar="SECONDS",
                    help="play for SECONDS, print the frame rate and where the time goes, then quit")
     p.add_argument("--paused", action="store_true", help="start paused")
+    p.add_argument("--render-scale", type=float, default=1.0,
+                   help="rendered pixels per screen pixel (below 1 is faster on a CPU)")
     return p
 
 
@@ -74,8 +76,10 @@ def main(argv=None):
         raise UserError(str(exc)) from None
     model.method = args.method
     player, title = _open_player(args, UserError)
+    if not 0.1 <= args.render_scale <= 2.0:
+        raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
-                      paused=args.paused)
+                      paused=args.paused, render_scale=args.render_scale)
     return app.run()
 
 
@@ -106,7 +110,8 @@ def _open_player(args, UserError):
 class RetargetApp:
     """The window. model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
-    def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False):
+    def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
+                 render_scale=1.0):
         self.model = model
         self.player = player
         self.source_title = source_title
@@ -114,9 +119,10 @@ class RetargetApp:
         self.size = size
         self.measure = float(measure)
         self.start_paused = paused
+        self.render_scale = float(render_scale)
         self.state_path = os.environ.get("O3DFACE_APP_STATE")
         self.n_frames = max(len(player), 1) if not hasattr(player, "expected") else (player.expected or 1)
-        self.stats = {"interval": [], "apply": [], "deform": [], "track": []}
+        self.stats = {"interval": [], "apply": [], "deform": [], "render": [], "track": []}
         self._last_shown = None
         self._last_state = 0.0
         self._requested = (None, None, None)
@@ -145,8 +151,9 @@ class RetargetApp:
         em = win.theme.font_size
         self.em = em
         Vs, Fs = self.model.source
-        self.source_view = FaceView(win, "source", Vs, Fs, color=(0.62, 0.74, 0.86), on_pick=self.later(self._on_pick))
-        self.target_views = [FaceView(win, t.name, t.V, t.F, on_pick=self.later(self._on_pick)) for t in self.model.targets]
+        kw = dict(on_pick=self.later(self._on_pick), on_camera=self._on_camera, scale=self.render_scale)
+        self.source_view = FaceView("source", Vs, Fs, color=(0.62, 0.74, 0.86), **kw)
+        self.target_views = [FaceView(t.name, t.V, t.F, **kw) for t in self.model.targets]
         self.views = [self.source_view, *self.target_views]
         for v in self.views:
             win.add_child(v.widget)
@@ -170,7 +177,8 @@ class RetargetApp:
         if not self.start_paused or self.measure:
             self.clock.play()
         self._t_start = time.perf_counter()
-        self._loop(app)
+        win.set_on_tick_event(self._on_tick_event)
+        app.run()
         self.worker.stop()
         if hasattr(self.player, "stop"):
             self.player.stop()
@@ -186,27 +194,11 @@ class RetargetApp:
             self._deferred.append((fn, args))
         return queued
 
-    def _loop(self, app):
-        """The event loop, driven here so the window ticks at a steady rate whatever wakes it.
-
-        Each pass runs our tick, then one Open3D tick (events, posted functions, a redraw when
-        one was asked for), then yields the GIL briefly to the worker threads.
-        """
-        debug = os.environ.get("O3DFACE_DEBUG_LOOP")
-        n, t_dbg = 0, time.perf_counter()
-        while True:
-            while self._deferred:
-                fn, args = self._deferred.pop(0)
-                self._guard(fn, *args)
-            if self._tick():
-                self.window.post_redraw()
-            if not app.run_one_tick():
-                break
-            n += 1
-            if debug and time.perf_counter() - t_dbg > 2:
-                print(f"loop: {n / (time.perf_counter() - t_dbg):.1f} ticks/s", file=sys.stderr, flush=True)
-                n, t_dbg = 0, time.perf_counter()
-            time.sleep(0.002)
+    def _on_tick_event(self):
+        while self._deferred:
+            fn, args = self._deferred.pop(0)
+            self._guard(fn, *args)
+        return bool(self._tick())
 
     def _on_layout(self, ctx):
         gui = self.gui
@@ -254,17 +246,11 @@ class RetargetApp:
                 self.model.neutral = np.asarray(tr.neutral, np.float64).copy()
         if n:
             i = self.clock.frame
-            key = (i, self.worker.version, id(self.model.neutral))
+            key = (i, self.worker.version, id(self.model.neutral), tuple(v.version for v in self.views),
+                   tuple(v.image_size() for v in self.views))
             if key != self._requested:
                 self._requested = key
-                self.worker.request(p.frame(i))
-        for v in self.views:
-            if getattr(v, "moved", False):
-                v.moved = False
-                if self.w["link"].checked:
-                    for o in self.views:
-                        if o is not v:
-                            o.follow(v)
+                self.worker.request(p.frame(i), [v.snapshot() for v in self.views])
         if self.measure and time.perf_counter() - self._t_start > self.measure:
             self._report_measure()
             self.measure = 0.0
@@ -280,12 +266,10 @@ class RetargetApp:
         try:
             self._current = res
             fd = res.frame
-            if res.source is not None:
-                self.source_view.set_vertices(res.source)
-            for v, V in zip(self.target_views, res.targets):
-                v.set_vertices(V)
-            if self.w["cloud"].checked:
-                self.source_view.set_cloud(getattr(fd, "cloud", None))
+            if res.images is not None:
+                shapes = [res.source if res.source is not None else self.source_view.V, *res.targets]
+                for v, V, img in zip(self.views, shapes, res.images):
+                    v.show(V, img)
             if getattr(fd, "color", None) is not None:
                 import open3d as o3d
 
@@ -296,6 +280,7 @@ class RetargetApp:
                 self.stats["interval"].append((now - self._last_shown) * 1e3)
             self._last_shown = now
             self.stats["deform"].append(res.deform_ms)
+            self.stats["render"].append(res.render_ms)
             if getattr(fd, "track_ms", 0):
                 self.stats["track"].append(fd.track_ms)
             self._update_labels(fd)
@@ -316,7 +301,8 @@ class RetargetApp:
         st = self.stats
         med = lambda a: float(np.median(a[-30:])) if a else float("nan")   # noqa: E731
         fps = 1e3 / med(st["interval"]) if st["interval"] else 0.0
-        w["perf"].text = f"track {med(st['track']):.0f} ms  deform {med(st['deform']):.1f} ms  {fps:.1f} fps"
+        w["perf"].text = (f"track {med(st['track']):.0f} ms  deform {med(st['deform']):.1f} ms  "
+                          f"draw {med(st['render']):.0f} ms  {fps:.1f} fps")
         errs = self.model.errors() + [e for e in (self.worker.error, getattr(self.player, "error", None)) if e]
         w["status"].text = (self._message + ("  " if self._message and errs else "") + "; ".join(errs))[:160]
 
@@ -346,13 +332,18 @@ class RetargetApp:
         self.source_view.set_wireframe(on)
 
     def _on_cloud(self, on):
-        if not on:
-            self.source_view.set_cloud(None)
+        self.source_view.set_show_cloud(on)
 
     def _on_link(self, on):
         if on:
             for v in self.target_views:
                 v.follow(self.source_view)
+
+    def _on_camera(self, view):
+        if self.w["link"].checked:
+            for o in self.views:
+                if o is not view:
+                    o.follow(view)
 
     def _on_reset_cameras(self):
         for v in self.views:
@@ -570,26 +561,20 @@ class RetargetApp:
         threading.Thread(target=work, name="o3dface-export", daemon=True).start()
 
     def _on_screenshot(self):
-        """One PNG of all views side by side, in --out."""
-        import open3d as o3d
+        """One PNG of all views side by side, as drawn, in --out."""
+        import cv2
 
         from o3dface import atomic
 
-        images = [None] * len(self.views)
+        imgs = [v.last_image for v in self.views if v.last_image is not None]
+        if not imgs:
+            return
+        h = min(i.shape[0] for i in imgs)
+        strip = np.hstack([i[:h] for i in imgs])
         path = self.out / f"screenshot-{time.strftime('%Y%m%d-%H%M%S')}.png"
-
-        def got(k, img):
-            images[k] = np.asarray(img)
-            if all(i is not None for i in images):
-                h = min(i.shape[0] for i in images)
-                strip = np.ascontiguousarray(np.hstack([i[:h, :, :3] for i in images]))
-                with atomic.atomic_path(path) as tmp:
-                    o3d.io.write_image(str(tmp), o3d.geometry.Image(strip))
-                self.gui.Application.instance.post_to_main_thread(
-                    self.window, lambda: setattr(self, "_message", f"wrote {path}"))
-        self.out.mkdir(parents=True, exist_ok=True)
-        for k, v in enumerate(self.views):
-            v.scene.scene.render_to_image(lambda img, k=k: got(k, img))
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(strip[:, :, ::-1]))
+        atomic.write_bytes(path, png.tobytes())
+        self._message = f"wrote {path}"
 
     # ---- measuring and the test hook -----------------------------------------------------
     def summary(self):
@@ -599,6 +584,7 @@ class RetargetApp:
         return {"frames_shown": len(st["apply"]), "median_frame_interval_ms": med(iv),
                 "fps": round(1e3 / float(np.median(iv)), 2) if iv else None,
                 "median_main_thread_update_ms": med(st["apply"]), "median_deform_ms_all_targets": med(st["deform"]),
+                "median_render_ms_all_views": med(st["render"]), "render_scale": self.render_scale,
                 "median_tracking_ms": med(st["track"]), "recording_fps": self.player.fps,
                 "targets": [f"{t.name} ({len(t.V)} vertices)" for t in self.model.targets],
                 "method": self.model.method, "window": list(self.size)}
@@ -617,8 +603,8 @@ class RetargetApp:
             return [f.x, f.y, f.width, f.height]
         views = {}
         for v in self.views:
-            view, proj = v.matrices()
-            views[v.name] = {"rect": rect(v.widget), "view": view.tolist(), "proj": proj.tolist()}
+            K, E = v.matrices()
+            views[v.name] = {"rect": rect(v.widget), "K": K.tolist(), "E": E.tolist()}
         s = self.target.session
         res = self._current
         state = {"frame": None if res is None else int(res.frame.index),

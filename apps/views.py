@@ -1,59 +1,112 @@
-"""One 3D view of a face: a SceneWidget with the mesh, picked-point markers, labels, picking.
+"""One view of a face: an ImageWidget showing a CPU ray-cast rendering, with markers and picking.
 
-    v = FaceView(window, "target-a", V, F, color=(0.85, 0.75, 0.65), on_pick=fn)
-    v.set_vertices(V_new)                      # every frame
-    v.set_markers(ids, colors, selected=3, labels={3: "nose_tip"})
-    v.pick(x, y) -> vertex id | None           # window coordinates, ray cast + snap
+Why not a SceneWidget: on these machines (Open3D 0.20, Filament on Mesa's software Vulkan,
+Xvfb) a SceneWidget whose geometry is removed and re-added stops drawing after a few frames
+(and `Scene.update_geometry` accepts point clouds only: on a mesh it raises IndexError), so a
+live, deforming view froze. Rendering the faces ourselves with
+`open3d.t.geometry.RaycastingScene` (one ray per pixel, Lambert shading of interpolated vertex
+normals) and showing the picture in an ImageWidget never stalls, is deterministic, and uses the
+same camera model for drawing and for picking.
 
-Geometry per frame: Open3D 0.20 has no in-place update for triangle meshes in a SceneWidget
-(`Scene.update_geometry` takes point clouds only; on a mesh it raises IndexError), so the mesh
-is removed and re-added; measured at about 4 ms for 3,000 vertices here (see the app's
---measure output), small next to the software rasteriser's draw.
+    cam = OrbitCamera.framing(V, aspect)        # yaw / pitch / distance around the face
+    img, depth = render(V, F, cam, w, h)        # (h, w, 3) uint8, (h, w) float32 camera z
+    v = pick_vertex(V, F, *cam.ray(x, y, w, h)) # nearest vertex of the hit triangle
 
-Picking: a click (press and release without moving) is cast as a ray from the camera's view
-and projection matrices into an `open3d.t.geometry.RaycastingScene` of the mesh as displayed,
-and snaps to the nearest vertex of the hit triangle. Dragging still turns the camera.
-Thread role: main thread only.
+`FaceView` holds one face's widget, camera, markers and render options. Thread role:
+`FaceView.snapshot()` and the widget calls run on the main thread; `render_snapshot()` is a
+pure function of a snapshot and runs in the worker.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["FaceView", "ray_from_pixel", "pick_vertex", "project"]
+__all__ = ["OrbitCamera", "render", "render_snapshot", "project", "pick_vertex", "vertex_normals",
+           "FaceView", "BACKGROUND"]
+
+BACKGROUND = (33, 36, 41)
+SELECTED = (255, 242, 26)
 
 
-def ray_from_pixel(view, proj, x, y, width, height):
-    """World-space ray (origin (3,), unit direction (3,)) through pixel (x, y) of a view.
+@dataclass(frozen=True)
+class OrbitCamera:
+    """A pinhole camera orbiting `center` (3,) at `distance`, angles in radians, fov in degrees.
 
-    view, proj : (4, 4) camera matrices (OpenGL convention, as Open3D's camera gives them).
-    x, y : pixel in the widget (origin top-left, y down).  width, height : widget size.
+    yaw 0, pitch 0 looks along -z (at the face's front, +z towards the viewer), +y up.
     """
-    view = np.asarray(view, np.float64)
-    proj = np.asarray(proj, np.float64)
-    ndc = np.array([2.0 * (x + 0.5) / width - 1.0, 1.0 - 2.0 * (y + 0.5) / height])
-    inv = np.linalg.inv(proj @ view)
-    eye = np.linalg.inv(view)[:3, 3]
-    pts = []
-    for z in (0.25, 0.75):
-        p = inv @ np.array([ndc[0], ndc[1], z, 1.0])
-        pts.append(p[:3] / p[3])
-    d = pts[1] - pts[0]
-    if np.dot(d, pts[0] - eye) < 0:
-        d = -d
-    # perspective: from the eye; orthographic: from the near point along the view axis
-    origin = eye if abs(proj[3, 3]) < 1e-9 else pts[0] - d * 1e3
-    return origin, d / np.linalg.norm(d)
+
+    center: tuple
+    distance: float
+    yaw: float = 0.0
+    pitch: float = 0.0
+    fov: float = 30.0
+
+    @classmethod
+    def framing(cls, V, aspect, fov=30.0):
+        """A front camera that fits mesh V (n, 3) in a view of width / height = aspect."""
+        lo, hi = np.min(V, axis=0), np.max(V, axis=0)
+        w, h, d = hi - lo
+        t = np.tan(np.radians(fov / 2))
+        dist = 1.1 * max(h / 2 / t, w / 2 / (t * max(aspect, 1e-3))) + d / 2
+        return cls(tuple(float(x) for x in (lo + hi) / 2), float(dist), 0.0, 0.0, fov)
+
+    def eye(self):
+        cp = np.cos(self.pitch)
+        return np.asarray(self.center) + self.distance * np.array(
+            [cp * np.sin(self.yaw), np.sin(self.pitch), cp * np.cos(self.yaw)])
+
+    def extrinsic(self):
+        """(4, 4) world -> camera (x right, y down, z forward)."""
+        eye = self.eye()
+        fwd = np.asarray(self.center) - eye
+        fwd /= np.linalg.norm(fwd)
+        right = np.cross(fwd, [0.0, 1.0, 0.0])
+        right /= np.linalg.norm(right)
+        down = np.cross(fwd, right)
+        E = np.eye(4)
+        E[:3, :3] = np.stack([right, down, fwd])
+        E[:3, 3] = -E[:3, :3] @ eye
+        return E
+
+    def intrinsic(self, w, h):
+        """(3, 3) pinhole matrix for an image of w x h pixels."""
+        f = h / 2 / np.tan(np.radians(self.fov / 2))
+        return np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+
+    def ray(self, x, y, w, h):
+        """World ray (origin (3,), unit direction (3,)) through pixel (x, y) of a w x h view."""
+        K, E = self.intrinsic(w, h), self.extrinsic()
+        d_cam = np.array([(x + 0.5 - K[0, 2]) / K[0, 0], (y + 0.5 - K[1, 2]) / K[1, 1], 1.0])
+        d = E[:3, :3].T @ d_cam
+        return self.eye(), d / np.linalg.norm(d)
+
+    def orbit(self, dyaw, dpitch):
+        return replace(self, yaw=self.yaw + dyaw, pitch=float(np.clip(self.pitch + dpitch, -1.4, 1.4)))
+
+    def zoom(self, factor):
+        return replace(self, distance=self.distance * factor)
 
 
-def project(view, proj, P, width, height):
-    """(k, 2) float64 pixel positions (x right, y down) of world points P (k, 3) in a view."""
+def project(K, E, P):
+    """(k, 2) pixel positions and (k,) camera z of world points P (k, 3)."""
     P = np.asarray(P, np.float64).reshape(-1, 3)
-    H = np.c_[P, np.ones(len(P))] @ (np.asarray(proj) @ np.asarray(view)).T
-    ndc = H[:, :2] / H[:, 3:4]
-    return np.c_[(ndc[:, 0] + 1.0) * 0.5 * width - 0.5, (1.0 - ndc[:, 1]) * 0.5 * height - 0.5]
+    C = P @ E[:3, :3].T + E[:3, 3]
+    z = C[:, 2]
+    uv = (C @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
+    return uv - 0.5, z
+
+
+def vertex_normals(V, F):
+    """(n, 3) float64 unit area-weighted vertex normals of mesh (V (n,3), F (m,3))."""
+    V = np.asarray(V, np.float64)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], fn)
+    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
 
 
 def pick_vertex(V, F, origin, direction):
@@ -72,225 +125,250 @@ def pick_vertex(V, F, origin, direction):
     return int(tri[np.argmin(np.linalg.norm(np.asarray(V)[tri] - hit, axis=1))])
 
 
+def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=None):
+    """Ray-cast image of a mesh. Returns rgb (h, w, 3) uint8 and z (h, w) float32 (inf = none).
+
+    V : (n, 3) float.  F : (m, 3) int.  cam : OrbitCamera.  color : RGB in [0, 1].
+    """
+    import open3d as o3d
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    K, E = cam.intrinsic(w, h), cam.extrinsic()
+    img = np.empty((h, w, 3), np.uint8)
+    img[:] = BACKGROUND
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
+    rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+        o3d.core.Tensor(K), o3d.core.Tensor(E), w, h)
+    ans = scene.cast_rays(rays)
+    t = ans["t_hit"].numpy()
+    hit = np.isfinite(t)
+    R = rays.numpy()
+    dirs = R[..., 3:6][hit].astype(np.float64)
+    z = np.full((h, w), np.inf, np.float32)
+    # camera z of the hit points (the rays' camera-space z is 1 per unit of t)
+    z[hit] = (t[hit] * (dirs @ E[2, :3])).astype(np.float32)
+    if wireframe:
+        import cv2
+
+        uv, zz = project(K, E, V)
+        pts = np.round(uv).astype(np.int32)
+        E2 = edges if edges is not None else _edges(F)
+        lines = pts[E2][(zz[E2] > 0).all(axis=1)]
+        col = tuple(int(255 * c) for c in color)
+        cv2.polylines(img, list(lines.reshape(-1, 2, 2)), False, col, 1, cv2.LINE_AA)
+        return img, z
+    pid = ans["primitive_ids"].numpy()[hit].astype(np.int64)
+    uv = ans["primitive_uvs"].numpy()[hit].astype(np.float64)
+    N = vertex_normals(V, F)
+    tri = F[pid]
+    n = ((1 - uv[:, :1] - uv[:, 1:]) * N[tri[:, 0]] + uv[:, :1] * N[tri[:, 1]] + uv[:, 1:] * N[tri[:, 2]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    flip = np.einsum("ij,ij->i", n, dirs) > 0
+    n[flip] *= -1
+    # a key light from the upper left front of the camera, plus a soft fill
+    Rc = E[:3, :3]
+    key = Rc.T @ np.array([-0.35, -0.55, -0.75])
+    key /= np.linalg.norm(key)
+    fill = Rc.T @ np.array([0.5, 0.1, -0.85])
+    fill /= np.linalg.norm(fill)
+    shade = 0.22 + 0.68 * np.clip(n @ key, 0, 1) + 0.18 * np.clip(n @ fill, 0, 1)
+    img[hit] = np.clip(np.outer(shade, color) * 255, 0, 255).astype(np.uint8)
+    return img, z
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Everything a worker needs to draw one view (immutable)."""
+
+    V: np.ndarray
+    F: np.ndarray
+    edges: np.ndarray
+    cam: OrbitCamera
+    size: tuple           # (w, h) of the rendered image
+    color: tuple
+    wireframe: bool
+    markers: tuple        # (ids (k,), colors (k, 3) 0-255, selected index or None, labels {i: text})
+    show_cloud: bool
+    marker_radius: float
+
+
+def render_snapshot(s, V=None, cloud=None):
+    """(h, w, 3) uint8 picture of a Snapshot, with V (n, 3) replacing s.V when given and the
+    point cloud (p, 3) drawn when the snapshot asks for it."""
+    import cv2
+
+    V = s.V if V is None else np.asarray(V, np.float64)
+    w, h = s.size
+    img, z = render(V, s.F, s.cam, w, h, color=s.color, wireframe=s.wireframe, edges=s.edges)
+    K, E = s.cam.intrinsic(w, h), s.cam.extrinsic()
+    if s.show_cloud and cloud is not None and len(cloud):
+        uv, zc = project(K, E, cloud)
+        p = np.round(uv).astype(np.int64)
+        ok = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h) & (zc > 0)
+        p, zc = p[ok], zc[ok]
+        vis = zc <= z[p[:, 1], p[:, 0]] + 2.0
+        img[p[vis, 1], p[vis, 0]] = (120, 170, 215)
+    ids, colors, selected, labels = s.markers
+    if ids is None:
+        return img
+    ids = np.asarray(ids, np.int64)
+    keep = np.flatnonzero(ids >= 0)
+    if len(keep) == 0:
+        return img
+    uv, zc = project(K, E, V[ids[keep]])
+    f = K[0, 0]
+    order = sorted(range(len(keep)), key=lambda j: keep[j] == selected)   # the selected on top
+    for j in order:
+        i = keep[j]
+        x, y = uv[j]
+        if not (0 <= x < w and 0 <= y < h) or zc[j] <= 0:
+            continue
+        zi = z[int(y), int(x)]
+        if np.isfinite(zi) and zc[j] > zi + 3 * s.marker_radius:   # behind the surface
+            continue
+        r = max(3.0, s.marker_radius * f / zc[j])
+        col = SELECTED if i == selected else tuple(int(c) for c in colors[i])
+        if i == selected:
+            r = max(4.0, 2.0 * r)
+        cv2.circle(img, (int(round(x * 4)), int(round(y * 4))), int(round(r * 4)), col, -1, cv2.LINE_AA, shift=2)
+        cv2.circle(img, (int(round(x * 4)), int(round(y * 4))), int(round(r * 4)), (20, 20, 20), 1, cv2.LINE_AA, shift=2)
+        if labels and i in labels:
+            org = (int(x + r + 3), int(y - r - 2))
+            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 170), 1, cv2.LINE_AA)
+    return img
+
+
 class FaceView:
-    """A SceneWidget showing one face.
+    """One face in an ImageWidget: camera, markers, options, picking, orbit/zoom with the mouse.
 
     V : (n, 3) float rest vertices.  F : (m, 3) int.  color : RGB in [0, 1].
-    on_pick : callable(view, vertex) for a click on the mesh.  wireframe : draw edges, not shading.
+    on_pick : callable(view, vertex) for a click (press and release in place) on the mesh.
+    on_camera : callable(view) after the user turned or zoomed the camera.
+    scale : rendered pixels per widget pixel (1 = full resolution).
     """
 
-    def __init__(self, window, name, V, F, color=(0.82, 0.72, 0.64), on_pick=None):
+    def __init__(self, name, V, F, color=(0.82, 0.72, 0.64), on_pick=None, on_camera=None, scale=1.0):
+        import open3d as o3d
         import open3d.visualization.gui as gui
-        import open3d.visualization.rendering as rendering
 
-        self.window = window
         self.name = name
         self.F = np.asarray(F, np.int64)
         self.V = np.asarray(V, np.float64)
-        self.color = color
+        self.rest = self.V
+        self.color = tuple(color)
         self.on_pick = on_pick
+        self.on_camera = on_camera
+        self.scale = float(scale)
         self.wireframe = False
-        self.show_mesh = True
+        self.show_cloud = False
+        self.base_distance = None
+        self.last_image = None
+        self.markers = (None, None, None, None)
+        self.cam = OrbitCamera.framing(self.V, 0.5)
+        self.edges = _edges(self.F)
+        self.marker_radius = 0.015 * float(np.ptp(self.V, axis=0).max())
         self._press = None
-        self._labels = []
-        self._marker_state = None
-        self.widget = gui.SceneWidget()
-        self.widget.scene = rendering.Open3DScene(window.renderer)
-        self.scene = self.widget.scene
-        self.scene.set_background([0.13, 0.14, 0.16, 1.0])
-        # no shadows: a shadow map pass doubles the software rasteriser's work per view
-        self.scene.set_lighting(rendering.Open3DScene.LightingProfile.NO_SHADOWS, np.array([0.3, -0.4, -1.0], np.float32))
-        self.scene.show_axes(False)
-        # Filament's post-processing (tone mapping, FXAA, SSAO, ...) costs more than the
-        # geometry on a software rasteriser; plain output is what keeps the view live
-        self.scene.view.set_post_processing(False)
-        self._mat = rendering.MaterialRecord()
-        self._mat.shader = "defaultLit"
-        self._mat.base_color = [*color, 1.0]
-        self._line_mat = rendering.MaterialRecord()
-        self._line_mat.shader = "unlitLine"
-        self._line_mat.line_width = 1.0
-        self._marker_mat = rendering.MaterialRecord()
-        self._marker_mat.shader = "defaultUnlit"
-        self._cloud_mat = rendering.MaterialRecord()
-        self._cloud_mat.shader = "defaultUnlit"
-        self._cloud_mat.point_size = 2.0
-        self._edges = _edges(self.F)
-        size = float(np.ptp(self.V, axis=0).max())
-        self.marker_radius = 0.014 * size
-        self._sphere = _unit_sphere()
-        self._draw_mesh()
-        self.reset_camera()
+        self._last = None
+        self.version = 0        # bumped on every change that needs a new picture
+        self.widget = gui.ImageWidget(o3d.geometry.Image(np.zeros((8, 8, 3), np.uint8)))
         self.widget.set_on_mouse(self._on_mouse)
 
-    # ---- geometry ------------------------------------------------------------------------
-    def _legacy_mesh(self, V):
-        import open3d as o3d
+    # ---- state the worker draws from ------------------------------------------------------
+    def image_size(self):
+        f = self.widget.frame
+        return max(int(round(f.width * self.scale)), 8), max(int(round(f.height * self.scale)), 8)
 
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(self.F))
-        m.compute_vertex_normals()
-        return m
+    def snapshot(self):
+        return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
+                        self.markers, self.show_cloud, self.marker_radius)
 
-    def _draw_mesh(self):
-        import open3d as o3d
+    def _changed(self):
+        self.version += 1
 
-        for name in ("mesh", "wire"):
-            if self.scene.has_geometry(name):
-                self.scene.remove_geometry(name)
-        if not self.show_mesh:
-            return
-        if self.wireframe:
-            ls = o3d.geometry.LineSet(o3d.utility.Vector3dVector(self.V), o3d.utility.Vector2iVector(self._edges))
-            ls.paint_uniform_color(self.color)
-            self.scene.add_geometry("wire", ls, self._line_mat)
-        else:
-            self.scene.add_geometry("mesh", self._legacy_mesh(self.V), self._mat)
-        # the SceneWidget caches its last render: say that the scene changed
-        self.widget.force_redraw()
+    def reset_camera(self):
+        f = self.widget.frame
+        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5)
+        self.base_distance = self.cam.distance
+        self._changed()
 
-    def set_vertices(self, V):
-        """Show new vertex positions (n, 3); markers and labels follow their vertices."""
-        self.V = np.asarray(V, np.float64)
-        self._draw_mesh()
-        if self._marker_state is not None:
-            self.set_markers(*self._marker_state)
+    def set_camera(self, cam):
+        self.cam = cam
+        self._changed()
+
+    def set_markers(self, ids, colors, selected=None, labels=None):
+        """ids : (k,) int (-1 = none).  colors : (k, 3) in [0, 1].  selected : index or None.
+        labels : {index: text}."""
+        self.markers = (np.asarray(ids, np.int64).copy(), (np.asarray(colors) * 255).astype(np.uint8),
+                        selected, dict(labels or {}))
+        self._changed()
 
     def set_wireframe(self, on):
         self.wireframe = bool(on)
-        self._draw_mesh()
+        self._changed()
 
-    def set_cloud(self, P):
-        """Show a point cloud P (p, 3) (or hide it with None)."""
-        import open3d as o3d
-
-        if self.scene.has_geometry("cloud"):
-            self.scene.remove_geometry("cloud")
-        if P is None or len(P) == 0:
-            return
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(P, np.float64)))
-        pc.paint_uniform_color([0.45, 0.6, 0.75])
-        self.scene.add_geometry("cloud", pc, self._cloud_mat)
-        self.widget.force_redraw()
-
-    def set_markers(self, ids, colors, selected=None, labels=None):
-        """Spheres on vertices.  ids : (k,) int (-1 skipped).  colors : (k, 3) float.
-        selected : index into ids drawn larger in yellow.  labels : {index: text}."""
-        import open3d as o3d
-
-        self._marker_state = (ids, colors, selected, labels)
-        ids = np.asarray(ids, np.int64)
-        keep = np.flatnonzero(ids >= 0)
-        if self.scene.has_geometry("markers"):
-            self.scene.remove_geometry("markers")
-        self._set_labels(ids, labels or {})
-        if len(keep) == 0:
-            return
-        Sv, Sf = self._sphere
-        radius = np.full(len(keep), self.marker_radius)
-        col = np.asarray(colors, np.float64)[keep]
-        if selected is not None and selected in keep:
-            j = int(np.flatnonzero(keep == selected)[0])
-            radius[j] *= 2.2
-            col[j] = (1.0, 0.95, 0.1)
-        centers = self.V[ids[keep]]
-        Vm = (Sv[None] * radius[:, None, None] + centers[:, None]).reshape(-1, 3)
-        Fm = (Sf[None] + (np.arange(len(keep)) * len(Sv))[:, None, None]).reshape(-1, 3)
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(Vm), o3d.utility.Vector3iVector(Fm))
-        m.vertex_colors = o3d.utility.Vector3dVector(np.repeat(col, len(Sv), axis=0))
-        self.scene.add_geometry("markers", m, self._marker_mat)
-        self.widget.force_redraw()
-
-    def _set_labels(self, ids, labels):
-        """3D labels {index: text} next to their vertices; moved in place when only positions change."""
-        import open3d.visualization.gui as gui
-
-        items = [(i, t) for i, t in sorted(labels.items()) if 0 <= i < len(ids) and ids[i] >= 0]
-        pos = [(self.V[ids[i]] + np.array([1.5, 1.5, 1.0]) * self.marker_radius).astype(np.float32) for i, _ in items]
-        texts = [t for _, t in items]
-        if texts == [lab.text for lab in self._labels]:
-            for lab, p in zip(self._labels, pos):
-                lab.position = p
-            return
-        for lab in self._labels:
-            self.widget.remove_3d_label(lab)
-        self._labels = []
-        for p, text in zip(pos, texts):
-            lab = self.widget.add_3d_label(p, text)
-            lab.color = gui.Color(1.0, 1.0, 0.6)
-            self._labels.append(lab)
-
-    # ---- camera --------------------------------------------------------------------------
-    def reset_camera(self):
-        """Look at the face from the front (+z), framed to the widget's aspect ratio."""
-        import open3d as o3d
-
-        lo, hi = self.V.min(0), self.V.max(0)
-        center = (lo + hi) / 2
-        bb = o3d.geometry.AxisAlignedBoundingBox(lo, hi)
-        fov = 35.0
-        self.widget.setup_camera(fov, bb, center.astype(np.float32))
-        f = self.widget.frame
-        aspect = f.width / f.height if f.height > 0 else 1.0
-        t = np.tan(np.radians(fov / 2))
-        w, h, d = hi - lo
-        dist = 1.08 * max(h / 2 / t, w / 2 / (t * max(aspect, 1e-3))) + d / 2
-        self.widget.look_at(center.astype(np.float32), (center + [0, 0, dist]).astype(np.float32),
-                            np.array([0, 1, 0], np.float32))
-
-    def camera_pose(self):
-        """(eye, center, up) of the current camera, each (3,) float64, relative to the mesh."""
-        view = np.asarray(self.scene.camera.get_view_matrix(), np.float64)
-        inv = np.linalg.inv(view)
-        eye, fwd, up = inv[:3, 3], -inv[:3, 2], inv[:3, 1]
-        center = (self.V.min(0) + self.V.max(0)) / 2
-        dist = float(np.linalg.norm(center - eye))
-        return eye, eye + fwd * dist, up
+    def set_show_cloud(self, on):
+        self.show_cloud = bool(on)
+        self._changed()
 
     def follow(self, other):
-        """Take the camera of another FaceView, scaled to this mesh (linked cameras)."""
-        eye, look, up = other.camera_pose()
-        oc = (other.V.min(0) + other.V.max(0)) / 2
-        sc = float(np.ptp(self.V, axis=0).max()) / float(np.ptp(other.V, axis=0).max())
-        c = (self.V.min(0) + self.V.max(0)) / 2
-        self.widget.look_at((c + (look - oc) * sc).astype(np.float32), (c + (eye - oc) * sc).astype(np.float32),
-                            up.astype(np.float32))
+        """Linked cameras: take another view's angles and relative zoom."""
+        if self.base_distance is None or other.base_distance is None:
+            return
+        k = other.cam.distance / other.base_distance
+        self.set_camera(replace(self.cam, yaw=other.cam.yaw, pitch=other.cam.pitch, distance=self.base_distance * k))
+
+    def show(self, V, image):
+        """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8."""
+        import open3d as o3d
+
+        self.V = np.asarray(V, np.float64)
+        self.last_image = np.ascontiguousarray(image)
+        self.widget.update_image(o3d.geometry.Image(self.last_image))
 
     def matrices(self):
-        cam = self.scene.camera
-        return np.asarray(cam.get_view_matrix(), np.float64), np.asarray(cam.get_projection_matrix(), np.float64)
+        """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
+        f = self.widget.frame
+        return self.cam.intrinsic(f.width, f.height), self.cam.extrinsic()
 
-    # ---- picking -------------------------------------------------------------------------
+    # ---- mouse ---------------------------------------------------------------------------
     def pick(self, x, y):
         """Vertex under window pixel (x, y), or None."""
         f = self.widget.frame
-        view, proj = self.matrices()
-        o, d = ray_from_pixel(view, proj, x - f.x, y - f.y, f.width, f.height)
+        o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
         return pick_vertex(self.V, self.F, o, d)
 
     def _on_mouse(self, event):
         import open3d.visualization.gui as gui
 
-        if os.environ.get("O3DFACE_DEBUG_MOUSE"): print("mouse", self.name, event.type, event.x, event.y, flush=True)
-        if event.type == gui.MouseEvent.Type.BUTTON_DOWN and event.is_button_down(gui.MouseButton.LEFT):
-            self._press = (event.x, event.y)
-        elif event.type == gui.MouseEvent.Type.BUTTON_UP and self._press is not None:
+        T = gui.MouseEvent.Type
+        if os.environ.get("O3DFACE_DEBUG_MOUSE"):
+            print("mouse", self.name, event.type, event.x, event.y, flush=True)
+        if event.type == T.BUTTON_DOWN:
+            self._press = self._last = (event.x, event.y)
+        elif event.type == T.DRAG and self._last is not None:
+            dx, dy = event.x - self._last[0], event.y - self._last[1]
+            self._last = (event.x, event.y)
+            self.set_camera(self.cam.orbit(-0.01 * dx, 0.01 * dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.WHEEL:
+            self.set_camera(self.cam.zoom(1.1 ** event.wheel_dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.BUTTON_UP and self._press is not None:
             px, py = self._press
-            self._press = None
+            self._press = self._last = None
             if abs(event.x - px) <= 3 and abs(event.y - py) <= 3 and self.on_pick is not None:
                 v = self.pick(event.x, event.y)
                 if v is not None:
                     self.on_pick(self, v)
-                    return gui.Widget.EventCallbackResult.HANDLED
-        return gui.Widget.EventCallbackResult.IGNORED
+        return gui.Widget.EventCallbackResult.CONSUMED
 
 
 def _edges(F):
+    F = np.asarray(F, np.int64)
     E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    return np.unique(E, axis=0).astype(np.int32)
-
-
-def _unit_sphere():
-    import open3d as o3d
-
-    s = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=6)
-    return np.asarray(s.vertices), np.asarray(s.triangles)
+    return np.unique(E, axis=0)

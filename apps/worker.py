@@ -23,12 +23,15 @@ __all__ = ["FrameResult", "RetargetWorker"]
 @dataclass
 class FrameResult:
     """frame : FrameData shown.  source : (468, 3) source vertices or None.
-    targets : list of (n, 3) float64 per target.  deform_ms : total deformation ms."""
+    targets : list of (n, 3) float64 per target.  images : list of (h, w, 3) uint8 per view
+    (source first) or None.  deform_ms / render_ms : time spent on all targets / all views."""
 
     frame: object
     source: np.ndarray | None
     targets: list
     deform_ms: float
+    images: list | None = None
+    render_ms: float = 0.0
     stamp: float = field(default_factory=time.perf_counter)
 
 
@@ -60,10 +63,11 @@ class RetargetWorker:
             self._cv.notify_all()
         self._build_wanted.set()
 
-    def request(self, frame_data):
-        """Ask for a frame (main thread); a newer request replaces an unprocessed one."""
+    def request(self, frame_data, snapshots=None):
+        """Ask for a frame (main thread), drawn from view snapshots (apps.views.Snapshot, source
+        first); a newer request replaces an unprocessed one."""
         with self._cv:
-            self._pending = frame_data
+            self._pending = (frame_data, snapshots)
             self._cv.notify_all()
 
     def shown(self):
@@ -95,21 +99,29 @@ class RetargetWorker:
                     self._cv.wait(0.25)
                 if self._stop:
                     return
-                fd, self._pending = self._pending, None
+                (fd, snaps), self._pending = self._pending, None
                 self._busy_showing = True
             try:
-                self.deliver(self.compute(fd))
+                self.deliver(self.compute(fd, snaps))
             except Exception as exc:
                 self.error = f"frame {getattr(fd, 'index', '?')}: {type(exc).__name__}: {exc}"
                 with self._cv:
                     self._busy_showing = False
 
-    def compute(self, fd):
+    def compute(self, fd, snapshots=None):
         """FrameResult for one FrameData (worker thread; also usable directly)."""
+        from .views import render_snapshot
+
         m = self.model
         head = fd.head if fd is not None else None
         neutral = m.neutral
         disp = None if head is None or neutral is None else head - neutral
         t0 = time.perf_counter()
         out = [t.deform(disp) for t in m.targets]
-        return FrameResult(fd, head, out, (time.perf_counter() - t0) * 1e3)
+        t1 = time.perf_counter()
+        images = None
+        if snapshots is not None:
+            shapes = [head if head is not None else snapshots[0].V, *out]
+            cloud = getattr(fd, "cloud", None)
+            images = [render_snapshot(s, V, cloud if k == 0 else None) for k, (s, V) in enumerate(zip(snapshots, shapes))]
+        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3)

@@ -136,20 +136,31 @@ def _on_screen(s, origin):
 
 
 def _project(view, P):
-    from apps.views import project
-
+    """Screen pixels of world points P (k, 3) in a view (pinhole K, extrinsic E from the state)."""
     x, y, w, h = view["rect"]
-    px = project(np.array(view["view"]), np.array(view["proj"]), P, w, h)
-    return px + [x, y]
+    K, E = np.array(view["K"]), np.array(view["E"])
+    C = np.asarray(P, np.float64) @ E[:3, :3].T + E[:3, 3]
+    uv = (C @ K.T)[:, :2] / C[:, 2:3] - 0.5
+    return uv + [x, y]
 
 
 def _visible_vertex(view, V, F, near_px):
-    """A vertex of V whose projection is near `near_px` and that the view ray hits first."""
-    from apps.views import pick_vertex, ray_from_pixel
+    """The nearest vertex of the triangle a ray through screen pixel near_px hits first."""
+    import open3d as o3d
 
     x, y, w, h = view["rect"]
-    o, d = ray_from_pixel(np.array(view["view"]), np.array(view["proj"]), near_px[0] - x, near_px[1] - y, w, h)
-    return pick_vertex(V, F, o, d)
+    K, E = np.array(view["K"]), np.array(view["E"])
+    d = E[:3, :3].T @ np.linalg.solve(K, [near_px[0] - x + 0.5, near_px[1] - y + 0.5, 1.0])
+    o = -E[:3, :3].T @ E[:3, 3]
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(np.asarray(V, np.float32), np.asarray(F, np.uint32))
+    ans = scene.cast_rays(o3d.core.Tensor(np.r_[o, d / np.linalg.norm(d)][None].astype(np.float32)))
+    t = float(ans["t_hit"].numpy()[0])
+    if not np.isfinite(t):
+        return None
+    tri = np.asarray(F)[int(ans["primitive_ids"].numpy()[0])]
+    hit = o + t * d / np.linalg.norm(d)
+    return int(tri[np.argmin(np.linalg.norm(V[tri] - hit, axis=1))])
 
 
 def test_pick_a_pair_save_and_play(display, tmp_path):
