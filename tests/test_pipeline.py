@@ -236,23 +236,10 @@ def test_a_fresh_run_in_an_old_folder_leaves_nothing_stale(tmp_path, capsys):
     assert json.loads((out / "run.json").read_text())["tracked"] == 13
 
 
-@pytest.fixture(scope="session")
-def rendered_recording(tmp_path_factory):
-    """The sample recording's first 36 frames (20 neutral, then its first expression, disgust,
-    ramping up and held), rendered once per session (the same folder tests/evaluate uses)."""
-    from o3dface.sample import recording as sr
-
-    n = sr.STILL + sr.RAMP + sr.HOLD
-    path = tmp_path_factory.getbasetemp() / f"sample-short-{n}"
-    if not (path / "ground_truth.npz").is_file():
-        sr.make_recording(path, frames=n, log=None)
-    return path
-
-
-def test_rendered_rgbd_recording_end_to_end(rendered_recording, tmp_path, capsys):
+def test_rendered_rgbd_recording_end_to_end(short_recording, tmp_path, capsys):
     pygltflib = pytest.importorskip("pygltflib")
     out = tmp_path / "out"
-    rc, text, err = run_cli(["--recording", str(rendered_recording), "--target", "target-b", "--method",
+    rc, text, err = run_cli(["--recording", str(short_recording), "--target", "target-b", "--method",
                              "laplacian", "--option", "weights=cotan", "--formats", "npz,glb,csv",
                              "--glb-basis", "pca", "--out", str(out), "--quiet"], capsys)
     assert rc == 0, err

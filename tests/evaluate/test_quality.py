@@ -119,21 +119,9 @@ def test_command_bad_input(tmp_path, capsys, argv, message):
     assert not (tmp_path / "q").exists()
 
 
-@pytest.fixture(scope="session")
-def rendered_recording(tmp_path_factory):
-    """The sample recording's first 36 frames (20 neutral, disgust ramping up and held)."""
-    from o3dface.sample import recording as sr
-
-    n = sr.STILL + sr.RAMP + sr.HOLD
-    path = tmp_path_factory.getbasetemp() / f"sample-short-{n}"
-    if not (path / "ground_truth.npz").is_file():
-        sr.make_recording(path, frames=n, log=None)
-    return path
-
-
-def test_recording_sources_true_and_tracked(rendered_recording, geo_a):
+def test_recording_sources_true_and_tracked(short_recording, geo_a):
     t, geo = geo_a
-    cases = q.recording_cases(str(rendered_recording), {"target-a": t}, {"target-a": geo.controls},
+    cases = q.recording_cases(str(short_recording), {"target-a": t}, {"target-a": geo.controls},
                               ["true-source", "tracked"])
     assert [c.source for c in cases] == ["true-source", "tracked"]
     for c in cases:
