@@ -80,7 +80,12 @@ def main(argv=None):
         raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
                       paused=args.paused, render_scale=args.render_scale)
-    return app.run()
+    code = app.run()
+    # Open3D 0.20 can crash in its destructors when a process that ran the GUI exits; all
+    # files are written (atomically) by now, so leave without running them
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _open_player(args, UserError):

@@ -137,18 +137,30 @@ def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=Non
     K, E = cam.intrinsic(w, h), cam.extrinsic()
     img = np.empty((h, w, 3), np.uint8)
     img[:] = BACKGROUND
+    z = np.full((h, w), np.inf, np.float32)
+    # cast rays only inside the mesh's projected bounding box: the background costs nothing
+    lo, hi = V.min(0), V.max(0)
+    corners = np.array([[x, y, zz] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for zz in (lo[2], hi[2])])
+    uvc, zc = project(K, E, corners)
+    if (zc <= 0).any():
+        x0, y0, x1, y1 = 0, 0, w, h
+    else:
+        x0, y0 = np.clip(np.floor(uvc.min(0)).astype(int) - 1, 0, [w, h])
+        x1, y1 = np.clip(np.ceil(uvc.max(0)).astype(int) + 2, 0, [w, h])
+    if x1 <= x0 or y1 <= y0:
+        return img, z
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
-    rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
-        o3d.core.Tensor(K), o3d.core.Tensor(E), w, h)
-    ans = scene.cast_rays(rays)
+    R = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
+        o3d.core.Tensor(K), o3d.core.Tensor(E), w, h).numpy()[y0:y1, x0:x1]
+    ans = scene.cast_rays(o3d.core.Tensor(np.ascontiguousarray(R)))
     t = ans["t_hit"].numpy()
-    hit = np.isfinite(t)
-    R = rays.numpy()
-    dirs = R[..., 3:6][hit].astype(np.float64)
-    z = np.full((h, w), np.inf, np.float32)
+    sub = np.isfinite(t)
+    hit = np.zeros((h, w), bool)
+    hit[y0:y1, x0:x1] = sub
+    dirs = R[..., 3:6][sub].astype(np.float64)
     # camera z of the hit points (the rays' camera-space z is 1 per unit of t)
-    z[hit] = (t[hit] * (dirs @ E[2, :3])).astype(np.float32)
+    z[hit] = (t[sub] * (dirs @ E[2, :3])).astype(np.float32)
     if wireframe:
         import cv2
 
@@ -159,8 +171,8 @@ def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=Non
         col = tuple(int(255 * c) for c in color)
         cv2.polylines(img, list(lines.reshape(-1, 2, 2)), False, col, 1, cv2.LINE_AA)
         return img, z
-    pid = ans["primitive_ids"].numpy()[hit].astype(np.int64)
-    uv = ans["primitive_uvs"].numpy()[hit].astype(np.float64)
+    pid = ans["primitive_ids"].numpy()[sub].astype(np.int64)
+    uv = ans["primitive_uvs"].numpy()[sub].astype(np.float64)
     N = vertex_normals(V, F)
     tri = F[pid]
     n = ((1 - uv[:, :1] - uv[:, 1:]) * N[tri[:, 0]] + uv[:, :1] * N[tri[:, 1]] + uv[:, 1:] * N[tri[:, 2]])

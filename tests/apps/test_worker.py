@@ -1,0 +1,75 @@
+"""The app's model and deformation worker without a window: frames deform every target,
+a method change rebuilds the rigs, the playback source moves."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from apps.model import METHOD_LABELS, AppModel
+from apps.sources import ExpressionSource
+from apps.worker import RetargetWorker
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    m = AppModel.from_args(picks_dir=tmp_path_factory.mktemp("picks"))
+    src = ExpressionSource(frames_per_expression=10)
+    m.neutral = src.neutral
+    return m, src
+
+
+def test_every_target_deforms_and_follows_the_expression(model):
+    m, src = model
+    w = RetargetWorker(m, deliver=None)
+    assert m.rebuild_rigs() and not m.errors()
+    rest = w.compute(src.frame(0))                      # ~neutral: targets at rest
+    peak = w.compute(src.frame(25))                     # surprise at its peak
+    for t, V0, V1 in zip(m.targets, rest.targets, peak.targets):
+        assert V0.shape == V1.shape == t.V.shape
+        assert np.abs(V0 - t.V).max() < 1.0
+        assert np.abs(V1 - t.V).max() > 5.0             # the jaw drops by millimetres
+    assert peak.images is None and peak.deform_ms >= 0
+
+
+def test_method_change_rebuilds_and_changes_the_result(model):
+    m, src = model
+    w = RetargetWorker(m, deliver=None)
+    m.method = "RBF"
+    m.rebuild_rigs()
+    a = w.compute(src.frame(25)).targets[0]
+    m.method = "Laplacian (cotan)"
+    done = m.rebuild_rigs()
+    assert set(done) == {"target-a", "target-b"}
+    b = w.compute(src.frame(25)).targets[0]
+    assert np.abs(a - b).max() > 0.1
+    assert m.rebuild_rigs() == {}                        # up to date: nothing rebuilt
+    assert len(METHOD_LABELS) == 6
+
+
+def test_worker_thread_delivers_requested_frames_with_pictures(model):
+    from apps.views import OrbitCamera, Snapshot, _edges
+
+    m, src = model
+    got, ev = [], threading.Event()
+
+    def deliver(res):
+        got.append(res)
+        ev.set()
+    w = RetargetWorker(m, deliver).start()
+    try:
+        snaps = []
+        for V, F in [m.source, *((t.V, t.F) for t in m.targets)]:
+            snaps.append(Snapshot(V, F, _edges(F), OrbitCamera.framing(V, 0.75), (60, 80), (0.8, 0.7, 0.6),
+                                  False, (None, None, None, None), False, 2.0))
+        w.request(src.frame(25), snaps)
+        assert ev.wait(60), w.error
+        res = got[0]
+        assert len(res.images) == 3 and all(i.shape == (80, 60, 3) for i in res.images)
+        ev.clear()
+        w.request(src.frame(3), snaps)
+        assert not ev.wait(1.0)                          # waits until the last one was shown
+        w.shown()
+        assert ev.wait(60) and got[1].frame.index == 3
+    finally:
+        w.stop()
