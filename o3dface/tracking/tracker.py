@@ -331,6 +331,8 @@ class FaceTracker:
                     base = w * cos ** 2
             r = np.linalg.norm(ref @ R.T + t - P, axis=1)
             R, t = geometry.rigid_fit(ref, P, base / (1.0 + (r / 3.0) ** 2))
+        if from_depth:
+            cos = geometry.view_cosines(N @ R.T, P)      # at the final pose
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, t
         return T, (P - t) @ R, cos
