@@ -5,7 +5,11 @@
     tr = FaceTracker(filter=True, neutral_frames=10)
     lm = tr.detect(rgb)            # (468, 3) pixels (z relative) or None
     r = tr.process(frame)          # TrackResult: ok, reason, landmarks_px, points, pose, head,
-                                   # displacement (head - neutral), ms
+                                   # displacement (head - neutral), view_cos, ms
+
+With depth, a landmark on a surface seen at a slant (jaw, temples, brow ends) is unreliable
+along its viewing ray: it weighs cos^2(view angle) in the head-pose fit and its along-ray
+displacement is shrunk to its MAP estimate (FaceTracker's view_weights / motion_sigma_mm).
 
 MediaPipe's BlazeFace detector and face-mesh model run through OpenCV's DNN module (imported
 on first use, so `import o3dface.tracking` stays light).
