@@ -595,7 +595,7 @@ class RetargetApp:
                 "method": self.model.method, "window": list(self.size)}
 
     def _report_measure(self):
-        print(json.dumps(self.summary(), indent=1))
+        print(json.dumps(self.summary()))          # one line: Open3D logs to stdout too
         sys.stdout.flush()
 
     def _write_state(self):

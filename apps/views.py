@@ -19,7 +19,6 @@ pure function of a snapshot and runs in the worker.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -204,6 +203,7 @@ class Snapshot:
     markers: tuple        # (ids (k,), colors (k, 3) 0-255, selected index or None, labels {i: text})
     show_cloud: bool
     marker_radius: float
+    scale: float = 1.0    # rendered pixels per screen pixel (marker and text sizes follow it)
 
 
 def render_snapshot(s, V=None, cloud=None):
@@ -240,16 +240,17 @@ def render_snapshot(s, V=None, cloud=None):
         zi = z[int(y), int(x)]
         if np.isfinite(zi) and zc[j] > zi + 3 * s.marker_radius:   # behind the surface
             continue
-        r = max(3.0, s.marker_radius * f / zc[j])
+        r = max(3.0 * s.scale, s.marker_radius * f / zc[j])
         col = SELECTED if i == selected else tuple(int(c) for c in colors[i])
         if i == selected:
-            r = max(4.0, 2.0 * r)
+            r = max(4.0 * s.scale, 2.0 * r)
         cv2.circle(img, (int(round(x * 4)), int(round(y * 4))), int(round(r * 4)), col, -1, cv2.LINE_AA, shift=2)
         cv2.circle(img, (int(round(x * 4)), int(round(y * 4))), int(round(r * 4)), (20, 20, 20), 1, cv2.LINE_AA, shift=2)
         if labels and i in labels:
             org = (int(x + r + 3), int(y - r - 2))
-            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 170), 1, cv2.LINE_AA)
+            fs = 0.45 * max(s.scale, 0.6)
+            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, fs, (0, 0, 0), 3, cv2.LINE_AA)
+            cv2.putText(img, labels[i], org, cv2.FONT_HERSHEY_SIMPLEX, fs, (255, 255, 170), 1, cv2.LINE_AA)
     return img
 
 
@@ -295,7 +296,7 @@ class FaceView:
 
     def snapshot(self):
         return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
-                        self.markers, self.show_cloud, self.marker_radius)
+                        self.markers, self.show_cloud, self.marker_radius, self.scale)
 
     def _changed(self):
         self.version += 1
@@ -356,8 +357,6 @@ class FaceView:
         import open3d.visualization.gui as gui
 
         T = gui.MouseEvent.Type
-        if os.environ.get("O3DFACE_DEBUG_MOUSE"):
-            print("mouse", self.name, event.type, event.x, event.y, flush=True)
         if event.type == T.BUTTON_DOWN:
             self._press = self._last = (event.x, event.y)
         elif event.type == T.DRAG and self._last is not None:
