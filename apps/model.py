@@ -24,7 +24,7 @@ from o3dface.picking import PickingSession, autosave_path_for
 
 from .sources import source_mesh
 
-__all__ = ["METHODS", "METHOD_LABELS", "TargetState", "AppModel", "cache_dir"]
+__all__ = ["METHODS", "METHOD_LABELS", "TargetState", "AppModel", "cache_dir", "export_sequence"]
 
 # label -> (registry name, options); the app's method chooser lists these in order
 METHODS = {
@@ -134,9 +134,9 @@ class AppModel:
             correspondences = list(correspondences) + [None] * (len(targets) - len(correspondences))
             for path, cpath in zip(targets, correspondences):
                 try:
-                    V, F = load_mesh(path)
-                except (ValueError, OSError) as exc:
-                    raise ValueError(f"{path}: {exc}") from None
+                    V, F = load_mesh(path)          # its errors already name the file
+                except OSError as exc:
+                    raise ValueError(f"{path}: cannot be read ({exc})") from None
                 name = Path(path).stem
                 work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
                 out.append(_open_target(name, V, F, None, work, work if work.exists() else None, src, on_change))
@@ -198,3 +198,25 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
                                  suggested=suggested_from_meta(c))
     return TargetState(name, np.asarray(V, np.float64), np.asarray(F, np.int64), session, Path(work),
                        regions=regions, note=note)
+
+
+def export_sequence(model, frames, neutral, fps, out):
+    """Deform `frames` (FrameData list) for every target; write <out>/<target>.npz and .glb.
+
+    neutral : (468, 3) source neutral or None.  Returns one line for the user. Worker thread.
+    """
+    from o3dface.export import save_animation, write_glb
+
+    out = Path(out)
+    if not frames:
+        return "nothing to export yet: no frames have been read"
+    try:
+        times = np.arange(len(frames)) / float(fps)
+        for t in model.targets:
+            seq = np.stack([t.deform(None if f.head is None or neutral is None else f.head - neutral) for f in frames])
+            meta = {"method": model.method, "frames": [int(f.index) for f in frames]}
+            save_animation(out / f"{t.name}.npz", t.V, t.F, seq, times, meta=meta)
+            write_glb(out / f"{t.name}.glb", t.V, t.F, seq, times, name=t.name)
+    except (OSError, ValueError) as exc:
+        return f"export failed: {exc}"
+    return f"exported {len(frames)} frames per target to {out}/"

@@ -550,18 +550,9 @@ class RetargetApp:
         self._message = f"exporting {len(frames)} frames to {out}/ ..."
 
         def work():
-            from o3dface.export import save_animation, write_glb
+            from .model import export_sequence
 
-            try:
-                times = np.arange(len(frames)) / player.fps
-                for t in model.targets:
-                    seq = np.stack([t.deform(None if f.head is None or neutral is None else f.head - neutral)
-                                    for f in frames])
-                    save_animation(out / f"{t.name}.npz", t.V, t.F, seq, times, meta={"method": model.method})
-                    write_glb(out / f"{t.name}.glb", t.V, t.F, seq, times, name=t.name)
-                msg = f"exported {len(frames)} frames per target to {out}/"
-            except (OSError, ValueError) as exc:
-                msg = f"export failed: {exc}"
+            msg = export_sequence(model, frames, neutral, player.fps, out)
             self.gui.Application.instance.post_to_main_thread(self.window, lambda: setattr(self, "_message", msg))
         threading.Thread(target=work, name="o3dface-export", daemon=True).start()
 

@@ -73,3 +73,21 @@ def test_worker_thread_delivers_requested_frames_with_pictures(model):
         assert ev.wait(60) and got[1].frame.index == 3
     finally:
         w.stop()
+
+
+def test_export_sequence_writes_an_animation_per_target(model, tmp_path):
+    from apps.model import export_sequence
+    from o3dface.export import load_animation
+
+    m, src = model
+    m.method = "RBF"
+    m.rebuild_rigs()
+    frames = [src.frame(i) for i in range(0, 30, 3)]
+    msg = export_sequence(m, frames, m.neutral, src.fps, tmp_path / "out")
+    assert msg == f"exported 10 frames per target to {tmp_path / 'out'}/"
+    for t in m.targets:
+        d = load_animation(tmp_path / "out" / f"{t.name}.npz")
+        assert d["frames"].shape == (10, len(t.V), 3)
+        np.testing.assert_allclose(d["frames"][8], t.deform(frames[8].head - m.neutral), atol=0.05)
+        assert (tmp_path / "out" / f"{t.name}.glb").stat().st_size > 10000
+    assert export_sequence(m, [], m.neutral, 30, tmp_path) == "nothing to export yet: no frames have been read"
