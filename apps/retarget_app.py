@@ -171,6 +171,8 @@ class RetargetApp:
         win.add_child(self.panel)
         win.set_on_layout(self._on_layout)
         win.set_on_close(self._on_close)
+        win.set_on_key(self._on_key)
+        self._ctrl = False
         self.clock = PlaybackClock(max(len(self.player), 0), self.player.fps, loop=True)
         self.w["method"].selected_text = self.model.method
         if getattr(self.player, "neutral", None) is not None and not hasattr(self.player, "tracker"):
@@ -219,6 +221,25 @@ class RetargetApp:
             self._framed = True
             for v in self.views:
                 v.reset_camera()
+
+    def _on_key(self, event):
+        """Space play/pause, Left/Right step, Ctrl+Z undo, Ctrl+Y redo, Ctrl+S save."""
+        gui = self.gui
+        K = gui.KeyName
+        if event.key in (K.LEFT_CONTROL, K.RIGHT_CONTROL):
+            self._ctrl = event.type == gui.KeyEvent.Type.DOWN
+            return False
+        if event.type != gui.KeyEvent.Type.DOWN:
+            return False
+        if self._ctrl:
+            action = {K.Z: self._on_undo, K.Y: self._on_redo, K.S: self._on_save}.get(event.key)
+        else:
+            action = {K.SPACE: self._on_play, K.LEFT: lambda: self._on_step(-1),
+                      K.RIGHT: lambda: self._on_step(1)}.get(event.key)
+        if action is None:
+            return False
+        self.later(action)()
+        return True
 
     def _on_close(self):
         self.worker.stop()
