@@ -278,3 +278,40 @@ def test_pick_a_pair_save_and_play(display, tmp_path):
             app.kill()
         log.close()
         shutil.copy(tmp_path / "app.log", ART / "app.log") if (tmp_path / "app.log").exists() and ART.exists() else None
+
+
+@pytest.mark.slow
+def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path):
+    """`o3dface app` with no arguments: the embedded sample recording, tracked live, drives both
+    targets; the colour frame shows as an inset. (Makes the recording on first use: ~1 min.)"""
+    state = tmp_path / "state.json"
+    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--size", "1000x640", "--render-scale", "0.5",
+                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    try:
+        s1 = _wait(state, lambda s: s["frames_shown"] >= 5 and s["summary"]["median_tracking_ms"] is not None,
+                   300, "tracked frames")
+        origin = _window_origin(display)
+        a = _shot(display, "05-recording-a.png")
+        s2 = _wait(state, lambda s: s["frame"] != s1["frame"] and s["frames_shown"] >= s1["frames_shown"] + 5,
+                   60, "more frames")
+        b = _shot(display, "06-recording-b.png")
+        assert s2["available"] >= s1["available"] >= 5      # frames are read and tracked as it plays
+        s2 = _on_screen(s2, origin)
+        x, y, w, h = s2["views"]["target-a"]["rect"]
+        diff = np.abs(a[y:y + h, x:x + w] - b[y:y + h, x:x + w]).sum(axis=2)
+        assert (diff > 30).mean() > 0.001, "target-a did not change while the recording played"
+        # the colour inset at the source view's lower left shows the camera image, not the background
+        sx, sy, sw, sh = s2["views"]["source"]["rect"]
+        corner = b[sy + sh - 40: sy + sh - 10, sx + 10: sx + 60]
+        assert corner.std() > 10, "no colour inset"
+        print(json.dumps(s2["summary"]))
+    finally:
+        app.send_signal(signal.SIGTERM)
+        try:
+            app.wait(10)
+        except subprocess.TimeoutExpired:
+            app.kill()
+        log.close()
