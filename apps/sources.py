@@ -187,14 +187,13 @@ class TrackedRecording:
         v, u = np.nonzero(D > 0)
         if len(v) == 0:
             return None
-        step = max(1, len(v) // self.cloud_points)
-        v, u = v[::step], u[::step]
         z = D[v, u].astype(np.float64)
         P = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=1)
         head_from_cam = np.linalg.inv(np.asarray(r.pose, np.float64))
         Q = P @ head_from_cam[:3, :3].T + head_from_cam[:3, 3]
-        near = np.linalg.norm(Q, axis=1) < 150.0          # keep the head, drop the background
-        return Q[near].astype(np.float32)
+        Q = Q[np.linalg.norm(Q, axis=1) < 150.0]            # keep the head, drop the background
+        step = max(1, len(Q) // self.cloud_points)
+        return Q[::step].astype(np.float32)
 
 
 def _thumbnail(rgb, width):
