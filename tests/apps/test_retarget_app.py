@@ -264,7 +264,11 @@ def test_pick_a_pair_save_and_play(display, tmp_path):
         s1 = _click_until(display, px_ + pw_ / 2, py_ + ph_ / 2, state,
                           lambda s: s["frame"] is not None and s["frame"] > f0 + 5, "playback", timeout=40)
         a = _shot(display, "03-playing-a.png")
-        s2 = _wait(state, lambda s: s["frame"] > s1["frame"] + 8, 60, "more playback")
+        # the expressions ease in and out: wait for a frame whose shape differs from the first
+        src = ExpressionSource()
+        shape_a = src.frame(s1["frame"]).head
+        s2 = _wait(state, lambda s: np.abs(src.frame(s["frame"]).head - shape_a).max() > 4.0, 60, "another shape")
+        time.sleep(0.3)
         b = _shot(display, "04-playing-b.png")
         x, y, w, h = s["views"]["target-a"]["rect"]
         diff = np.abs(a[y:y + h, x:x + w] - b[y:y + h, x:x + w]).sum(axis=2)
@@ -295,8 +299,9 @@ def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path
                    300, "tracked frames")
         origin = _window_origin(display)
         a = _shot(display, "05-recording-a.png")
-        s2 = _wait(state, lambda s: s["frame"] != s1["frame"] and s["frames_shown"] >= s1["frames_shown"] + 5,
-                   60, "more frames")
+        # about one expression later (the take holds six expressions in 174 frames)
+        s2 = _wait(state, lambda s: abs(s["frame"] - s1["frame"]) >= 25 and s["frames_shown"] >= s1["frames_shown"] + 5,
+                   90, "frames of another expression")
         b = _shot(display, "06-recording-b.png")
         assert s2["available"] >= s1["available"] >= 5      # frames are read and tracked as it plays
         s2 = _on_screen(s2, origin)
