@@ -322,6 +322,7 @@ class RetargetApp:
         w = self.w
         idx = getattr(fd, "index", 0)
         w["frame_label"].text = f"frame {idx + 1} / {len(self.player)}" + (f"  {fd.reason}" if fd.reason else "")
+        w["play"].text = "Pause" if self.clock.playing else "Play"   # also after autoplay / loop end
         if self.clock.playing:            # leave the slider alone while the user scrubs
             w["scrub"].int_value = int(idx)
         st = self.stats
