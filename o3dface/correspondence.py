@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import atomic, controls
-from .mesh import mesh_identity, same_mesh
+from .mesh import mesh_identity, same_mesh, snap_to_vertices
 
 __all__ = ["CorrespondenceError", "Correspondences", "new_correspondences", "load_correspondences",
            "save_correspondences", "to_dict", "from_dict", "suggest", "FORMAT", "SCHEMA_VERSION"]
@@ -265,24 +265,11 @@ def suggest(c, source, target, min_pairs=4, keep_picked=True):
         warp = RBFInterpolator(apply(s, R, t, A) / size, residual / size, kernel="thin_plate_spline",
                                degree=1, smoothing=1e-6)
         P = P + warp(P / size) * size
-    tv = _snap_to_vertices(Vt, Ft, P)
+    tv = snap_to_vertices(Vt, Ft, P)[0]
     if keep_picked:
         tv[picked] = c.target_vertices[picked]
     tv = _dedupe(tv, Vt, P, fixed=set(picked.tolist()) if keep_picked else set())
     return replace(c, target_vertices=tv, target_identity=mesh_identity(Vt, Ft))
-
-
-def _snap_to_vertices(V, F, P):
-    """(k,) int64: nearest vertex of the closest triangle to each point P (k, 3)."""
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
-    ans = scene.compute_closest_points(P.astype(np.float32))
-    tri = F[ans["primitive_ids"].numpy().astype(np.int64)]
-    q = ans["points"].numpy().astype(np.float64)
-    d = np.linalg.norm(V[tri] - q[:, None, :], axis=2)
-    return tri[np.arange(len(P)), d.argmin(axis=1)].astype(np.int64)
 
 
 def _dedupe(tv, V, P, fixed):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "MESH_ENDINGS"]
+__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "MESH_ENDINGS"]
 
 MESH_ENDINGS = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb", ".npz")
 
@@ -150,3 +150,25 @@ def same_mesh(have, want, rtol=1e-4):
     a, b = np.asarray(have["fingerprint"]), np.asarray(want["fingerprint"])
     size = float(np.abs(b[9:12] - b[6:9]).max()) or 1.0
     return bool(np.abs(a - b).max() <= rtol * size)
+
+
+def snap_to_vertices(V, F, P):
+    """Nearest vertex of the closest triangle to each point.
+
+    V : (n, 3) float.  F : (m, 3) int.  P : (k, 3) float.
+    Returns vertices : (k,) int64 and distance : (k,) float64 from each point to the surface.
+    """
+    import open3d as o3d
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    P = np.asarray(P, np.float64).reshape(-1, 3)
+    if len(P) == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
+    ans = scene.compute_closest_points(P.astype(np.float32))
+    tri = F[ans["primitive_ids"].numpy().astype(np.int64)]
+    q = ans["points"].numpy().astype(np.float64)
+    d = np.linalg.norm(V[tri] - q[:, None, :], axis=2)
+    return tri[np.arange(len(P)), d.argmin(axis=1)].astype(np.int64), np.linalg.norm(P - q, axis=1)

@@ -31,6 +31,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from . import atomic
+from .mesh import snap_to_vertices  # noqa: F401  (re-exported)
 
 __all__ = ["MeshlabPPError", "read_pp", "write_pp", "read_pptpl", "write_pptpl", "import_pp",
            "export_pp", "snap_to_vertices", "READERS", "WRITERS"]
@@ -125,28 +126,6 @@ def write_pptpl(path, names):
     lines += [f" <point name={quoteattr(str(n))}/>" for n in names]
     lines.append("</PickPointTemplate>")
     return atomic.write_text(path, "\n".join(lines) + "\n")
-
-
-def snap_to_vertices(V, F, P):
-    """Nearest vertex of the closest triangle to each point.
-
-    V : (n, 3) float.  F : (m, 3) int.  P : (k, 3) float.
-    Returns vertices : (k,) int64 and distance : (k,) float64 from each point to the surface.
-    """
-    import open3d as o3d
-
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
-    P = np.asarray(P, np.float64).reshape(-1, 3)
-    if len(P) == 0:
-        return np.zeros(0, np.int64), np.zeros(0)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
-    ans = scene.compute_closest_points(P.astype(np.float32))
-    tri = F[ans["primitive_ids"].numpy().astype(np.int64)]
-    q = ans["points"].numpy().astype(np.float64)
-    d = np.linalg.norm(V[tri] - q[:, None, :], axis=2)
-    return tri[np.arange(len(P)), d.argmin(axis=1)].astype(np.int64), np.linalg.norm(P - q, axis=1)
 
 
 def import_pp(path, c, mesh, side="target", max_distance=None):

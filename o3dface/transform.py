@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["similarity_fit", "apply"]
+__all__ = ["similarity_fit", "rigid_fit", "apply"]
 
 
 def similarity_fit(A, B, weights=None, scale=True):
@@ -38,6 +38,12 @@ def similarity_fit(A, B, weights=None, scale=True):
     s = float(np.trace(np.diag(S) @ D) / var_a) if scale else 1.0
     t = mb - s * R @ ma
     return s, R, t
+
+
+def rigid_fit(A, B, weights=None):
+    """Weighted rigid fit B ~ A @ R.T + t: (R (3, 3) float64, t (3,) float64)."""
+    _, R, t = similarity_fit(A, B, weights, scale=False)
+    return R, t
 
 
 def apply(s, R, t, P):

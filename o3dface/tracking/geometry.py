@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..transform import rigid_fit, similarity_fit  # noqa: F401  (re-exported: the tracker's fits)
+
 __all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics",
            "vertex_normals", "view_cosines", "shrink_along_rays"]
 
@@ -101,29 +103,6 @@ def lift_without_depth(landmarks_px, K, reference):
     Z0 = f * spread_mm / max(spread_px, 1e-9)
     d = Z0 + (P[:, 2] - P[:, 2].mean()) * Z0 / f
     return _backproject(P, d, K)
-
-
-def similarity_fit(A, B, w=None, scale=True):
-    """Weighted fit B ~ s R A + t (Umeyama). A, B : (n, 3) float64; w : (n,) float64 >= 0.
-
-    Returns (s float, R (3, 3) float64 proper rotation, t (3,) float64).
-    """
-    w = np.ones(len(A)) if w is None else np.asarray(w, np.float64)
-    w = w / w.sum()
-    ca, cb = w @ A, w @ B
-    A0, B0 = A - ca, B - cb
-    C = (B0 * w[:, None]).T @ A0
-    U, S, Vt = np.linalg.svd(C)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = float((S * np.diag(D)).sum() / (w @ (A0 ** 2).sum(1))) if scale else 1.0
-    return s, R, cb - s * R @ ca
-
-
-def rigid_fit(A, B, w=None):
-    """Weighted rigid fit B ~ R A + t: (R (3, 3), t (3,)), float64."""
-    _, R, t = similarity_fit(A, B, w, scale=False)
-    return R, t
 
 
 def vertex_normals(V, F):
