@@ -50,6 +50,10 @@ def main(argv=None):
             except UserError as exc:
                 print(f"o3dface {' '.join(words)}: error: {exc}", file=sys.stderr)
                 return 2
+            except OSError as exc:  # unwritable output folder, full disk, permissions: the user's to fix
+                where = f": {exc.filename}" if exc.filename else ""
+                print(f"o3dface {' '.join(words)}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+                return 2
             except KeyboardInterrupt:
                 print("interrupted", file=sys.stderr)
                 return 130

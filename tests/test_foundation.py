@@ -110,3 +110,12 @@ def test_obj_reader_keeps_file_vertex_order(tmp_path):
     p.write_text("v 0 0 0\nv 1 0 x\nf 1 2 3\n")
     with pytest.raises(MeshError, match="malformed OBJ at line 2"):
         load_mesh(p)
+
+
+def test_an_unwritable_output_is_one_line_not_a_traceback(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "o3dface", "bench", "deform", "--quick", "--out", str(blocker / "out")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [f"o3dface bench deform: error: Not a directory: {blocker / 'out'}"]
