@@ -51,8 +51,9 @@ def _parser():
     p.add_argument("--measure", type=float, default=0.0, metavar="SECONDS",
                    help="play for SECONDS, print the frame rate and where the time goes, then quit")
     p.add_argument("--paused", action="store_true", help="start paused")
-    p.add_argument("--render-scale", type=float, default=1.0,
-                   help="rendered pixels per screen pixel (below 1 is faster on a CPU)")
+    p.add_argument("--render-scale", default="auto",
+                   help="rendered pixels per screen pixel (below 1 is faster on a CPU), or 'auto' (default): "
+                        "start at 1 and lower it while drawing the views takes over 50 ms a frame")
     return p
 
 
@@ -76,8 +77,13 @@ def main(argv=None):
         raise UserError(str(exc)) from None
     model.method = args.method
     player, title = _open_player(args, UserError)
-    if not 0.1 <= args.render_scale <= 2.0:
-        raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
+    if args.render_scale != "auto":
+        try:
+            args.render_scale = float(args.render_scale)
+        except ValueError:
+            raise UserError(f"--render-scale must be 'auto' or a number, got {args.render_scale!r}") from None
+        if not 0.1 <= args.render_scale <= 2.0:
+            raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
                       paused=args.paused, render_scale=args.render_scale)
     code = app.run()
@@ -124,7 +130,8 @@ class RetargetApp:
         self.size = size
         self.measure = float(measure)
         self.start_paused = paused
-        self.render_scale = float(render_scale)
+        self.auto_scale = render_scale == "auto"
+        self.render_scale = 1.0 if self.auto_scale else float(render_scale)
         self.state_path = os.environ.get("O3DFACE_APP_STATE")
         self.n_frames = max(len(player), 1) if not hasattr(player, "expected") else (player.expected or 1)
         self.stats = {"interval": [], "apply": [], "deform": [], "render": [], "track": []}
@@ -307,6 +314,8 @@ class RetargetApp:
             self._last_shown = now
             self.stats["deform"].append(res.deform_ms)
             self.stats["render"].append(res.render_ms)
+            if self.auto_scale:
+                self._adapt_render_scale()
             if getattr(fd, "track_ms", 0):
                 self.stats["track"].append(fd.track_ms)
             self._update_labels(fd)
@@ -317,6 +326,26 @@ class RetargetApp:
             self.worker.shown()
         if self.state_path and time.perf_counter() - self._last_state > 0.25:
             self._write_state()
+
+    RENDER_BUDGET_MS = 50.0     # drawing all views; the rest of a frame is the window's own redraw
+    MIN_AUTO_SCALE = 0.5        # below this, labels and markers get hard to read
+
+    def _adapt_render_scale(self):
+        """'auto' render scale: every 10 drawn frames, move the scale so that drawing the views
+        takes about RENDER_BUDGET_MS (time goes with pixels, i.e. with scale squared)."""
+        r = self.stats["render"]
+        if len(r) % 10 or len(r) < 10:
+            return
+        m = float(np.median(r[-10:]))
+        if m <= 0:
+            return
+        if m > self.RENDER_BUDGET_MS or (m < 0.5 * self.RENDER_BUDGET_MS and self.render_scale < 1.0):
+            new = self.render_scale * np.sqrt(0.9 * self.RENDER_BUDGET_MS / m)
+            new = float(np.clip(new, self.MIN_AUTO_SCALE, 1.0))
+            if abs(new - self.render_scale) > 0.05 * self.render_scale:
+                self.render_scale = new
+                for v in self.views:
+                    v.scale = new
 
     def _update_labels(self, fd):
         w = self.w
