@@ -34,6 +34,8 @@ METHODS = {
     "Laplacian (uniform)": ("laplacian", {"weights": "uniform"}),
     "Laplacian (convex)": ("laplacian", {"weights": "convex"}),
     "Laplacian (cotan)": ("laplacian", {"weights": "cotan"}),
+    # the most accurate on the sample (o3dface evaluate quality): the mesh's open rim held at rest
+    "Laplacian (convex, rim held)": ("laplacian", {"weights": "convex", "anchors": "boundary"}),
 }
 METHOD_LABELS = tuple(METHODS)
 

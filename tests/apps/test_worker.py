@@ -44,7 +44,19 @@ def test_method_change_rebuilds_and_changes_the_result(model):
     b = w.compute(src.frame(25)).targets[0]
     assert np.abs(a - b).max() > 0.1
     assert m.rebuild_rigs() == {}                        # up to date: nothing rebuilt
-    assert len(METHOD_LABELS) == 6
+
+
+def test_every_method_in_the_chooser_builds_with_its_options():
+    from apps.model import METHODS
+    from o3dface.deform import make_deformer
+    from o3dface.sample import load_target
+
+    t = load_target("target-a")
+    controls = np.arange(0, len(t.V), len(t.V) // 38)[:38]
+    for label in METHOD_LABELS:
+        name, options = METHODS[label]
+        d = make_deformer(name, t.V, t.F, controls, **options)
+        assert all(d.options[k] == v for k, v in options.items()), label
 
 
 def test_worker_thread_delivers_requested_frames_with_pictures(model):
