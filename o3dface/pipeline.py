@@ -177,6 +177,8 @@ def prepare(spec):
     if spec.glb_basis not in ("frames", "pca"):
         _fail(f"unknown glTF basis {spec.glb_basis!r}; known: frames, pca")
     check_method(spec.method, spec.options)
+    if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
+        _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
     if not spec.targets:
         _fail("no target given (--target)")
     targets = [load_target_spec(t) for t in spec.targets]
@@ -474,8 +476,9 @@ def _take_from_doc(doc, where, base, out, defaults):
     if not isinstance(doc, dict):
         _fail(f"{where}: must be an object")
     d = {**defaults, **doc}
-    if "recording" not in d:
+    if d.get("recording") is None:
         _fail(f"{where}: has no 'recording'")
+    _check_take_values(d, where)
     rec = Path(d["recording"])
     rec = rec if rec.is_absolute() or ":" in str(rec) else base / rec
     targets = d.get("targets")
@@ -485,8 +488,11 @@ def _take_from_doc(doc, where, base, out, defaults):
     for j, t in enumerate(targets):
         if isinstance(t, str):
             t = {"target": t}
-        if not isinstance(t, dict) or "target" not in t:
+        if not isinstance(t, dict) or not isinstance(t.get("target"), str):
             _fail(f"{where}: target {j} must be a name, a path or an object with 'target'")
+        for key in ("correspondences", "name"):
+            if t.get(key) is not None and not isinstance(t[key], str):
+                _fail(f"{where}: target {j}: '{key}' must be a string")
         tgt = t["target"]
         from .sample import TARGET_NAMES
 
@@ -508,6 +514,29 @@ def _take_from_doc(doc, where, base, out, defaults):
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
                     glb_basis=str(d.get("glb_basis", "frames")))
+
+
+_TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_schema/manifest.schema.json
+    "recording": (str, "a string"), "name": (str, "a string"), "out": (str, "a string"),
+    "method": (str, "a string"), "options": (dict, "an object"), "formats": ((list, str), "a list of formats"),
+    "neutral_frames": (int, "an integer >= 0"), "filter": (bool, "true or false"),
+    "glb_basis": (str, "a string"),
+}
+
+
+def _check_take_values(d, where):
+    """PipelineError for a take value of the wrong type (a manifest is JSON: anything goes)."""
+    for key, (kind, what) in _TAKE_VALUES.items():
+        v = d.get(key)
+        if v is None:
+            continue
+        ok = isinstance(v, kind) and not (kind is int and isinstance(v, bool))
+        if key == "neutral_frames":
+            ok = ok and v >= 0
+        if key == "formats" and isinstance(v, list):
+            ok = all(isinstance(f, str) for f in v)
+        if not ok:
+            _fail(f"{where}: '{key}' must be {what}, got {v!r}")
 
 
 def load_manifest(path, out, defaults=None):

@@ -101,6 +101,8 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
         (["--recording", str(rec), "--target", "target-a", "--formats", "fbx"],
          "unknown output format 'fbx'; known: obj, ply, npz, glb, csv"),
         (["--recording", str(rec), "--target", "target-a", "--option", "sigma=-3"], "method 'rbf' on target-a: "),
+        (["--recording", str(rec), "--target", "target-a", "--neutral-frames", "-1"],
+         r"neutral frames must be an integer >= 0 \(--neutral-frames\), got -1"),
     ]
     import re
 
@@ -214,6 +216,19 @@ def test_a_failing_take_is_reported_and_the_others_finish(tmp_path, capsys):
     ('{"format": "o3dface.manifest", "version": 1, "takes": [{"targets": ["target-a"]}]}', "take 0: has no 'recording'"),
     ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz"}]}',
      "take 0: 'targets' must be a non-empty list"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": 5, "targets": ["target-a"]}]}',
+     "take 0: 'recording' must be a string, got 5"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": [{"target": 5}]}]}',
+     "take 0: target 0 must be a name, a path or an object with 'target'"),
+    ('{"format": "o3dface.manifest", "version": 1, "defaults": {"neutral_frames": "ten"}, '
+     '"takes": [{"recording": "a.npz", "targets": ["target-a"]}]}',
+     "take 0: 'neutral_frames' must be an integer >= 0, got 'ten'"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": ["target-a"], '
+     '"options": "sigma=3"}]}', "take 0: 'options' must be an object, got 'sigma=3'"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": ["target-a"], '
+     '"filter": "no"}]}', "take 0: 'filter' must be true or false, got 'no'"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": ["target-a"], '
+     '"formats": 5}]}', "take 0: 'formats' must be a list of formats, got 5"),
 ])
 def test_manifest_errors(tmp_path, capsys, text, message):
     p = tmp_path / "m.json"
