@@ -136,6 +136,18 @@ def depth_to_mm(depth, scale):
     return (np.asarray(depth, np.float32) * np.float32(1000.0 / scale)).astype(np.float32)
 
 
+def positive_number(value, name, where):
+    """float(value) if it is a positive finite number, else SourceError "<where>: <name> must be
+    a positive number, got <value>" (fps, depth scales read from files)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = float("nan")
+    if not (np.isfinite(x) and x > 0):
+        raise SourceError(f"{where}: {name} must be a positive number, got {value!r}")
+    return x
+
+
 def check_frame_images(color, depth, size=None):
     """Reason string a colour/depth pair is unusable, or None. size: (H, W) expected."""
     if color is None:

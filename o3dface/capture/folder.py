@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3dface.capture import Frame, Source, SourceError, check_frame_images, depth_to_mm
+from o3dface.capture import Frame, Source, SourceError, check_frame_images, depth_to_mm, positive_number
 
 __all__ = ["FolderSource", "read_intrinsic_json", "COLOR_DIRS", "INTRINSIC_NAMES"]
 
@@ -66,8 +66,9 @@ class FolderSource(Source):
         ij = next((self.path / n for n in INTRINSIC_NAMES if (self.path / n).is_file()), None)
         if ij is not None:
             self.K, self.size, extras = read_intrinsic_json(ij)
-        self.depth_scale = float(depth_scale or extras.get("depth_scale", 1000.0))
-        self.fps = float(fps or extras.get("fps", 30.0))
+        where = ij or self.path
+        self.depth_scale = positive_number(depth_scale or extras.get("depth_scale", 1000.0), "depth_scale", where)
+        self.fps = positive_number(fps or extras.get("fps", 30.0), "fps", where)
         depth_dir = self.path / "depth"
         self.depths = None
         if depth_dir.is_dir():

@@ -96,3 +96,14 @@ def test_malformed_intrinsic_json_is_one_clear_error(tmp_path):
     (tmp_path / "intrinsic.json").write_text("{truncated")
     with pytest.raises(ValueError, match="not an Open3D intrinsic JSON"):
         open_source(tmp_path)
+
+
+@pytest.mark.parametrize("key, value", [("fps", 0), ("fps", -15.0), ("fps", None), ("depth_scale", 0),
+                                        ("depth_scale", "mm")])
+def test_bad_fps_or_depth_scale_in_the_intrinsic_json_is_one_clear_error(tmp_path, key, value):
+    make_folder(tmp_path, n=1)
+    doc = json.loads((tmp_path / "intrinsic.json").read_text())
+    doc[key] = value
+    (tmp_path / "intrinsic.json").write_text(json.dumps(doc))
+    with pytest.raises(SourceError, match=f"intrinsic.json: {key} must be a positive number, got {value!r}$"):
+        open_source(tmp_path)
