@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import csv
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from o3dface.capture import Frame, Source, SourceError
+from o3dface.capture import Frame, Source, SourceError, positive_number
 
 __all__ = ["LandmarkSource", "read_landmark_stream", "write_landmark_stream", "UNITS"]
 
@@ -29,7 +30,7 @@ FORMAT = "o3dface-landmark-stream"
 
 
 def _units(u, path):
-    if u not in UNITS:
+    if not isinstance(u, str) or u not in UNITS:
         raise SourceError(f"{path}: unknown units {u!r} (known: mm, cm, m)")
     return UNITS[u]
 
@@ -49,7 +50,7 @@ def _read_csv(path, units):
                 except (TypeError, ValueError):
                     raise SourceError(f"{path}: line {line}: not numbers") from None
                 rows.setdefault(f, [t, {}])[1][k] = xyz
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise SourceError(f"{path}: cannot read ({exc})") from None
     frames = []
     for f in sorted(rows):
@@ -83,9 +84,9 @@ def _read_npz(path, units):
         with np.load(path, allow_pickle=False) as d:
             P = np.asarray(d["points"], np.float64)
             ts = np.asarray(d["timestamps"], np.float64) if "timestamps" in d.files else None
-            fps = float(d["fps"]) if "fps" in d.files else None
+            fps = d["fps"][()] if "fps" in d.files else None
             units = str(d["units"]) if "units" in d.files else units
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise SourceError(f"{path}: not a landmark NPZ with a (T, N, 3) 'points' array ({exc})") from None
     if P.ndim != 3 or P.shape[2] != 3:
         raise SourceError(f"{path}: 'points' must be (T, N, 3), got {P.shape}")
@@ -113,6 +114,8 @@ class LandmarkSource(Source):
         super().__init__()
         self.path = Path(path)
         self.frames, file_fps, self.scale = read_landmark_stream(path, units)
+        if file_fps is not None:
+            file_fps = positive_number(file_fps, "fps", path)
         ts = np.array([t for _, t, _ in self.frames], np.float64)
         steps = np.diff(ts[np.isfinite(ts)])
         from_times = 1.0 / np.median(steps) if len(steps) and np.median(steps) > 0 else None

@@ -44,11 +44,27 @@ def test_bad_landmark_frames_are_skipped(tmp_path):
     ("c.json", "[1, 2]", 'not a landmark stream \\(needs "format": "o3dface-landmark-stream"'),
     ("d.json", "{oops", "not a JSON file"),
     ("e.npz", "not a zip", "not a landmark NPZ"),
+    ("f.npz", "", r"f.npz: not a landmark NPZ with a \(T, N, 3\) 'points' array \(No data left in file\)"),
+    ("g.npz", "PK\x03\x04 truncated", r"g.npz: not a landmark NPZ with a \(T, N, 3\) 'points' array"),
+    ("h.json", '{"format": "o3dface-landmark-stream", "version": 1, "fps": "fast", "frames": [{"points": [[1, 2, 3]]}]}',
+     "h.json: fps must be a positive number, got 'fast'$"),
+    ("i.json", '{"format": "o3dface-landmark-stream", "version": 1, "fps": -30, "frames": [{"points": [[1, 2, 3]]}]}',
+     "i.json: fps must be a positive number, got -30$"),
+    ("j.json", '{"format": "o3dface-landmark-stream", "version": 1, "units": ["m"], "frames": []}',
+     r"j.json: unknown units \['m'\] \(known: mm, cm, m\)"),
 ])
 def test_malformed_landmark_files(tmp_path, name, text, message):
     (tmp_path / name).write_text(text)
     with pytest.raises(SourceError, match=message):
         open_source(tmp_path / name)
+
+
+def test_npz_fps_that_is_not_one_positive_number_is_one_clear_error(tmp_path):
+    np.savez(tmp_path / "s.npz", points=np.zeros((2, 4, 3)), fps=np.array([25.0, 30.0]))
+    with pytest.raises(SourceError, match=r"s.npz: fps must be a positive number, got array\(\[25., 30.\]\)"):
+        open_source(tmp_path / "s.npz")
+    np.savez(tmp_path / "s.npz", points=np.zeros((2, 4, 3)), fps=25.0)
+    assert open_source(tmp_path / "s.npz").fps == 25.0
 
 
 def test_landmark_schema_describes_the_json_writer(tmp_path):
