@@ -142,13 +142,21 @@ class LandmarkSource(Source):
 
 
 def write_landmark_stream(path, points, timestamps=None, fps=30.0):
-    """Write (T, N, 3) mm points as a landmark stream; the format follows the ending."""
+    """Write (T, N, 3) mm points as a landmark stream; the format follows the ending.
+
+    timestamps : (T,) float64 seconds, or None for index / fps.   fps : float > 0.
+    """
     from o3dface import atomic
 
     P = np.asarray(points, np.float64)
     if P.ndim != 3 or P.shape[2] != 3:
         raise ValueError(f"points must be (T, N, 3), got {P.shape}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    fps = float(fps)
     ts = np.arange(len(P)) / fps if timestamps is None else np.asarray(timestamps, np.float64)
+    if ts.shape != (len(P),):
+        raise ValueError(f"timestamps must be ({len(P)},), one per frame, got {ts.shape}")
     ending = Path(path).suffix.lower()
     if ending == ".npz":
         return atomic.save_npz(path, points=P, timestamps=ts, fps=np.float64(fps), units=np.str_("mm"))

@@ -67,6 +67,19 @@ def test_npz_fps_that_is_not_one_positive_number_is_one_clear_error(tmp_path):
     assert open_source(tmp_path / "s.npz").fps == 25.0
 
 
+def test_writer_checks_its_input(tmp_path):
+    with pytest.raises(ValueError, match=r"points must be \(T, N, 3\), got \(2, 3\)"):
+        write_landmark_stream(tmp_path / "s.csv", np.zeros((2, 3)))
+    with pytest.raises(ValueError, match=r"timestamps must be \(2,\), one per frame, got \(3,\)"):
+        write_landmark_stream(tmp_path / "s.csv", np.zeros((2, 4, 3)), timestamps=[0.0, 0.1, 0.2])
+    with pytest.raises(ValueError, match="fps must be a positive number, got 0"):
+        write_landmark_stream(tmp_path / "s.json", np.zeros((2, 4, 3)), fps=0)
+    assert not list(tmp_path.iterdir())  # nothing written
+    ts = [0.0, 0.05]
+    src = open_source(write_landmark_stream(tmp_path / "s.json", np.zeros((2, 4, 3)), timestamps=ts, fps=np.float32(20)))
+    assert [f.timestamp for f in src] == ts and src.fps == 20.0
+
+
 def test_landmark_schema_describes_the_json_writer(tmp_path):
     import json
     from pathlib import Path
