@@ -305,35 +305,38 @@ def run_take(spec, report=None):
     if isinstance(spec, dict):
         spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
     formats, targets, rigs, src = prepare(spec)
-    out = Path(spec.out)
-    partial = out / PARTIAL
-    config = _config(spec, targets)
-    t_start = time.perf_counter()
-    resumed_from = 0
-    if spec.resume and (partial / "config.json").is_file():
-        old = json.loads((partial / "config.json").read_text())
-        if old != json.loads(json.dumps(config)):
+    try:                               # until the tracking loop's `with src` owns the source
+        out = Path(spec.out)
+        partial = out / PARTIAL
+        config = _config(spec, targets)
+        t_start = time.perf_counter()
+        resumed_from = 0
+        if spec.resume and (partial / "config.json").is_file():
+            old = json.loads((partial / "config.json").read_text())
+            if old != json.loads(json.dumps(config)):
+                _fail(f"{out}: the interrupted run there was made with other settings; run without --resume "
+                      "to start over")
+            log = TrackLog.load(partial)
+            resumed_from = len(log)
+        elif spec.resume and (out / "run.json").is_file():
+            summary = json.loads((out / "run.json").read_text())
+            summary["resumed"] = "already complete"
             src.close()
-            _fail(f"{out}: the interrupted run there was made with other settings; run without --resume "
-                  "to start over")
-        log = TrackLog.load(partial)
-        resumed_from = len(log)
-    elif spec.resume and (out / "run.json").is_file():
-        src.close()
-        summary = json.loads((out / "run.json").read_text())
-        summary["resumed"] = "already complete"
-        return summary
-    else:
-        _start_over(out, targets)
-        atomic.write_json(partial / "config.json", config)
-        log = TrackLog(partial)
-    for p in out.rglob(".*.tmp*") if out.is_dir() else ():
-        p.unlink(missing_ok=True)       # temp files of a killed writer (never a finished name)
+            return summary
+        else:
+            _start_over(out, targets)
+            atomic.write_json(partial / "config.json", config)
+            log = TrackLog(partial)
+        for p in out.rglob(".*.tmp*") if out.is_dir() else ():
+            p.unlink(missing_ok=True)       # temp files of a killed writer (never a finished name)
 
-    # -- capture + tracking ------------------------------------------------------------
-    tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
-    if log.neutral is not None:
-        tracker.set_neutral(log.neutral)
+        # -- capture + tracking ------------------------------------------------------------
+        tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
+        if log.neutral is not None:
+            tracker.set_neutral(log.neutral)
+    except BaseException:
+        src.close()
+        raise
     try:
         total = len(src)
     except TypeError:                  # live sources and some streams have no length

@@ -277,3 +277,31 @@ def test_rendered_rgbd_recording_end_to_end(short_recording, tmp_path, capsys):
     assert g.meshes[0].extras["targetNames"][0] == "pc_000"
     rows = (out / "frames.csv").read_text().splitlines()
     assert len(rows) == 37 and all(r.split(",")[2] == "1" for r in rows[1:])
+
+
+def test_the_recording_is_closed_when_a_take_fails_before_tracking(tmp_path, monkeypatch):
+    rec, _ = make_stream(tmp_path / "take.npz", T=4)
+    opened = []
+    real_open = pipeline.open_recording
+
+    def spy(path):
+        src = real_open(path)
+        real_close = src.close
+        src.closes = 0
+
+        def close():
+            src.closes += 1
+            real_close()
+        src.close = close
+        opened.append(src)
+        return src
+
+    def full_disk(out, targets):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pipeline, "open_recording", spy)
+    monkeypatch.setattr(pipeline, "_start_over", full_disk)
+    spec = pipeline.TakeSpec(str(rec), [pipeline.TargetSpec("target-a")], str(tmp_path / "out"), filter=False)
+    with pytest.raises(OSError, match="No space left"):
+        pipeline.run_take(spec)
+    assert len(opened) == 1 and opened[0].closes == 1
