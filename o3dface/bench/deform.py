@@ -59,11 +59,13 @@ def main(argv=None):
         env = {**os.environ, **{v: "1" for v in THREAD_VARS}}
         argv = list(sys.argv[1:] if argv is None else argv)
         return subprocess.call([sys.executable, "-m", "o3dface", "bench", "deform", *argv], env=env)
-    frames = args.frames or (20 if args.quick else 100)
+    frames = args.frames if args.frames is not None else (20 if args.quick else 100)
     subdiv = args.max_subdiv if args.max_subdiv is not None else (1 if args.quick else 3)
-    budget = args.budget or (0.5 if args.quick else 3.0)
+    budget = args.budget if args.budget is not None else (0.5 if args.quick else 3.0)
     if frames < 3 or not 0 <= subdiv <= 4:
         raise UserError("--frames must be at least 3 and --max-subdiv in 0..4")
+    if not budget > 0:
+        raise UserError(f"--budget must be a positive number of seconds, got {budget}")
     try:
         rows, traces = run(frames=frames, max_subdiv=subdiv, budget=budget, log=print)
     except MemoryError:

@@ -65,6 +65,10 @@ def test_quick_run_writes_csv_and_png(tmp_path, one_thread, capsys):
 
 
 def test_bad_arguments_are_one_line_errors(one_thread):
+    for argv in (["--frames", "2"], ["--frames", "0"], ["--max-subdiv", "5"]):
+        with pytest.raises(UserError) as e:
+            bench.main(argv)
+        assert str(e.value) == "--frames must be at least 3 and --max-subdiv in 0..4"
     with pytest.raises(UserError) as e:
-        bench.main(["--frames", "2"])
-    assert str(e.value) == "--frames must be at least 3 and --max-subdiv in 0..4"
+        bench.main(["--budget", "0"])
+    assert str(e.value) == "--budget must be a positive number of seconds, got 0.0"
