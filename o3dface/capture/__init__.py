@@ -81,6 +81,7 @@ class Source:
         self.close()
 
 
+DEVICES = ("webcam", "realsense", "azure-kinect", "kinect")
 VIDEO_ENDINGS = (".mp4", ".avi", ".mov", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv")
 LANDMARK_ENDINGS = (".csv", ".json", ".npz")
 
@@ -89,20 +90,20 @@ def open_source(path, **options):
     """Open any frame source by path or device name; SourceError (a ValueError) if unreadable.
 
     path : a folder (image-folder RGB-D), a file ending in .bag / .mkv / a video ending /
-        .csv .json .npz (landmark stream), or a device: 'webcam' / 'webcam:N', 'realsense',
-        'azure-kinect'.
+        .csv .json .npz (landmark stream), or a device, optionally with its number N:
+        'webcam[:N]', 'realsense[:N]', 'azure-kinect[:N]' (or 'kinect[:N]').
     options : passed to the reader (e.g. depth_scale=1000.0, fps=30.0 for folders).
     """
     name = str(path)
-    low = name.lower()
-    if low == "webcam" or low.startswith("webcam:"):
+    device = parse_device(name)
+    if device is not None and device[0] == "webcam":
         from o3dface.capture.video import VideoSource
 
-        return VideoSource(int(low.split(":", 1)[1]) if ":" in low else 0, **options)
-    if low in ("realsense", "azure-kinect", "kinect") or low.startswith(("realsense:", "azure-kinect:")):
+        return VideoSource(device[1], **options)
+    if device is not None:
         from o3dface.capture import sensors
 
-        return sensors.open_sensor(low, **options)
+        return sensors.open_sensor(name, **options)
     p = Path(path)
     if not p.exists():
         raise SourceError(f"no such file or folder: {name}")
@@ -129,6 +130,17 @@ def open_source(path, **options):
         return VideoSource(p, **options)
     known = ", ".join((".bag", ".mkv") + LANDMARK_ENDINGS + VIDEO_ENDINGS)
     raise SourceError(f"cannot read {name}: unknown file ending {ending!r} (known: a folder, {known})")
+
+
+def parse_device(name):
+    """(kind, number) for a device name 'webcam', 'realsense', 'azure-kinect' or 'kinect',
+    optionally ':N'; None for anything else (a path). SourceError when N is not a number."""
+    kind, colon, num = str(name).lower().partition(":")
+    if kind not in DEVICES:
+        return None
+    if colon and not num.isdigit():
+        raise SourceError(f"{name}: the device number after ':' must be a whole number (e.g. {kind}:0)")
+    return kind, int(num or 0)
 
 
 def depth_to_mm(depth, scale):

@@ -239,9 +239,10 @@ class AzureKinectSource(Source):
 
 
 def open_sensor(name, **options):
-    """A live sensor by name: 'realsense[:N]' or 'azure-kinect[:N]' / 'kinect'."""
-    kind, _, num = name.partition(":")
-    device = int(num) if num else 0
+    """A live sensor by name: 'realsense[:N]' or 'azure-kinect[:N]' / 'kinect[:N]'."""
+    from o3dface.capture import parse_device
+
+    kind, device = parse_device(name)
     if kind == "realsense":
         return RealSenseSource(device, **options)
     return AzureKinectSource(device, **options)

@@ -70,6 +70,21 @@ def test_missing_webcam_is_a_message():
         open_source("webcam:7")
 
 
+@pytest.mark.parametrize("name", ["webcam:x", "realsense:first", "azure-kinect:", "kinect:-1"])
+def test_a_device_number_that_is_not_a_number_is_one_clear_error(name):
+    kind = name.partition(":")[0]
+    with pytest.raises(SourceError, match=f"^{name}: the device number after ':' must be a whole number \\(e.g. {kind}:0\\)$"):
+        open_source(name)
+
+
+def test_device_names_and_numbers():
+    from o3dface.capture import parse_device
+
+    assert parse_device("webcam") == ("webcam", 0) and parse_device("Webcam:2") == ("webcam", 2)
+    assert parse_device("kinect:1") == ("kinect", 1) and parse_device("realsense:3") == ("realsense", 3)
+    assert parse_device("take1/") is None and parse_device("c:/takes/a.bag") is None
+
+
 def test_open3d_rgbd_images_become_frames_in_mm():
     """What the .bag / .mkv / sensor readers hand over (legacy and tensor RGBDImage)."""
     import open3d as o3d
