@@ -256,6 +256,9 @@ class FaceTracker:
             if P.shape != (NUM_LANDMARKS, 3):
                 res.reason = f"landmark stream has {len(P)} points; this tracker needs 468"
                 return res
+            if not np.all(np.isfinite(P)):
+                res.reason = "non-finite landmarks"
+                return res
             res.points, res.depth_source = P.copy(), "landmarks"
             K = None
         else:

@@ -155,6 +155,10 @@ def test_bad_and_faceless_frames_give_reasons_not_errors():
     assert not r.ok and r.reason == "no face" and r.index == 3
     r = tr.process(Frame(landmarks=np.zeros((121, 3))))
     assert r.reason == "landmark stream has 121 points; this tracker needs 468"
+    P = canonical_mesh()[0] * [1, -1, -1] + [0, 0, 600]
+    P[7] = np.nan
+    r = tr.process(Frame(landmarks=P))
+    assert not r.ok and r.reason == "non-finite landmarks"
 
 
 def test_468_point_landmark_streams_skip_the_models():
