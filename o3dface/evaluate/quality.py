@@ -521,6 +521,8 @@ def main(argv=None):
                                                 adjust=src == "cross-target"))
     if args.recording and ({"true-source", "tracked"} & set(args.sources)):
         cases += recording_cases(args.recording, targets, ctrl, args.sources, log)
+    if not cases:
+        raise UserError("nothing to evaluate: no frames from the sources " + ", ".join(args.sources))
     t0 = time.perf_counter()
     rows, errors, failed = evaluate(cases, geos, args.methods, log)
     for f in failed:
@@ -583,8 +585,11 @@ def track_recording(rec, log=None):
             if log and (frame.index + 1) % 50 == 0:
                 log(f"  tracked {frame.index + 1}/{len(rec)} frames")
     heads = np.stack(heads)
-    ok = np.array(ok)
-    neutral = tr.neutral if tr.neutral is not None else np.nanmedian(heads[ok], axis=0)
+    ok = np.array(ok, bool)
+    if tr.neutral is not None:
+        neutral = tr.neutral
+    else:
+        neutral = np.median(heads[ok], axis=0) if ok.any() else np.full((468, 3), np.nan)
     return heads, neutral, ok
 
 
@@ -594,7 +599,8 @@ def recording_cases(recording, targets, ctrl, sources, log=None):
       'true-source': the performer's true control displacements (true_control_displacements:
                      surface points under the control landmarks of frame 0), retargeted;
       'tracked':     o3dface.tracking.FaceTracker on the frames, retargeted (the whole chain).
-    A frame the tracker lost is left out of 'tracked' (and counted in the note)."""
+    A frame the tracker lost is left out of 'tracked' (and counted in the note); when it lost
+    every one of them, 'tracked' is skipped with a message to `log`."""
     from ..cli import UserError
     from ..controls import source_vertices
     from ..retarget import Retargeter
@@ -630,7 +636,10 @@ def recording_cases(recording, targets, ctrl, sources, log=None):
         heads, neutral, ok = track_recording(rec, log)
         keep = idx[ok[idx]]
         D = heads[keep][:, src_ids] - neutral[src_ids]
-        for name, t in targets.items():
+        if not len(keep) and log:
+            log(f"tracked: skipped, the tracker lost all {len(idx)} frames that hold an expression "
+                f"({int(ok.sum())}/{len(ok)} frames tracked)")
+        for name, t in (targets.items() if len(keep) else ()):
             rt = Retargeter(neutral[src_ids], t.V[ctrl[name]])
             Vt = _truth_from_weights(t, rec.expression_names, rec.weights[keep])
             cases.append(Case(name, "tracked", [str(e) for e in rec.expression[keep]], Vt, rt(D),

@@ -134,3 +134,16 @@ def test_recording_sources_true_and_tracked(short_recording, geo_a):
     assert s[("rbf", "true-source")]["err_moving"] < 0.6 * s[("rest", "true-source")]["err_moving"]
     assert s[("rbf", "tracked")]["err_moving"] < 0.95 * s[("rest", "tracked")]["err_moving"]
     assert s[("rbf", "true-source")]["err_moving"] < s[("rbf", "tracked")]["err_moving"]
+
+
+def test_tracked_source_is_skipped_with_a_message_when_every_held_frame_is_lost(short_recording, geo_a,
+                                                                              monkeypatch):
+    t, geo = geo_a
+    lost = lambda rec, log=None: (np.full((len(rec), 468, 3), np.nan), np.full((468, 3), np.nan),  # noqa: E731
+                                  np.zeros(len(rec), bool))
+    monkeypatch.setattr(q, "track_recording", lost)
+    said = []
+    cases = q.recording_cases(str(short_recording), {"target-a": t}, {"target-a": geo.controls},
+                              ["true-source", "tracked"], said.append)
+    assert [c.source for c in cases] == ["true-source"]
+    assert said == ["tracked: skipped, the tracker lost all 9 frames that hold an expression (0/36 frames tracked)"]
