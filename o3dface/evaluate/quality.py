@@ -125,17 +125,12 @@ def umbrella_laplacian(n, F):
     return sp.identity(n, format="csr") - sp.diags(1.0 / deg) @ A
 
 
-def unique_edges(F):
-    """(e, 2) int64 undirected edges of F, i < j."""
-    F = np.asarray(F, np.int64)
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    return np.unique(np.sort(E, axis=1), axis=0)
-
-
 def region_edges(F, regions):
     """(e, 2) int64 edges whose two ends carry different region labels (the seams)."""
-    E = unique_edges(F)
+    from ..deform._graph import unique_edges
+
     r = np.asarray(regions)
+    E = unique_edges(F, len(r))
     return E[r[E[:, 0]] != r[E[:, 1]]]
 
 
@@ -350,8 +345,6 @@ def format_table(summary):
 # ---------------------------------------------------------------------------------- plots
 
 def _shade(V, F):
-    from ..export.gltf import vertex_normals as vn
-
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-20)
     light = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
