@@ -65,7 +65,7 @@ class TargetRig:
             raise ValueError(f"{self.name}: correspondences are incomplete ({c.n_picked} / {len(c)} picked)")
         self.source_ids = np.asarray(c.source_vertices, np.int64)
         self.target_ids = np.asarray(c.target_vertices, np.int64)
-        self.retargeter = Retargeter(np.asarray(self.source_neutral)[self.source_ids], self.V[self.target_ids])
+        self.set_source_neutral(self.source_neutral)
         self.set_method(self.method, **(self.options or {}))
 
     def set_method(self, method, **options):

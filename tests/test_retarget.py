@@ -1,8 +1,9 @@
+from importlib import resources
+
 import numpy as np
 import pytest
 
 from o3dface.correspondence import load_correspondences
-from o3dface.pipeline import resources
 from o3dface.retarget import Retargeter, TargetRig
 from o3dface.sample import load_target
 from o3dface.tracking import canonical_mesh
@@ -58,6 +59,8 @@ def test_set_source_neutral_refits_the_similarity_only():
                                                            t.V[c.target_vertices]).rotation, atol=1e-9)
     with pytest.raises(ValueError, match=r"source neutral must be a \(468, 3\) array, got \(10, 3\)"):
         rig.set_source_neutral(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match=r"target-a: source neutral must be a \(468, 3\) array, got \(468,\)"):
+        TargetRig("target-a", t.V, t.F, c, np.zeros(468))
 
 
 def test_rig_region_labels_reach_rbf_regions():
