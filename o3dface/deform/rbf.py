@@ -37,10 +37,8 @@ def kernel_values(r, kernel="exp", sigma=64.0):
     if kernel == "gaussian":
         return np.exp(-q * q)
     if kernel == "thin-plate":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = q * q * np.log(q)
-        out[q == 0] = 0.0
-        return out
+        pos = q > 0
+        return np.where(pos, q * q * np.log(np.where(pos, q, 1.0)), 0.0)
     if kernel == "multiquadric":
         return np.sqrt(1.0 + q * q)
     raise DeformError(f"unknown kernel {kernel!r}; known: {', '.join(KERNELS)}")

@@ -11,6 +11,9 @@ def test_kernels_against_their_formulas():
     np.testing.assert_allclose(kernel_values(r, "gaussian", 64), [1, np.exp(-0.25), np.exp(-1), np.exp(-4)])
     np.testing.assert_allclose(kernel_values(r, "thin-plate", 64), [0, 0.25 * np.log(0.5), 0, 4 * np.log(2)])
     np.testing.assert_allclose(kernel_values(r, "multiquadric", 64), np.sqrt(1 + (r / 64) ** 2))
+    for kernel in ("exp", "gaussian", "thin-plate", "multiquadric"):  # a single distance too
+        assert kernel_values(32.0, kernel, 64) == kernel_values(r, kernel, 64)[1]
+    assert kernel_values(0.0, "thin-plate", 64) == 0.0
 
 
 def test_response_is_the_papers_interpolant():
