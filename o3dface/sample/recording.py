@@ -17,6 +17,7 @@ per-vertex albedo), with seeded sensor noise and holes; deterministic.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import time
@@ -163,10 +164,6 @@ def make_recording(out, frames=None, log=print):
     frames : only the first `frames` frames of the script (tests), or None for all.
     Returns the Path of the finished recording.
     """
-    import cv2
-
-    from o3dface import atomic
-    from o3dface.capture.folder import write_intrinsic_json
     from o3dface.sample.performer import load_performer
 
     out = Path(out)
@@ -176,6 +173,32 @@ def make_recording(out, frames=None, log=print):
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "color").mkdir(parents=True)
     (tmp / "depth").mkdir()
+    t0 = time.perf_counter()
+    try:
+        _render_into(tmp, script, perf, log)
+    except BaseException:  # interrupted or failed: no half-made folder left behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(tmp, out)
+    if log:
+        log(f"{out}: {len(script)} frames {WIDTH}x{HEIGHT} in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def _render_into(tmp, script, perf, log):
+    """Render `script` with `perf` into the folder tmp: images, intrinsic.json, ground_truth.npz."""
+    import cv2
+
+    from o3dface import atomic
+    from o3dface.capture.folder import write_intrinsic_json
+
     rng = np.random.default_rng(SEED)
     t0 = time.perf_counter()
     W, poses, names, amounts, still = [], [], [], [], []
@@ -201,17 +224,6 @@ def make_recording(out, frames=None, log=print):
                     expression_names=np.array(perf.all_blendshape_names), pose=np.array(poses),
                     still=np.array(still), timestamps=np.arange(len(script)) / FPS, fps=np.float64(FPS),
                     intrinsics=INTRINSICS, identity_seed=np.int32(perf.identity_seed))
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(tmp, out)
-    if log:
-        log(f"{out}: {len(script)} frames {WIDTH}x{HEIGHT} in {time.perf_counter() - t0:.1f} s")
-    return out
 
 
 def cache_dir():
@@ -232,11 +244,34 @@ def _complete(path):
             and len(list((path / "depth").glob("*.png"))) == n)
 
 
+@contextlib.contextmanager
+def _locked(path):
+    """Hold an exclusive lock on the file `path` (made if missing) while inside: one process
+    at a time (fcntl; no lock where fcntl is missing)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+
+
 def ensure_sample_recording(log=None):
-    """Path of the full sample recording, made in the cache folder on first use."""
+    """Path of the full sample recording, made in the cache folder on first use.
+
+    Safe to call from parallel processes (takes run side by side): one makes it while the
+    others wait, then they all use it.
+    """
     path = cache_dir() / f"sample-recording-v{VERSION}"
     if not _complete(path):
-        make_recording(path, log=log)
+        with _locked(path.parent / f".{path.name}.lock"):
+            if not _complete(path):  # another process may have made it while this one waited
+                for stale in path.parent.glob(f".{path.name}.partial-*"):  # a killed run's
+                    shutil.rmtree(stale, ignore_errors=True)
+                make_recording(path, log=log)
     return path
 
 

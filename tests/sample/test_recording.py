@@ -86,6 +86,48 @@ def test_ensure_sample_recording_uses_the_cache(tmp_path, monkeypatch):
     assert len(made) == 2
 
 
+def test_parallel_first_uses_make_the_sample_once(tmp_path, monkeypatch):
+    """Takes run side by side (o3dface retarget on local processes) may all ask for the sample on
+    a fresh machine: one makes it while the others wait, then all use the same one."""
+    import threading
+
+    monkeypatch.setenv("O3DFACE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(R, "sequence", lambda real=R.sequence: real()[:2])
+    asked, made, second, threads = threading.Event(), [], [], []
+
+    def complete(path, real=R._complete):
+        if threading.current_thread() is not threading.main_thread():
+            asked.set()  # the second caller has looked, and found no finished recording
+        return real(path)
+
+    def make(out, frames=None, log=None, real=R.make_recording):
+        made.append(out)
+        if len(made) == 1:  # while the first caller makes it, a second one asks for it
+            threads.append(threading.Thread(target=lambda: second.append(R.ensure_sample_recording())))
+            threads[0].start()
+            assert asked.wait(60)
+        return real(out, frames, log)
+
+    monkeypatch.setattr(R, "_complete", complete)
+    monkeypatch.setattr(R, "make_recording", make)
+    stale = tmp_path / "cache" / f".sample-recording-v{R.VERSION}.partial-999999"
+    (stale / "color").mkdir(parents=True)  # left by a run that was killed
+    p = R.ensure_sample_recording()
+    threads[0].join(60)
+    assert second == [p] and made == [p] and R._complete(p)
+    assert not stale.exists()
+
+
+def test_a_failed_render_leaves_no_partial_folder(tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(R, "render_frame", broken)
+    with pytest.raises(KeyboardInterrupt):
+        R.make_recording(tmp_path / "rec", frames=2, log=None)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_sample_command(tmp_path, capsys):
     assert cli(["sample", "--out", str(tmp_path / "rec"), "--frames", "2"]) == 0
     assert len(list((tmp_path / "rec" / "color").iterdir())) == 2
