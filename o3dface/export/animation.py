@@ -42,11 +42,20 @@ def save_animation(path, V, F, frames, times, frame_index=None, meta=None, dtype
 
 
 def load_animation(path):
-    """dict with V (n,3), F (m,3), frames (T,n,3) float64, times, frame_index, meta (dict)."""
-    with np.load(path) as d:
-        if "format" not in d.files or str(d["format"]) != FORMAT:
-            raise ValueError(f"{path}: not an o3dface animation .npz")
-        V = d["vertices"].astype(np.float64)
-        return {"V": V, "F": d["triangles"].astype(np.int64),
-                "frames": V + d["offsets"].astype(np.float64), "times": d["times"],
-                "frame_index": d["frame_index"], "meta": json.loads(str(d["meta"]))}
+    """dict with V (n,3), F (m,3), frames (T,n,3) float64, times, frame_index, meta (dict).
+
+    ValueError "<path>: not an o3dface animation .npz" for any other file (not a zip, torn,
+    another NPZ, keys missing); OSError when it cannot be read at all.
+    """
+    import zipfile
+
+    try:
+        with np.load(path) as d:
+            if "format" not in d.files or str(d["format"]) != FORMAT:
+                raise KeyError("format")
+            V = d["vertices"].astype(np.float64)
+            return {"V": V, "F": d["triangles"].astype(np.int64),
+                    "frames": V + d["offsets"].astype(np.float64), "times": d["times"],
+                    "frame_index": d["frame_index"], "meta": json.loads(str(d["meta"]))}
+    except (ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        raise ValueError(f"{path}: not an o3dface animation .npz") from None

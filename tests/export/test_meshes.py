@@ -36,6 +36,30 @@ def test_animation_npz_round_trip(tmp_path):
         save_animation(tmp_path / "b.npz", t.V, t.F, frames[:, :10], [0, 1, 2])
 
 
+def test_load_animation_refuses_other_files_with_one_message(tmp_path):
+    import zipfile
+
+    t = load_target("target-a")
+    good = save_animation(tmp_path / "a.npz", t.V, t.F, t.V[None], [0.0]).read_bytes()
+    (tmp_path / "text.npz").write_bytes(b"not a zip")
+    (tmp_path / "torn.npz").write_bytes(good[: len(good) // 2])
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with zipfile.ZipFile(tmp_path / "keyless.npz", "w") as z:  # the format key, nothing else
+        z.writestr("format.npy", _npy(np.array("o3dface.animation")))
+    for name in ("text.npz", "torn.npz", "other.npz", "keyless.npz"):
+        with pytest.raises(ValueError) as e:
+            load_animation(tmp_path / name)
+        assert str(e.value) == f"{tmp_path / name}: not an o3dface animation .npz"
+
+
+def _npy(a):
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
 def test_csv_writer(tmp_path):
     p = write_csv(tmp_path / "t.csv", [{"frame": 0, "ok": True, "ms": 1.23456789}, {"frame": 1, "ok": False,
                                                                                   "reason": "no face"}],
