@@ -416,6 +416,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.frames is not None and args.frames < 1:
         raise UserError("--frames must be at least 1")
+    if args.frames is not None and not args.out:
+        raise UserError("--frames needs --out (the cache holds the whole recording)")
     if args.out:
         out = Path(args.out)
         if out.exists() and not out.is_dir():

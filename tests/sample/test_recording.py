@@ -128,7 +128,8 @@ def test_a_failed_render_leaves_no_partial_folder(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_sample_command(tmp_path, capsys):
+def test_sample_command(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("O3DFACE_CACHE", str(tmp_path / "cache"))
     assert cli(["sample", "--out", str(tmp_path / "rec"), "--frames", "2"]) == 0
     assert len(list((tmp_path / "rec" / "color").iterdir())) == 2
     (tmp_path / "junk").mkdir()
@@ -136,3 +137,6 @@ def test_sample_command(tmp_path, capsys):
     assert cli(["sample", "--out", str(tmp_path / "junk")]) == 2
     assert "is a non-empty folder that is not a recording; choose another" in capsys.readouterr().err
     assert (tmp_path / "junk" / "x.txt").read_text() == "mine"
+    assert cli(["sample", "--frames", "2"]) == 2  # not a short recording in the cache's place
+    assert "--frames needs --out (the cache holds the whole recording)" in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists()
