@@ -21,6 +21,7 @@ import contextlib
 import os
 import shutil
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +38,7 @@ DISTANCE = 560.0      # mm from the camera to the head's centre (the face is ~10
 WALL = 1400.0         # mm, a back wall the depth camera sees
 STILL, RAMP, HOLD, TAIL = 20, 8, 8, 10
 SEED = 7
+_NPZ_ERRORS = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)  # what a broken .npz raises
 
 
 def _rot(axis, a):
@@ -238,7 +240,7 @@ def _complete(path):
     try:
         with np.load(gt) as d:
             n, v = len(d["expression"]), int(d["version"])
-    except (OSError, ValueError, KeyError):
+    except _NPZ_ERRORS:
         return False
     return (v == VERSION and n == len(sequence()) and len(list((path / "color").glob("*.jpg"))) == n
             and len(list((path / "depth").glob("*.png"))) == n)
@@ -319,7 +321,7 @@ def load_recording(path=None):
                              d["weights"].astype(np.float64), tuple(str(s) for s in d["expression_names"]),
                              d["pose"].astype(np.float64), d["still"].astype(bool),
                              d["intrinsics"].astype(np.float64), float(d["fps"]))
-    except (OSError, ValueError, KeyError) as exc:
+    except _NPZ_ERRORS as exc:
         raise ValueError(f"{gt}: unreadable ground truth ({exc})") from None
 
 

@@ -62,6 +62,14 @@ def test_true_control_displacements(short_recording):
         R.true_control_displacements(rec, np.zeros((38, 4)))
 
 
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04 cut short"])
+def test_broken_ground_truth_is_one_clear_error_and_the_cache_remakes_it(tmp_path, content):
+    (tmp_path / "ground_truth.npz").write_bytes(content)
+    with pytest.raises(ValueError, match=f"^{tmp_path / 'ground_truth.npz'}: unreadable ground truth"):
+        R.load_recording(tmp_path)
+    assert R._complete(tmp_path) is False  # ensure_sample_recording makes it again
+
+
 def test_generation_is_deterministic(tmp_path):
     a = R.make_recording(tmp_path / "a", frames=2, log=None)
     b = R.make_recording(tmp_path / "b", frames=2, log=None)
