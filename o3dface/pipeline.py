@@ -588,6 +588,9 @@ def _run_take_dict(d):
         return run_take(d)
     except PipelineError as exc:
         return {"name": d.get("name"), "error": str(exc)}
+    except OSError as exc:        # this take's folder unwritable, its disk full: the other takes go on
+        where = f": {exc.filename}" if exc.filename else ""
+        return {"name": d.get("name"), "error": f"{exc.strerror or exc}{where}"}
 
 
 def run_takes(specs, jobs=None, scheduler=None, report=None):

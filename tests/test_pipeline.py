@@ -209,6 +209,18 @@ def test_a_failing_take_is_reported_and_the_others_finish(tmp_path, capsys):
     assert (tmp_path / "out" / "take0" / "run.json").is_file()
 
 
+def test_a_take_that_cannot_write_is_reported_and_the_next_still_runs(tmp_path, capsys):
+    p, doc = _manifest(tmp_path)
+    (tmp_path / "blocker").write_text("a file where a folder should be")
+    doc["takes"][0]["out"] = "blocker/take0"
+    p.write_text(json.dumps(doc))
+    rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"], capsys)
+    assert rc == 1
+    assert f"take0: FAILED: Not a directory: {tmp_path / 'blocker' / 'take0'}" in text
+    assert "1 of 2 takes failed" in err
+    assert (tmp_path / "out" / "last" / "run.json").is_file()
+
+
 @pytest.mark.parametrize("text, message", [
     ("{", "not valid JSON"),
     ('{"format": "x"}', 'not an o3dface manifest'),
