@@ -89,14 +89,6 @@ def sequence():
     return out
 
 
-def _vertex_normals(V, F):
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for j in range(3):
-        np.add.at(N, F[:, j], n)
-    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
-
-
 def _rays(K=INTRINSICS, width=WIDTH, height=HEIGHT):
     u, v = np.meshgrid(np.arange(width), np.arange(height))
     d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1)
@@ -111,6 +103,8 @@ def render_frame(V_cam, F, colors, rng=None, K=INTRINSICS, width=WIDTH, height=H
     random, colour noise), or None for a noise-free render.
     """
     import open3d as o3d
+
+    from o3dface.tracking.geometry import vertex_normals
 
     z = WALL
     wall = np.array([[-3000, -3000, z], [3000, -3000, z], [3000, 3000, z], [-3000, 3000, z]], np.float32)
@@ -133,7 +127,7 @@ def render_frame(V_cam, F, colors, rng=None, K=INTRINSICS, width=WIDTH, height=H
     idx = np.nonzero(head)[0]
     tri = F[prim[idx]]
     bary = np.column_stack([1 - uv[idx, 0] - uv[idx, 1], uv[idx, 0], uv[idx, 1]])
-    N = _vertex_normals(V_cam, F)
+    N = vertex_normals(V_cam, F)
     n = np.einsum("kj,kjc->kc", bary, N[tri])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     facing = np.einsum("kc,kc->k", n, dirs_n[idx])
