@@ -112,17 +112,14 @@ def normal_angles(V, W, F):
 
 
 def umbrella_laplacian(n, F):
-    """(n, n) scipy.sparse: L V = v_i - mean of its edge neighbours (uniform weights)."""
-    import scipy.sparse as sp
+    """(n, n) scipy.sparse: L V = v_i - mean of its edge neighbours (uniform weights).
 
-    F = np.asarray(F, np.int64)
-    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0]])
-    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2]])
-    A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()
-    A.data[:] = 1.0                                   # duplicates summed -> set to 1
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    deg[deg == 0] = 1.0
-    return sp.identity(n, format="csr") - sp.diags(1.0 / deg) @ A
+    The deformer's own uniform Laplacian (o3dface.deform.laplacian, eq. 5): rows of vertices in
+    no triangle are 0, and a degenerate triangle's repeated corner is no neighbour of itself.
+    """
+    from ..deform.laplacian import laplacian_matrix
+
+    return laplacian_matrix(np.zeros((n, 3)), F, "uniform")  # uniform weights ignore positions
 
 
 def region_edges(F, regions):

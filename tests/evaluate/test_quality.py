@@ -147,3 +147,10 @@ def test_tracked_source_is_skipped_with_a_message_when_every_held_frame_is_lost(
                               ["true-source", "tracked"], said.append)
     assert [c.source for c in cases] == ["true-source"]
     assert said == ["tracked: skipped, the tracker lost all 9 frames that hold an expression (0/36 frames tracked)"]
+
+
+def test_umbrella_laplacian_ignores_a_degenerate_triangles_self_edge():
+    L = q.umbrella_laplacian(5, np.array([[0, 1, 2], [2, 2, 3]])).toarray()   # vertex 4 in no triangle
+    np.testing.assert_allclose(L[2], [-1 / 3, -1 / 3, 1.0, -1 / 3, 0.0])
+    np.testing.assert_allclose(L[3], [0, 0, -1.0, 1.0, 0])
+    assert not L[4].any()
