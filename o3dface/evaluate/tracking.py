@@ -22,10 +22,13 @@ __all__ = ["track_recording", "evaluate", "format_report", "main"]
 
 def track_recording(recording, **tracker_options):
     """Track every frame of a recording: (results list (one per frame, None where the reader
-    skipped it), read ms list). tracker_options go to FaceTracker."""
+    skipped it), read ms list, the FaceTracker). tracker_options go to FaceTracker.
+    ValueError when the recording's frames and its ground truth differ in number."""
     from o3dface.tracking import FaceTracker
 
     src = recording.source()
+    if len(src) != len(recording):
+        raise ValueError(f"{recording.path}: {len(src)} frames but ground truth for {len(recording)}")
     tr = FaceTracker(**tracker_options)
     results, read_ms = [None] * len(recording), []
     for i in range(len(src)):
@@ -69,6 +72,9 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
     from o3dface.controls import REGIONS, region_labels, source_vertices
     from o3dface.sample.recording import load_recording, true_control_displacements
 
+    if int(neutral_frames) < 1:
+        raise ValueError("neutral_frames must be at least 1: displacements are measured from the neutral "
+                         "made of the first frames")
     rec = load_recording(recording)
     T = len(rec)
     ctrl, regions = source_vertices(), region_labels()
@@ -96,9 +102,8 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
                              "max": float(pose_err.max())}
     # the tracker's head space -> the performer's: fixed, from still frames after calibration
     still = [t for t in okf if rec.still[t] and t >= neutral_frames and res[t].displacement is not None]
-    if not still:
-        still = [t for t in okf if res[t].displacement is not None][:5]
-    R_align = _nearest_rotation(sum(Rg[t].T @ Rt[t] for t in still))
+    align = still or [t for t in okf if res[t].displacement is not None][:5]
+    R_align = _nearest_rotation(sum(Rg[t].T @ Rt[t] for t in align))
     # the true displacement of the surface points under the neutral landmarks
     calib = [t for t in okf[:neutral_frames]]
     anchors = np.median(np.stack([raw[t].points[ctrl] for t in calib if raw[t] is not None and raw[t].ok]), axis=0)

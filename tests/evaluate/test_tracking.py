@@ -48,3 +48,43 @@ def test_command_on_a_folder_without_ground_truth_is_one_line(tmp_path, capsys):
     assert cli(["evaluate", "tracking", "--recording", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"o3dface evaluate tracking: error: {tmp_path}: no ground_truth.npz (not a recording with ground truth)"]
+
+
+def _part_of(recording, folder, frames, **truth):
+    """The first `frames` frames of `recording` as a recording in `folder` (links to its
+    images), with ground-truth arrays replaced by `truth` (name: function of the old array)."""
+    for sub in ("color", "depth"):
+        (folder / sub).mkdir(parents=True)
+        for p in sorted((recording / sub).iterdir())[:frames]:
+            (folder / sub / p.name).symlink_to(p)
+    (folder / "intrinsic.json").symlink_to(recording / "intrinsic.json")
+    with np.load(recording / "ground_truth.npz") as d:
+        gt = {k: d[k] for k in d.files}
+    for k in ("expression", "amount", "weights", "pose", "still", "timestamps"):
+        gt[k] = gt[k][:frames]
+    gt.update({k: f(gt[k]) for k, f in truth.items()})
+    np.savez(folder / "ground_truth.npz", **gt)
+    return folder
+
+
+def test_jitter_only_on_a_still_segment(short_recording, tmp_path):
+    """Without still frames after calibration there is no jitter figure (it was measured on
+    the first frames of head motion instead)."""
+    rec = _part_of(short_recording, tmp_path / "r", 14, still=lambda s: np.zeros_like(s))
+    r = evaluate(rec)
+    assert r["tracked"] == 14 and "control_error_mm" in r and "jitter_mm" not in r
+
+
+def test_frames_and_ground_truth_of_different_lengths_is_one_line(short_recording, tmp_path, capsys):
+    rec = _part_of(short_recording, tmp_path / "r", 12)
+    (rec / "color" / "000011.jpg").unlink()
+    assert cli(["evaluate", "tracking", "--recording", str(rec)]) == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"o3dface evaluate tracking: error: {rec}: 11 frames but ground truth for 12")
+
+
+def test_neutral_frames_below_one_is_one_line(short_recording, capsys):
+    assert cli(["evaluate", "tracking", "--recording", str(short_recording), "--neutral-frames", "0"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "o3dface evaluate tracking: error: neutral_frames must be at least 1: displacements are measured "
+        "from the neutral made of the first frames"]
