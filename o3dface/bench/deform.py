@@ -245,20 +245,19 @@ METHODS = [  # (label, kind, setup(mesh) -> callable(D) -> (n,3))
 
 def _time_frames(fn, Ds, budget):
     t0 = time.perf_counter()
-    fn(Ds[0])  # warm-up; a slow method's first call counts as a frame instead
+    fn(Ds[0])  # warm-up; a slow method's first call counts as a frame instead (and as budget spent)
     first = time.perf_counter() - t0
-    times = [first] if first > 0.2 else []
+    times, todo, start = ([first], Ds[1:], t0) if first > 0.2 else ([], Ds, time.perf_counter())
     min_frames = 1 if first > budget else 3  # a frame slower than the whole budget: once is enough
-    start = time.perf_counter()
     gc_was = gc.isenabled()
     gc.disable()
     try:
-        for D in Ds:
+        for D in todo:
+            if len(times) >= min_frames and time.perf_counter() - start > budget:
+                break
             t0 = time.perf_counter()
             fn(D)
             times.append(time.perf_counter() - t0)
-            if len(times) >= min_frames and time.perf_counter() - start > budget:
-                break
     finally:
         if gc_was:
             gc.enable()

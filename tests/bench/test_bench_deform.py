@@ -48,6 +48,25 @@ def test_subdivided_mesh_keeps_the_face_and_its_controls():
     assert moved.max() < 10.0
 
 
+def _frames_run(monkeypatch, dt, budget):
+    """(frames timed, calls made) by _time_frames for a method taking dt s a frame on a fake clock."""
+    clock = [0.0]
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: clock[0])
+    calls = []
+
+    def fn(D):
+        calls.append(D)
+        clock[0] += dt
+    return len(bench._time_frames(fn, np.zeros((10, 38, 3)), budget)), len(calls)
+
+
+def test_slow_cells_stop_after_the_budget(monkeypatch):
+    assert _frames_run(monkeypatch, 5.0, 3.0) == (1, 1)       # slower than the budget: once (the warm-up counts)
+    assert _frames_run(monkeypatch, 0.5, 3.0) == (7, 7)       # slow: warm-up counts, then until 3 s are spent
+    assert _frames_run(monkeypatch, 0.001, 0.002) == (3, 4)   # fast: a warm-up, then at least 3 frames
+    assert _frames_run(monkeypatch, 0.001, 60.0) == (10, 11)  # within the budget: every frame
+
+
 def test_quick_run_writes_csv_and_png(tmp_path, one_thread, capsys):
     out = tmp_path / "b"
     assert bench.main(["--quick", "--frames", "3", "--max-subdiv", "0", "--budget", "0.01", "--out", str(out)]) == 0
