@@ -46,17 +46,50 @@ def _rgbd_arrays(rgbd):
 
 
 def _make_frame(source, i, rgbd, depth_scale, K, timestamp):
+    """The Frame of an RGBDImage (K (3, 3) or None), or None after counting why it is unusable."""
     color, raw = _rgbd_arrays(rgbd)
     depth = depth_to_mm(raw, depth_scale) if raw.size else None
     reason = check_frame_images(color if color.size else None, depth)
     if reason:
         source._skip(i, reason)
         return None
-    return Frame(color=color, depth=depth, intrinsics=K.copy(), timestamp=timestamp, index=i,
-                 depth_source="sensor")
+    return Frame(color=color, depth=depth, intrinsics=None if K is None else K.copy(), timestamp=timestamp,
+                 index=i, depth_source="sensor")
 
 
-class BagSource(Source):
+class _RecordingSource(Source):
+    """A recording read frame by frame through an Open3D reader (self.reader): .bag, .mkv."""
+
+    depth_scale = 1000.0
+
+    def __len__(self):
+        if self._len is None:
+            raise TypeError("length unknown")
+        return self._len
+
+    def _timestamp(self, i):
+        return i / self.fps
+
+    def __iter__(self):
+        i = 0
+        while not self.reader.is_eof():
+            rgbd = self.reader.next_frame()
+            if rgbd is None or rgbd.is_empty():
+                if self.reader.is_eof():
+                    break
+                self._skip(i, "empty frame")
+            else:
+                f = _make_frame(self, i, rgbd, self.depth_scale, self.K, self._timestamp(i))
+                if f is not None:
+                    yield f
+            i += 1
+
+    def close(self):
+        if self.reader.is_opened():
+            self.reader.close()
+
+
+class BagSource(_RecordingSource):
     """A RealSense .bag recording (open3d.t.io.RSBagReader)."""
 
     kind = "bag"
@@ -74,28 +107,8 @@ class BagSource(Source):
         self.K = np.asarray(md.intrinsics.intrinsic_matrix, np.float64)
         self._len = int(round(md.stream_length_usec * 1e-6 * self.fps)) or None
 
-    def __len__(self):
-        if self._len is None:
-            raise TypeError("length unknown")
-        return self._len
-
-    def __iter__(self):
-        i = 0
-        while not self.reader.is_eof():
-            rgbd = self.reader.next_frame()
-            if rgbd is None or rgbd.is_empty():
-                if self.reader.is_eof():
-                    break
-                self._skip(i, "empty frame")
-            else:
-                f = _make_frame(self, i, rgbd, self.depth_scale, self.K, self.reader.get_timestamp() * 1e-6)
-                if f is not None:
-                    yield f
-            i += 1
-
-    def close(self):
-        if self.reader.is_opened():
-            self.reader.close()
+    def _timestamp(self, i):
+        return self.reader.get_timestamp() * 1e-6
 
 
 def _k4a_intrinsics(metadata):
@@ -110,7 +123,7 @@ def _k4a_intrinsics(metadata):
         return read_intrinsic_json(p)[0]
 
 
-class MKVSource(Source):
+class MKVSource(_RecordingSource):
     """An Azure Kinect .mkv recording (open3d.io.AzureKinectMKVReader), depth in colour's frame."""
 
     kind = "mkv"
@@ -125,33 +138,14 @@ class MKVSource(Source):
         self.reader = o3d.io.AzureKinectMKVReader()
         if not self.reader.open(str(path)):
             raise SourceError(f"cannot open {path} as an Azure Kinect .mkv recording ({_K4A_HELP})")
-        md = self.reader.get_metadata()
-        self.fps = float(fps)
-        self.K = _k4a_intrinsics(md)
-        self._len = int(round(md.stream_length_usec * 1e-6 * self.fps)) or None
-
-    def __len__(self):
-        if self._len is None:
-            raise TypeError("length unknown")
-        return self._len
-
-    def __iter__(self):
-        i = 0
-        while not self.reader.is_eof():
-            rgbd = self.reader.next_frame()
-            if rgbd is None:
-                if self.reader.is_eof():
-                    break
-                self._skip(i, "empty frame")
-            else:
-                f = _make_frame(self, i, rgbd, 1000.0, self.K, i / self.fps)
-                if f is not None:
-                    yield f
-            i += 1
-
-    def close(self):
-        if self.reader.is_opened():
+        try:
+            md = self.reader.get_metadata()
+            self.K = _k4a_intrinsics(md)
+        except BaseException:
             self.reader.close()
+            raise
+        self.fps = float(fps)
+        self._len = int(round(md.stream_length_usec * 1e-6 * self.fps)) or None
 
 
 class RealSenseSource(Source):
@@ -224,14 +218,9 @@ class AzureKinectSource(Source):
             if rgbd is None:
                 self._skip(i, "empty frame")
             else:
-                color, raw = _rgbd_arrays(rgbd)
-                depth = depth_to_mm(raw, 1000.0)
-                reason = check_frame_images(color, depth)
-                if reason:
-                    self._skip(i, reason)
-                else:
-                    yield Frame(color=color, depth=depth, intrinsics=None, timestamp=i / self.fps,
-                                index=i, depth_source="sensor")
+                f = _make_frame(self, i, rgbd, 1000.0, self.K, i / self.fps)
+                if f is not None:
+                    yield f
             i += 1
 
     def close(self):

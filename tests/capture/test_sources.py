@@ -106,6 +106,7 @@ def test_open3d_rgbd_images_become_frames_in_mm():
         np.testing.assert_array_equal(f.color, color)
         np.testing.assert_allclose(f.depth, 1000.0)
         np.testing.assert_allclose(f.intrinsics, K)
+    assert _make_frame(src, 5, tensor, 4000.0, None, 0.2).intrinsics is None  # the live Azure Kinect's
     empty = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(color), o3d.t.geometry.Image(np.zeros_like(raw)))
     src.kind = "bag"
     with pytest.warns(UserWarning, match="bag: skipped frame 4: all-zero depth"):
