@@ -119,7 +119,9 @@ def motion(target, controls, frames):
 
 
 def meshes(max_subdiv):
-    """[(label, V, F, controls, regions, D (frames-independent source target, controls))]."""
+    """[dict]: per mesh its label ('mesh'), V (n, 3) float64, F (m, 3) int64, controls (38,) int64,
+    regions (n,) int64, the sample 'target' whose expressions drive it and its 'base_controls'
+    (on a subdivided mesh: target-a and its controls), and 'controls_from' (how they were chosen)."""
     from scipy.spatial import cKDTree
 
     from o3dface.sample import TARGET_NAMES, load_target

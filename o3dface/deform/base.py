@@ -4,8 +4,9 @@ A linear deformer precomputes, in its constructor, a response matrix R (n, k) wi
 
     V_new = rest + R @ displacements
 
-so a frame is one blocked float32 matrix product plus the rest shape: no solve, no allocation
-beyond the output. The product reads R once per frame (the memory floor is reading R).
+so a frame is one blocked float32 matrix product plus the rest shape: no solve, and no
+allocation beyond the output and one block-sized buffer. The product reads R once per frame
+(the memory floor is reading R).
 """
 
 from __future__ import annotations
