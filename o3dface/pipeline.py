@@ -327,8 +327,7 @@ def run_take(spec, report=None):
             _start_over(out, targets)
             atomic.write_json(partial / "config.json", config)
             log = TrackLog(partial)
-        for p in out.rglob(".*.tmp*") if out.is_dir() else ():
-            p.unlink(missing_ok=True)       # temp files of a killed writer (never a finished name)
+        _drop_temp_files(out, targets)
 
         # -- capture + tracking ------------------------------------------------------------
         tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
@@ -429,6 +428,16 @@ def _start_over(out, targets):
                 p.unlink()
         for ending in (".npz", ".glb"):
             (out / t.name / f"{t.name}{ending}").unlink(missing_ok=True)
+
+
+def _drop_temp_files(out, targets):
+    """Remove the temp files (o3dface.atomic's '.<name>.<random>.tmp<ending>') a killed writer
+    left in the folders a take writes to; never a finished name, never another folder's files
+    (--out may be a folder that holds other things)."""
+    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames")]
+    for d in folders:
+        for p in d.glob(".*.tmp*") if d.is_dir() else ():
+            p.unlink(missing_ok=True)
 
 
 def _skipped(log):

@@ -257,9 +257,13 @@ def test_a_fresh_run_in_an_old_folder_leaves_nothing_stale(tmp_path, capsys):
     base = ["--target", "target-a", "--formats", "obj,csv", "--out", str(out), "--quiet"]
     assert run_cli(["--recording", str(long_rec)] + base, capsys)[0] == 0
     (out / "target-a" / "frames" / ".frame_000001.abc.tmp.obj").write_text("torn")
+    (out / ".frames.xyz.tmp.csv").write_text("torn")
+    (out / "notes").mkdir()
+    (out / "notes" / ".draft.1.tmp.txt").write_text("not ours: --out may hold other things")
     assert run_cli(["--recording", str(short_rec)] + base, capsys)[0] == 0
     names = sorted(p.name for p in (out / "target-a" / "frames").iterdir())
     assert names == [f"frame_{i:06d}.obj" for i in range(13)]
+    assert not (out / ".frames.xyz.tmp.csv").exists() and (out / "notes" / ".draft.1.tmp.txt").is_file()
     assert json.loads((out / "run.json").read_text())["tracked"] == 13
 
 
