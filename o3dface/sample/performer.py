@@ -66,15 +66,22 @@ class Performer:
         return np.einsum("kj,kjc->kc", barycentric, V[self.F[triangles]])
 
 
+def _frozen(a):
+    a.setflags(write=False)
+    return a
+
+
 @lru_cache(maxsize=None)
 def load_performer():
-    """The shipped sample performer (cached; arrays shared, do not modify)."""
+    """The shipped sample performer (cached; its arrays are shared, so read-only)."""
     with resources.files("o3dface").joinpath("data", "performer.npz").open("rb") as fh:
         d = np.load(fh)
-        return Performer(V=d["vertices"].astype(np.float64), F=d["triangles"].astype(np.int64),
-                         colors=d["colors"], parts=d["parts"], part_names=tuple(str(s) for s in d["part_names"]),
+        return Performer(V=_frozen(d["vertices"].astype(np.float64)), F=_frozen(d["triangles"].astype(np.int64)),
+                         colors=_frozen(d["colors"]), parts=_frozen(d["parts"]),
+                         part_names=tuple(str(s) for s in d["part_names"]),
                          blendshape_names=tuple(str(s) for s in d["blendshape_names"]),
                          all_blendshape_names=tuple(str(s) for s in d["all_blendshape_names"]),
-                         delta_vertices=d["delta_vertices"].astype(np.int64),
-                         deltas=d["deltas"].astype(np.float32), landmarks68=d["landmarks68"].astype(np.int64),
+                         delta_vertices=_frozen(d["delta_vertices"].astype(np.int64)),
+                         deltas=_frozen(d["deltas"].astype(np.float32)),
+                         landmarks68=_frozen(d["landmarks68"].astype(np.int64)),
                          identity_seed=int(d["identity_seed"]))

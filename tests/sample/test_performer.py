@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from o3dface.sample import EXPRESSIONS, TARGET_NAMES, load_target
 from o3dface.sample.performer import load_performer
@@ -32,6 +33,9 @@ def test_expressions_move_the_performer_and_neutral_does_not():
         assert np.all(moved[lm[[0, 16]]] < 2.0), expr  # the ears' level of the jaw line barely moves
     jaw = p.shape(p.weights({"jawOpen": 1.0}))
     assert jaw[lm[8], 1] < p.V[lm[8], 1] - 15  # the chin drops
+    jaw[0] = 0.0                               # a shape is the caller's own copy ...
+    with pytest.raises(ValueError, match="read-only"):
+        p.V[0] = 0.0                           # ... the cached performer is shared, so read-only
 
 
 def test_colours_paint_lips_brows_and_irises_darker_than_skin():
