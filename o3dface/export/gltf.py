@@ -98,8 +98,9 @@ def _basis(offsets, basis, n_basis):
 def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, normals=True, unit=0.001,
               color=(0.8, 0.62, 0.52)):
     """The bytes of a .glb; see `write_glb` for the arguments."""
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
+    from .meshes import _check
+
+    V, F = _check(V, F)
     frames = np.asarray(frames, np.float64)
     times = np.asarray(times, np.float64)
     if frames.ndim != 3 or frames.shape[1:] != V.shape:
@@ -108,6 +109,8 @@ def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, no
         raise ValueError("a glTF animation needs at least one frame")
     if times.shape != (len(frames),):
         raise ValueError(f"times must have shape ({len(frames)},), got {times.shape}")
+    if not (np.isfinite(V).all() and np.isfinite(frames).all() and np.isfinite(times).all()):
+        raise ValueError("vertices, frames and times must be finite (no NaN or infinite values)")
     if len(times) > 1 and not np.all(np.diff(times) > 0):
         raise ValueError("frame times must increase strictly")
     targets, weights = _basis(frames - V, basis, n_basis)

@@ -108,3 +108,18 @@ def test_glb_bad_input_messages(tmp_path, kw, message):
     with pytest.raises(ValueError, match=message):
         write_glb(tmp_path / "x.glb", t.V, t.F, frames, **args)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_glb_refuses_non_finite_values_and_bad_triangles(tmp_path):
+    t, frames, times = _take(3)
+    bad = frames.copy()
+    bad[1, 7, 2] = np.nan
+    with pytest.raises(ValueError) as e:
+        write_glb(tmp_path / "x.glb", t.V, t.F, bad, times)
+    assert str(e.value) == "vertices, frames and times must be finite (no NaN or infinite values)"
+    F = t.F.copy()
+    F[0, 0] = len(t.V)
+    with pytest.raises(ValueError) as e:
+        write_glb(tmp_path / "x.glb", t.V, F, frames, times)
+    assert str(e.value) == f"triangle index out of range [0, {len(t.V)})"
+    assert list(tmp_path.iterdir()) == []
