@@ -610,7 +610,13 @@ def recording_cases(recording, targets, ctrl, sources, log=None):
 
         from ..tracking import FaceTracker
 
-        bgr = cv2.imread(str(sorted((rec.path / "color").iterdir())[0]))
+        colors = sorted((rec.path / "color").iterdir()) if (rec.path / "color").is_dir() else []
+        if not colors:
+            raise UserError(f"{rec.path}: no colour frames in color/ (needed to anchor the true controls)")
+        first = colors[0]
+        bgr = cv2.imread(str(first))
+        if bgr is None:
+            raise UserError(f"{first}: frame 0's colour image cannot be read (needed to anchor the true controls)")
         lm = FaceTracker().detect(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
         if lm is None:
             raise UserError(f"{rec.path}: no face found in frame 0 (needed to anchor the true controls)")

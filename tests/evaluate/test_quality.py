@@ -154,3 +154,22 @@ def test_umbrella_laplacian_ignores_a_degenerate_triangles_self_edge():
     np.testing.assert_allclose(L[2], [-1 / 3, -1 / 3, 1.0, -1 / 3, 0.0])
     np.testing.assert_allclose(L[3], [0, 0, -1.0, 1.0, 0])
     assert not L[4].any()
+
+
+def test_true_source_needs_a_readable_first_colour_frame(short_recording, geo_a, tmp_path):
+    import shutil
+
+    from o3dface.cli import UserError
+
+    t, geo = geo_a
+    rec = tmp_path / "rec"
+    shutil.copytree(short_recording, rec, ignore=shutil.ignore_patterns("color"))
+    (rec / "color").mkdir()
+    with pytest.raises(UserError) as e:
+        q.recording_cases(str(rec), {"target-a": t}, {"target-a": geo.controls}, ["true-source"])
+    assert str(e.value) == f"{rec}: no colour frames in color/ (needed to anchor the true controls)"
+    (rec / "color" / "000000.png").write_bytes(b"not a png")
+    with pytest.raises(UserError) as e:
+        q.recording_cases(str(rec), {"target-a": t}, {"target-a": geo.controls}, ["true-source"])
+    assert str(e.value) == (f"{rec / 'color' / '000000.png'}: frame 0's colour image cannot be read "
+                            "(needed to anchor the true controls)")
