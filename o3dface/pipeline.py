@@ -570,6 +570,8 @@ def load_manifest(path, out, defaults=None):
     takes = doc.get("takes")
     if not isinstance(takes, list) or not takes:
         _fail(f"manifest {path}: 'takes' must be a non-empty list")
+    if not isinstance(doc.get("defaults") or {}, dict):
+        _fail(f"manifest {path}: 'defaults' must be an object")
     d0 = {**(defaults or {}), **(doc.get("defaults") or {})}
     specs = [_take_from_doc(t, f"manifest {path}: take {i}", path.parent, Path(out), d0) for i, t in enumerate(takes)]
     names = [s.out for s in specs]
