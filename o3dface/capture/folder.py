@@ -44,6 +44,21 @@ def read_intrinsic_json(path):
     return K, size, {k: v for k, v in doc.items() if k not in ("intrinsic_matrix", "width", "height")}
 
 
+def _decode(path, flags):
+    """The image in file `path` (cv2 flags), or None when unreadable or cut short. OpenCV
+    decodes a truncated JPEG without an error, greying out the missing part: a JPEG must end
+    with its end-of-image marker."""
+    import cv2
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    if data[:2] == b"\xff\xd8" and data.rstrip(b"\x00")[-2:] != b"\xff\xd9":
+        return None
+    return cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
+
+
 def _images(folder):
     return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_ENDINGS)
 
@@ -85,7 +100,7 @@ class FolderSource(Source):
         """Frame i, or (None, reason) when it is unusable."""
         import cv2
 
-        bgr = cv2.imread(str(self.colors[i]), cv2.IMREAD_COLOR)
+        bgr = _decode(self.colors[i], cv2.IMREAD_COLOR)
         color = None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         depth = None
         if self.depths is not None:

@@ -69,6 +69,20 @@ def test_bad_frames_are_skipped_counted_and_warned(tmp_path):
                            "all-zero depth": 1}
 
 
+def test_a_truncated_jpeg_is_skipped_not_read_half_grey(tmp_path):
+    make_folder(tmp_path, n=3)
+    for i in range(3):  # JPEG colour, as the sample recording and Open3D's recorders write it
+        c = tmp_path / "color" / f"{i:06d}.png"
+        cv2.imwrite(str(c.with_suffix(".jpg")), cv2.imread(str(c)))
+        c.unlink()
+    jpg = tmp_path / "color" / "000001.jpg"
+    jpg.write_bytes(jpg.read_bytes()[:-200])  # OpenCV would decode this, greying the bottom
+    src = open_source(tmp_path)
+    with pytest.warns(UserWarning, match="folder: skipped frame 1: unreadable color image"):
+        frames = list(src)
+    assert [f.index for f in frames] == [0, 2] and src.skipped == {"unreadable color image": 1}
+
+
 def test_colour_only_folder_reads_without_depth(tmp_path):
     make_folder(tmp_path, n=2)
     for p in (tmp_path / "depth").iterdir():
