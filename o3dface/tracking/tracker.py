@@ -92,7 +92,9 @@ class TrackResult:
 
     ok : whether a face was tracked; reason : why not ('no face', 'bad frame', ...) or None.
     landmarks_px : (468, 3) float64 pixels (x, y, relative z), or None.
-    points : (468, 3) float64 camera-space mm (x right, y down, z away), or None.
+    points : (468, 3) float64 camera-space mm (x right, y down, z away), or None: the lifted
+        landmarks; with the filter on, the filtered head points put back in the camera
+        (head @ R.T + t, pose = [R t]).
     pose : (4, 4) float64 camera_from_head, or None.
     head : (468, 3) float64 head-space mm (the source tracking mesh this frame), or None.
     displacement : (468, 3) float64 mm, head - neutral; None until a neutral exists.
