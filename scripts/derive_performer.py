@@ -85,7 +85,8 @@ def albedo(V, part, part_names, lm):
 
 def derive_performer(shared, out):
     """Write <out>/performer.npz from <shared>/ict-facekit/ict_facekit.npz; returns its path."""
-    d = np.load(Path(shared) / "ict-facekit" / "ict_facekit.npz")
+    with np.load(Path(shared) / "ict-facekit" / "ict_facekit.npz") as npz:
+        d = {k: npz[k] for k in npz.files}
     names = [str(s) for s in d["part_names"]]
     vr, tr = d["part_vertex_range"], d["part_triangle_range"]
     keep_v = np.concatenate([np.arange(*vr[names.index(p)]) for p in PARTS])
