@@ -487,6 +487,7 @@ def _write_frames_csv(path, log, deform_ms):
 def _take_from_doc(doc, where, base, out, defaults):
     if not isinstance(doc, dict):
         _fail(f"{where}: must be an object")
+    _check_keys(doc, TAKE_KEYS, where)
     d = {**defaults, **doc}
     if d.get("recording") is None:
         _fail(f"{where}: has no 'recording'")
@@ -536,6 +537,17 @@ _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_sche
 }
 
 
+SETTING_KEYS = ("targets", "method", "options", "formats", "neutral_frames", "filter", "glb_basis")
+TAKE_KEYS = ("recording", "name", "out") + SETTING_KEYS
+
+
+def _check_keys(doc, known, where):
+    """PipelineError for a key the manifest does not define (a typo would be silently ignored)."""
+    unknown = [k for k in doc if k not in known]
+    if unknown:
+        _fail(f"{where}: unknown key {unknown[0]!r}; known: {', '.join(known)}")
+
+
 def _check_take_values(d, where):
     """PipelineError for a take value of the wrong type (a manifest is JSON: anything goes)."""
     for key, (kind, what) in _TAKE_VALUES.items():
@@ -572,6 +584,7 @@ def load_manifest(path, out, defaults=None):
         _fail(f"manifest {path}: 'takes' must be a non-empty list")
     if not isinstance(doc.get("defaults") or {}, dict):
         _fail(f"manifest {path}: 'defaults' must be an object")
+    _check_keys(doc.get("defaults") or {}, SETTING_KEYS, f"manifest {path}: defaults")
     d0 = {**(defaults or {}), **(doc.get("defaults") or {})}
     specs = [_take_from_doc(t, f"manifest {path}: take {i}", path.parent, Path(out), d0) for i, t in enumerate(takes)]
     names = [s.out for s in specs]

@@ -171,6 +171,10 @@ def test_manifest_matches_schema_and_runs_on_local_processes(tmp_path, capsys):
     p, doc = _manifest(tmp_path)
     schema = json.loads((pipeline.Path(__file__).parents[1] / "data_schema" / "manifest.schema.json").read_text())
     jsonschema.validate(doc, schema)
+    for bad in ({**doc, "defaults": {**doc["defaults"], "out": "x"}},
+                {**doc, "takes": doc["takes"] + [{"recording": "x.npz", "metod": "rbf"}]}):
+        with pytest.raises(jsonschema.ValidationError, match="Unevaluated properties are not allowed"):
+            jsonschema.validate(bad, schema)
     rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "2", "--quiet"], capsys)
     assert rc == 0, err
     assert "2 takes on local processes" in err
@@ -230,6 +234,10 @@ def test_a_take_that_cannot_write_is_reported_and_the_next_still_runs(tmp_path, 
      "take 0: 'targets' must be a non-empty list"),
     ('{"format": "o3dface.manifest", "version": 1, "defaults": ["target-a"], "takes": [{"recording": "a.npz"}]}',
      "'defaults' must be an object"),
+    ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": ["target-a"], '
+     '"metod": "laplacian"}]}', "take 0: unknown key 'metod'; known: recording, name, out, targets, method, "),
+    ('{"format": "o3dface.manifest", "version": 1, "defaults": {"out": "x"}, "takes": [{"recording": "a.npz"}]}',
+     "defaults: unknown key 'out'; known: targets, method, options, formats, neutral_frames, filter, glb_basis"),
     ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": 5, "targets": ["target-a"]}]}',
      "take 0: 'recording' must be a string, got 5"),
     ('{"format": "o3dface.manifest", "version": 1, "takes": [{"recording": "a.npz", "targets": [{"target": 5}]}]}',
