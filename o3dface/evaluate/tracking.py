@@ -169,8 +169,10 @@ def format_report(r):
         return "\n".join(L + ["too few frames tracked for the other figures"])
     p, c = r["pose_error_deg"], r["control_error_mm"]
     L.append(f"head pose error: median {p['median']:.2f} deg, p95 {p['p95']:.2f}, max {p['max']:.2f}   target <= 2 deg median")
-    L.append(f"control displacement error: median {c['median']:.2f} mm (p95 {c['p95']:.2f}); on moving points "
-             f"(true motion > 1 mm, median {c['true_motion_median_moving']:.1f} mm): median {c['median_moving']:.2f} mm   "
+    moving = ("no moving points (true motion > 1 mm)" if c["median_moving"] is None else
+              f"on moving points (true motion > 1 mm, median {c['true_motion_median_moving']:.1f} mm): "
+              f"median {c['median_moving']:.2f} mm")
+    L.append(f"control displacement error: median {c['median']:.2f} mm (p95 {c['p95']:.2f}); {moving}   "
              f"target <= 1.5 mm median")
     if c["median_unfiltered"] is not None:
         L.append(f"  without the filter: median {c['median_unfiltered']:.2f} mm")

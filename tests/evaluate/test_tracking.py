@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from o3dface.cli import main as cli
-from o3dface.evaluate.tracking import _lag_frames, evaluate
+from o3dface.evaluate.tracking import _lag_frames, evaluate, format_report
 
 
 @pytest.fixture(scope="module")
@@ -69,10 +69,13 @@ def _part_of(recording, folder, frames, **truth):
 
 def test_jitter_only_on_a_still_segment(short_recording, tmp_path):
     """Without still frames after calibration there is no jitter figure (it was measured on
-    the first frames of head motion instead)."""
+    the first frames of head motion instead). These 14 frames are all neutral: no point moves."""
     rec = _part_of(short_recording, tmp_path / "r", 14, still=lambda s: np.zeros_like(s))
     r = evaluate(rec)
     assert r["tracked"] == 14 and "control_error_mm" in r and "jitter_mm" not in r
+    assert r["control_error_mm"]["median_moving"] is None
+    text = format_report(r)
+    assert "no moving points (true motion > 1 mm)" in text and "jitter on the still segment" not in text
 
 
 def test_frames_and_ground_truth_of_different_lengths_is_one_line(short_recording, tmp_path, capsys):
