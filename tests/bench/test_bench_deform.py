@@ -72,7 +72,7 @@ def test_quick_run_writes_csv_and_png(tmp_path, one_thread, capsys):
     assert bench.main(["--quick", "--frames", "3", "--max-subdiv", "0", "--budget", "0.01", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["bench-deform.csv", "bench-deform.png"]
     assert (out / "bench-deform.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    rows = list(csv.DictReader((out / "bench-deform.csv").open()))
+    rows = list(csv.DictReader((out / "bench-deform.csv").read_text().splitlines()))
     methods = [label for label, _, _ in bench.METHODS]
     for mesh in ("target-a", "target-b"):
         got = [r["method"] for r in rows if r["mesh"] == mesh]

@@ -91,11 +91,11 @@ def test_command_writes_table_csv_and_pictures(tmp_path, capsys):
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert "rbf-regions none (paper)" in out and "nearest" in out and "err_moving" in out
-    rows = list(csv.DictReader(open(tmp_path / "quality.csv")))
+    rows = list(csv.DictReader((tmp_path / "quality.csv").read_text().splitlines()))
     assert {r["expression"] for r in rows} == {"happy", "surprise"}
     assert {r["region"] for r in rows} == {"all", "top", "middle", "bottom"}
     assert {r["source"] for r in rows} == {"true-target", "cross-target"}
-    summary = list(csv.DictReader(open(tmp_path / "summary.csv")))
+    summary = list(csv.DictReader((tmp_path / "summary.csv").read_text().splitlines()))
     assert len(summary) == 4 * 2 * (len(q.METHODS) + 2)            # regions x sources x methods
     assert {r["region"] for r in summary} == {"all", "top", "middle", "bottom"}
     import matplotlib.image as mpimg
