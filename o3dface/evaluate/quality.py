@@ -250,12 +250,9 @@ def build_methods(geo, methods=None):
 
     A variant whose deformer is not registered (or fails to build) is reported and skipped.
     """
+    from ..deform import DEFORMERS, make_deformer
+
     rows, failed = [], []
-    try:
-        from ..deform import DEFORMERS, make_deformer
-    except ImportError as exc:  # the deform package not there: baselines only
-        DEFORMERS, make_deformer = {}, None
-        failed.append(("deform", f"o3dface.deform not importable ({exc})"))
     specs = list(METHODS) + [(n, n, {}) for n in DEFORMERS if n not in {m[1] for m in METHODS}]
     for label, name, opts in specs:
         if methods and label not in methods and name not in methods:
@@ -483,13 +480,9 @@ def main(argv=None):
     if need and not args.recording:
         raise UserError(f"source {need[0]!r} needs --recording (a recording with ground truth, or 'sample')")
     if args.methods:
-        known = {m[0] for m in METHODS} | {m[1] for m in METHODS} | set(BASELINES)
-        try:
-            from ..deform import DEFORMERS
+        from ..deform import DEFORMERS
 
-            known |= set(DEFORMERS)
-        except ImportError:
-            pass
+        known = {m[0] for m in METHODS} | {m[1] for m in METHODS} | set(BASELINES) | set(DEFORMERS)
         bad = [m for m in args.methods if m not in known]
         if bad:
             raise UserError(f"unknown method {bad[0]!r}; known: {', '.join(sorted(known))}")
