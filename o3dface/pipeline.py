@@ -469,7 +469,10 @@ def _write_frames_csv(path, log, deform_ms):
     stages = list(dict.fromkeys(k for m in log.ms for k in m))
     rows = []
     for i in range(len(log)):
-        r = {"frame": log.index[i], "timestamp": log.timestamp[i], "ok": log.ok[i], "reason": log.reason[i]}
+        # the timestamp to the microsecond, not write_csv's 6 significant digits (which lose
+        # the frame rate after 1000 s, and all of it for a stream's clock-time stamps)
+        r = {"frame": log.index[i], "timestamp": repr(round(float(log.timestamp[i]), 6)), "ok": log.ok[i],
+             "reason": log.reason[i]}
         P = log.pose[i]
         if log.ok[i] and np.all(np.isfinite(P)):
             r.update(zip(("tx_mm", "ty_mm", "tz_mm"), P[:3, 3].tolist()))

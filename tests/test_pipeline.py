@@ -331,3 +331,17 @@ def test_the_recording_is_closed_when_a_take_fails_before_tracking(tmp_path, mon
     with pytest.raises(OSError, match="No space left"):
         pipeline.run_take(spec)
     assert len(opened) == 1 and opened[0].closes == 1
+
+
+def test_frames_csv_keeps_clock_time_stamps_to_the_microsecond(tmp_path, capsys):
+    P = np.stack([canonical_mesh()[0] @ CAM.T + [0, 0, 550.0]] * 12)
+    stamps = 1_765_000_000.0 + np.arange(12) / 30.0          # a tracker's wall-clock seconds
+    rec = write_landmark_stream(tmp_path / "clock.npz", P, timestamps=stamps, fps=30.0)
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--formats", "csv",
+                             "--out", str(out), "--no-filter", "--quiet"], capsys)
+    assert rc == 0, err
+    import csv
+
+    got = [float(r["timestamp"]) for r in csv.DictReader((out / "frames.csv").read_text().splitlines())]
+    np.testing.assert_allclose(got, stamps, rtol=0, atol=1e-6)
