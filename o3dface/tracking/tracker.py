@@ -172,6 +172,8 @@ class FaceTracker:
         self.filter = OneEuroFilter(min_cutoff, beta, d_cutoff)
         self.neutral_frames = int(neutral_frames)
         self.min_presence, self.min_detection = float(min_presence), float(min_detection)
+        if int(depth_radius) < 0:
+            raise ValueError("depth_radius must be >= 0 (pixels around each landmark)")
         self.depth_radius = int(depth_radius)
         w = default_pose_weights() if pose_weights is None else np.asarray(pose_weights, np.float64)
         if w.shape != (NUM_LANDMARKS,) or np.any(w < 0) or w.sum() <= 0:
