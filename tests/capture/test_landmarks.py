@@ -89,3 +89,17 @@ def test_landmark_schema_describes_the_json_writer(tmp_path):
     assert set(schema["required"]) <= set(doc)
     assert doc["format"] == schema["properties"]["format"]["const"]
     assert set(doc["frames"][0]) <= set(schema["properties"]["frames"]["items"]["properties"])
+
+
+def test_the_json_writer_output_validates_against_the_schema(tmp_path):
+    import json
+    from pathlib import Path
+
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = json.loads((Path(__file__).parents[2] / "data_schema" / "landmark_stream.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    doc = json.loads(write_landmark_stream(tmp_path / "s.json", np.ones((3, 5, 3)), fps=25.0).read_text())
+    jsonschema.validate(doc, schema)
+    doc["frames"][1]["points"][0] = [1.0, 2.0]  # a point needs x, y and z
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(doc, schema)
