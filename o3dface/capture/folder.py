@@ -97,7 +97,7 @@ class FolderSource(Source):
         return len(self.colors)
 
     def read(self, i):
-        """Frame i, or (None, reason) when it is unusable."""
+        """(Frame i, None), or (None, reason) when it is unusable; counts nothing (iteration does)."""
         import cv2
 
         bgr = _decode(self.colors[i], cv2.IMREAD_COLOR)
