@@ -23,6 +23,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from o3dface.mesh import vertex_normals  # noqa: F401  (re-exported)
+
 __all__ = ["OrbitCamera", "render", "render_snapshot", "project", "pick_vertex", "vertex_normals",
            "FaceView", "BACKGROUND"]
 
@@ -96,16 +98,6 @@ def project(K, E, P):
     z = C[:, 2]
     uv = (C @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
     return uv - 0.5, z
-
-
-def vertex_normals(V, F):
-    """(n, 3) float64 unit area-weighted vertex normals of mesh (V (n,3), F (m,3))."""
-    V = np.asarray(V, np.float64)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(N, F[:, k], fn)
-    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
 
 
 def pick_vertex(V, F, origin, direction):

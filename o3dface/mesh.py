@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "MESH_ENDINGS"]
+__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals", "MESH_ENDINGS"]
 
 MESH_ENDINGS = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb", ".npz")
 
@@ -172,3 +172,22 @@ def snap_to_vertices(V, F, P):
     q = ans["points"].numpy().astype(np.float64)
     d = np.linalg.norm(V[tri] - q[:, None, :], axis=2)
     return tri[np.arange(len(P)), d.argmin(axis=1)].astype(np.int64), np.linalg.norm(P - q, axis=1)
+
+
+def vertex_normals(V, F, zero=None):
+    """(n, 3) float64 unit area-weighted vertex normals of V (n, 3) float, F (m, 3) int.
+
+    A vertex with no area around it (isolated, or only degenerate triangles) gets a zero
+    normal, or `zero` (3,) where given (glTF, for one, requires unit normals).
+    """
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], fn)
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    N = N / np.maximum(length, 1e-12)
+    if zero is not None:
+        N[length[:, 0] <= 1e-20] = zero
+    return N

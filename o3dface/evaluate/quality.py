@@ -38,7 +38,6 @@ import argparse
 import sys
 import time
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -100,9 +99,9 @@ class RestPose:
 
 def vertex_normals(V, F):
     """(n, 3) float64 unit area-weighted vertex normals of (V (n,3), F (m,3))."""
-    from ..export.gltf import vertex_normals as vn
+    from ..mesh import vertex_normals as vn
 
-    return vn(V, F)
+    return vn(V, F, zero=(0.0, 0.0, 1.0))
 
 
 def normal_angles(V, W, F):
@@ -212,8 +211,9 @@ class Case:
 def sample_correspondences(name, V, F):
     from ..correspondence import load_correspondences
 
-    path = resources.files("o3dface").joinpath("data", f"sample-correspondences-{name}.json")
-    return load_correspondences(Path(str(path)), target=(V, F))
+    from ..sample import correspondences_path
+
+    return load_correspondences(Path(str(correspondences_path(name))), target=(V, F))
 
 
 def _expressions(expressions):

@@ -24,6 +24,7 @@ import struct
 import numpy as np
 
 from .. import atomic
+from ..mesh import vertex_normals as _vertex_normals
 
 __all__ = ["write_glb", "glb_bytes", "vertex_normals"]
 
@@ -33,15 +34,7 @@ _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 def vertex_normals(V, F):
     """(n, 3) float64 unit area-weighted vertex normals (zero-area vertices get +z)."""
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(N, F[:, k], fn)
-    length = np.linalg.norm(N, axis=1, keepdims=True)
-    N = np.where(length > 1e-20, N / np.where(length > 1e-20, length, 1), [0.0, 0.0, 1.0])
-    return N
+    return _vertex_normals(V, F, zero=(0.0, 0.0, 1.0))
 
 
 class _Bin:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh import vertex_normals  # noqa: F401  (re-exported)
 from ..transform import rigid_fit, similarity_fit  # noqa: F401  (re-exported: the tracker's fits)
 
 __all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics",
@@ -103,15 +104,6 @@ def lift_without_depth(landmarks_px, K, reference):
     Z0 = f * spread_mm / max(spread_px, 1e-9)
     d = Z0 + (P[:, 2] - P[:, 2].mean()) * Z0 / f
     return _backproject(P, d, K)
-
-
-def vertex_normals(V, F):
-    """(n, 3) float64 unit area-weighted vertex normals of V (n, 3) float64, F (m, 3) int64."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for j in range(3):
-        np.add.at(N, F[:, j], n)
-    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
 
 
 def view_cosines(normals, points, floor=0.02):
