@@ -14,7 +14,6 @@ import os
 import threading
 import time
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +128,7 @@ class AppModel:
         if not targets:
             for name in sample.TARGET_NAMES:
                 t = sample.load_target(name)
-                shipped = resources.files("o3dface").joinpath("data", f"sample-correspondences-{name}.json")
+                shipped = sample.correspondences_path(name)
                 work = Path(picks_dir or cache_dir() / "correspondences") / f"{name}.json"
                 out.append(_open_target(name, t.V, t.F, t.regions, work, shipped, src, on_change))
         else:

@@ -75,8 +75,7 @@ class ExpressionSource:
 
         Vs, Fs = source_mesh()
         t = sample.load_target("target-a")
-        c = corr.load_correspondences(resources.files("o3dface").joinpath(
-            "data", "sample-correspondences-target-a.json"))
+        c = corr.load_correspondences(sample.correspondences_path("target-a"))
         s, R, tr = similarity_fit(Vs[c.source_vertices], t.V[c.target_vertices])
         P = apply(s, R, tr, Vs)
         from scipy.spatial import cKDTree

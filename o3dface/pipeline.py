@@ -42,7 +42,6 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -115,14 +114,13 @@ def load_target_spec(spec):
     """Mesh + checked correspondences of a TargetSpec, or PipelineError with one message."""
     from .correspondence import CorrespondenceError, load_correspondences
     from .mesh import MeshError, load_mesh
-    from .sample import TARGET_NAMES, load_target
+    from .sample import TARGET_NAMES, correspondences_path, load_target
 
     regions = None
     if spec.target in TARGET_NAMES:
         t = load_target(spec.target)
         V, F, regions, name = t.V, t.F, t.regions, spec.target
-        corr = spec.correspondences or str(resources.files("o3dface").joinpath(
-            "data", f"sample-correspondences-{spec.target}.json"))
+        corr = spec.correspondences or str(correspondences_path(spec.target))
     else:
         try:
             V, F = load_mesh(spec.target)
@@ -299,7 +297,7 @@ def run_take(spec, report=None):
     Raises PipelineError for bad input before writing anything.
     """
     from . import atomic
-    from .export import save_animation, write_csv, write_glb, write_mesh
+    from .export import save_animation, write_glb, write_mesh
     from .tracking import FaceTracker
 
     if isinstance(spec, dict):
@@ -761,8 +759,8 @@ def main(argv=None):
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:
-                print(f"interrupted: the frames tracked so far are saved; continue with --resume", file=sys.stderr)
-                raise
+                print("interrupted: the frames tracked so far are saved; continue with --resume", file=sys.stderr)
+                return 130
             _print_summary(summary)
             return 0
         defaults = {"method": args.method, "options": options, "formats": list(formats),

@@ -7,7 +7,7 @@ from o3dface import cli, pipeline
 from o3dface.capture.landmarks import write_landmark_stream
 from o3dface.controls import source_vertices
 from o3dface.export import load_animation
-from o3dface.sample import load_target
+from o3dface.sample import correspondences_path, load_target
 from o3dface.tracking import canonical_mesh
 
 CAM = np.diag([1.0, -1.0, -1.0])      # head (+y up, +z to viewer) -> camera (y down, z away)
@@ -87,7 +87,7 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
     out = tmp_path / "out"
     (tmp_path / "notamesh.ply").write_bytes(b"ply\nnonsense\n")
     (tmp_path / "garbage.npz").write_bytes(b"not a zip")
-    corr_b = str(pipeline.resources.files("o3dface").joinpath("data", "sample-correspondences-target-b.json"))
+    corr_b = str(correspondences_path("target-b"))
     cases = [
         (["--recording", str(rec), "--target", "target-a", "--correspondences", corr_b],
          "correspondences .*sample-correspondences-target-b.json: made for another target mesh"),

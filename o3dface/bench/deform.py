@@ -92,12 +92,10 @@ def farthest_point_controls(V, k=K_CONTROLS, seed=0):
 def sample_controls(name, V):
     """((38,) int64 control vertex ids on sample target `name`, how they were chosen)."""
     try:
-        from importlib import resources
-
         from o3dface.correspondence import load_correspondences
+        from o3dface.sample import correspondences_path
 
-        path = resources.files("o3dface").joinpath(f"data/sample-correspondences-{name}.json")
-        c = np.asarray(load_correspondences(path).target_vertices, np.int64)
+        c = np.asarray(load_correspondences(correspondences_path(name)).target_vertices, np.int64)
         if len(c) == K_CONTROLS and (c >= 0).all() and c.max() < len(V) and len(np.unique(c)) == len(c):
             return c, "sample correspondences"
     except (ImportError, OSError, ValueError):

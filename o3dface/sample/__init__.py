@@ -13,7 +13,7 @@ from importlib import resources
 import numpy as np
 
 __all__ = ["EXPRESSIONS", "TARGET_NAMES", "SampleTarget", "load_target", "target_path",
-           "expression_weights"]
+           "correspondences_path", "expression_weights"]
 
 TARGET_NAMES = ("target-a", "target-b")
 
@@ -57,6 +57,13 @@ def target_path(name):
     if name not in TARGET_NAMES:
         raise ValueError(f"unknown sample target {name!r}; known: {', '.join(TARGET_NAMES)}")
     return _data(f"{name}.npz")
+
+
+def correspondences_path(name):
+    """Path of a sample target's shipped 38-point correspondence file (JSON)."""
+    if name not in TARGET_NAMES:
+        raise ValueError(f"unknown sample target {name!r}; known: {', '.join(TARGET_NAMES)}")
+    return _data(f"sample-correspondences-{name}.json")
 
 
 @dataclass(frozen=True)
