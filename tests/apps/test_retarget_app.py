@@ -163,6 +163,16 @@ def _visible_vertex(view, V, F, near_px):
     return int(tri[np.argmin(np.linalg.norm(V[tri] - hit, axis=1))])
 
 
+def _stop(app, log):
+    """End the app subprocess (SIGTERM, then kill after 10 s) and close its log."""
+    app.send_signal(signal.SIGTERM)
+    try:
+        app.wait(10)
+    except subprocess.TimeoutExpired:
+        app.kill()
+    log.close()
+
+
 def test_pick_a_pair_save_and_play(display, tmp_path):
     from apps.sources import ExpressionSource, source_mesh
     from o3dface import correspondence as corr, sample
@@ -275,12 +285,7 @@ def test_pick_a_pair_save_and_play(display, tmp_path):
         assert (diff > 30).mean() > 0.002, "target-a did not change between two frames"
         print(json.dumps(s2["summary"]))
     finally:
-        app.send_signal(signal.SIGTERM)
-        try:
-            app.wait(10)
-        except subprocess.TimeoutExpired:
-            app.kill()
-        log.close()
+        _stop(app, log)
         shutil.copy(tmp_path / "app.log", ART / "app.log") if (tmp_path / "app.log").exists() and ART.exists() else None
 
 
@@ -314,9 +319,4 @@ def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path
         assert corner.std() > 10, "no colour inset"
         print(json.dumps(s2["summary"]))
     finally:
-        app.send_signal(signal.SIGTERM)
-        try:
-            app.wait(10)
-        except subprocess.TimeoutExpired:
-            app.kill()
-        log.close()
+        _stop(app, log)
