@@ -1,0 +1,32 @@
+"""The shipped sample data is what the scripts in scripts/ derive from ../shared/data.
+
+Runs where the source material is (developers and CI, which have ../shared); skipped elsewhere.
+"""
+
+import filecmp
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SHARED = ROOT.parent / "shared" / "data"
+DATA = ROOT / "o3dface" / "data"
+
+pytestmark = pytest.mark.skipif(not (SHARED / "ict-facekit" / "ict_facekit.npz").is_file(),
+                                reason="../shared/data (ICT-FaceKit, MediaPipe) is not beside this checkout")
+
+
+@pytest.mark.parametrize("script, outputs", [
+    ("derive_sample_data.py", ["target-a.npz", "target-b.npz", "sample-correspondences-target-a.json",
+                               "sample-correspondences-target-b.json"]),
+    ("derive_performer.py", ["performer.npz", "mediapipe/face_landmark.tflite",
+                             "mediapipe/face_detection_short_range.tflite", "mediapipe/canonical_face_model.obj"]),
+])
+def test_scripts_reproduce_the_shipped_files_byte_for_byte(tmp_path, script, outputs):
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--shared", str(SHARED), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    for name in outputs:
+        assert filecmp.cmp(tmp_path / name, DATA / name, shallow=False), f"{name} differs from the shipped file"
