@@ -47,7 +47,9 @@ def _recording(gui, app, em, w):
     w["loop"].checked = True
     w["loop"].set_on_checked(app.later(app._on_loop))
     w["frame_label"] = gui.Label("frame 0 / 0")
-    s.add_child(_row(gui, em, w["loop"], w["frame_label"]))
+    # a row of its own: in a Horiz a Label keeps the width of its first text and wraps longer ones
+    s.add_child(w["loop"])
+    s.add_child(w["frame_label"])
     return s
 
 
