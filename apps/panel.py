@@ -35,20 +35,19 @@ def _recording(gui, app, em, w):
     s = gui.CollapsableVert("Recording", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
     w["source_label"] = gui.Label(app.source_title)
     s.add_child(w["source_label"])
+    w["loop"] = gui.Checkbox("Loop")
+    w["loop"].checked = True
+    w["loop"].set_on_checked(app.later(app._on_loop))
     s.add_child(_row(gui, em, _button(gui, "Play", app.later(app._on_play), w, "play"),
                      _button(gui, "<", app.later(lambda: app._on_step(-1)), w, "back"),
                      _button(gui, ">", app.later(lambda: app._on_step(1)), w, "fwd"),
-                     _button(gui, "Set neutral", app.later(app._on_set_neutral), w, "neutral")))
+                     _button(gui, "Set neutral", app.later(app._on_set_neutral), w, "neutral"), w["loop"]))
     w["scrub"] = gui.Slider(gui.Slider.INT)
     w["scrub"].set_limits(0, max(app.n_frames - 1, 1))
     w["scrub"].set_on_value_changed(app.later(app._on_scrub))
     s.add_child(w["scrub"])
-    w["loop"] = gui.Checkbox("Loop")
-    w["loop"].checked = True
-    w["loop"].set_on_checked(app.later(app._on_loop))
-    w["frame_label"] = gui.Label("frame 0 / 0")
     # a row of its own: in a Horiz a Label keeps the width of its first text and wraps longer ones
-    s.add_child(w["loop"])
+    w["frame_label"] = gui.Label("frame 0 / 0")
     s.add_child(w["frame_label"])
     return s
 
