@@ -23,6 +23,11 @@ def _button(gui, text, fn, w=None, key=None):
     return b
 
 
+def _section(gui, em, title):
+    """A collapsible panel section, children indented by half an em."""
+    return gui.CollapsableVert(title, 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+
+
 def _row(gui, em, *children):
     h = gui.Horiz(0.25 * em)
     for c in children:
@@ -32,7 +37,7 @@ def _row(gui, em, *children):
 
 
 def _recording(gui, app, em, w):
-    s = gui.CollapsableVert("Recording", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "Recording")
     w["source_label"] = gui.Label(app.source_title)
     s.add_child(w["source_label"])
     w["loop"] = gui.Checkbox("Loop")
@@ -53,7 +58,7 @@ def _recording(gui, app, em, w):
 
 
 def _view(gui, app, em, w):
-    s = gui.CollapsableVert("View", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "View")
     w["wire"] = gui.Checkbox("Source wireframe")
     w["wire"].set_on_checked(app.later(app._on_wireframe))
     w["cloud"] = gui.Checkbox("Point cloud")
@@ -69,7 +74,7 @@ def _view(gui, app, em, w):
 def _method(gui, app, em, w):
     from .model import METHOD_LABELS
 
-    s = gui.CollapsableVert("Method", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "Method")
     w["method"] = gui.Combobox()
     for label in METHOD_LABELS:
         w["method"].add_item(label)
@@ -85,7 +90,7 @@ def _method(gui, app, em, w):
 
 
 def _picking(gui, app, em, w):
-    s = gui.CollapsableVert("Picking", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "Picking")
     w["target"] = gui.Combobox()
     for t in app.model.targets:
         w["target"].add_item(t.name)
@@ -118,7 +123,7 @@ def _picking(gui, app, em, w):
 
 
 def _files(gui, app, em, w):
-    s = gui.CollapsableVert("Files", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "Files")
     s.add_child(_row(gui, em, _button(gui, "Save", app.later(app._on_save), w, "save"),
                      _button(gui, "Save as...", app.later(app._on_save_as), w, "save_as"),
                      _button(gui, "Load...", app.later(app._on_load), w, "load")))
@@ -133,7 +138,7 @@ def _files(gui, app, em, w):
 
 
 def _readout(gui, app, em, w):
-    s = gui.CollapsableVert("Performance", 0.25 * em, gui.Margins(0.5 * em, 0, 0, 0))
+    s = _section(gui, em, "Performance")
     w["perf"] = gui.Label("tracking - ms  deform - ms  - fps")
     w["status"] = gui.Label("")
     s.add_child(w["perf"])
