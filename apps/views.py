@@ -175,7 +175,7 @@ def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=Non
     shade_v = (0.22 + 0.68 * np.clip(N @ key, 0, 1) + 0.18 * np.clip(N @ fill, 0, 1)).astype(np.float32)
     pid = ans["primitive_ids"].numpy()[sub]
     uv = ans["primitive_uvs"].numpy()[sub]
-    tri = F.astype(np.int32)[pid]
+    tri = F[pid]
     shade = ((1 - uv[:, 0] - uv[:, 1]) * shade_v[tri[:, 0]] + uv[:, 0] * shade_v[tri[:, 1]]
              + uv[:, 1] * shade_v[tri[:, 2]])
     lut = np.clip(np.outer(np.linspace(0, 1.3, 256), color) * 255, 0, 255).astype(np.uint8)
