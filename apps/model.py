@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from o3dface import correspondence as corr
-from o3dface.picking import PickingSession, autosave_path_for
+from o3dface.correspondence.session import PickingSession, autosave_path_for
 
 from .sources import source_mesh
 
@@ -193,7 +193,7 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
         if restored is not None:
             c = restored
             note = f"{name}: restored unsaved picks from {auto} ({c.n_picked} / {len(c)} picked)"
-        from o3dface.picking import suggested_from_meta
+        from o3dface.correspondence.session import suggested_from_meta
 
         session = PickingSession(c, src, (V, F), autosave_path=auto, on_change=on_change,
                                  suggested=suggested_from_meta(c))

@@ -150,7 +150,7 @@ class RetargetApp:
     def run(self):
         import open3d.visualization.gui as gui
 
-        from o3dface.picking import PlaybackClock
+        from o3dface.correspondence.session import PlaybackClock
 
         from .panel import build_panel
         from .views import FaceView
@@ -576,7 +576,7 @@ class RetargetApp:
 
     def _on_import_pp(self):
         def done(path):
-            from o3dface.meshlab_pp import MeshlabPPError
+            from o3dface.correspondence.pp import MeshlabPPError
 
             try:
                 self.target.session.import_pp(path)
@@ -587,7 +587,7 @@ class RetargetApp:
         self._dialog("open", "Import MeshLab picked points", [(".pp", "MeshLab picked points (.pp)")], done)
 
     def _on_template(self):
-        from o3dface import meshlab_pp
+        from o3dface.correspondence import pp as meshlab_pp
 
         path = self.target.path.parent / "o3dface-mpeg4-38.pptpl"
         meshlab_pp.write_pptpl(path, list(self.target.session.names))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -115,7 +116,7 @@ def write_sample_correspondences(path, V, F, anchors, canonical_obj):
             c = c.with_target(i, by_mp[int(sv)])
     n_anchor = c.n_picked
     c = corr.suggest(c, (Vs, Fs), (V, F))
-    c = corr.replace(c, meta={"made_by": "scripts/derive_sample_data.py", "anchors": n_anchor,
+    c = replace(c, meta={"made_by": "scripts/derive_sample_data.py", "anchors": n_anchor,
                               "note": f"{n_anchor} points from ICT-FaceKit's iBUG-68 landmark vertices, "
                                       "the rest proposed by o3dface.correspondence.suggest"})
     corr.save_correspondences(path, c, source=(Vs, Fs), target=(V, F))

@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -101,7 +102,7 @@ def test_suggest_recovers_a_known_similarity(target):
     rng = np.random.default_rng(3)
     truth = rng.choice(len(V), 38, replace=False)
     c = corr.new_correspondences()
-    c = corr.replace(c, source_vertices=truth.copy())
+    c = replace(c, source_vertices=truth.copy())
     for i in range(6):
         c = c.with_target(i, truth[i])
     out = corr.suggest(c, source=(Vs, F), target=(V, F))

@@ -5,8 +5,9 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from o3dface import controls, correspondence as corr, meshlab_pp, sample
-from o3dface.meshlab_pp import MeshlabPPError
+from o3dface import controls, correspondence as corr, sample
+from o3dface.correspondence import pp as meshlab_pp
+from o3dface.correspondence.pp import MeshlabPPError
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,11 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from o3dface import cli, pipeline
+from o3dface import cli
+from o3dface.take import runner, spec as take_spec
 from o3dface.capture.landmarks import write_landmark_stream
 from o3dface.controls import source_vertices
 from o3dface.export import load_animation
@@ -57,7 +59,7 @@ def test_single_take_writes_every_format(tmp_path, capsys):
     s = json.loads((out / "run.json").read_text())
     assert s["tracked"] == 29 and s["skipped"] == {"non-finite points": 1} and s["fps"] == 30.0
     assert set(s["ms_median"]) >= {"pose", "total"} and set(s["deform_ms"]) == {"target-a", "target-b"}
-    assert not (out / pipeline.PARTIAL).exists()
+    assert not (out / take_spec.PARTIAL).exists()
     rows = (out / "frames.csv").read_text().splitlines()
     head = rows[0].split(",")
     assert head[:4] == ["frame", "timestamp", "ok", "reason"] and "ms_total" in head and "qw" in head
@@ -72,7 +74,7 @@ def test_single_take_writes_every_format(tmp_path, capsys):
         assert objs[0].name == "frame_000000.obj"
         assert (out / name / f"{name}.glb").stat().st_size > 29 * len(t.V) * 12
         # the neutral frames stay at rest; the open-jaw frame moves the chin down, not the brow
-        c = pipeline.load_target_spec(pipeline.TargetSpec(name)).correspondences
+        c = take_spec.load_target_spec(take_spec.TargetSpec(name)).correspondences
         chin = c.target_vertices[c.index(next(n for n in c.names if "chin" in n))]
         brow = c.target_vertices[[i for i, r in enumerate(c.regions) if r == "top"]]
         assert np.abs(a["frames"][:10] - t.V).max() < 0.05
@@ -117,21 +119,21 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
 
 def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsys):
     rec, _ = make_stream(tmp_path / "take.npz", T=40)
-    monkeypatch.setattr(pipeline, "CHUNK", 8)
-    spec = pipeline.TakeSpec(str(rec), [pipeline.TargetSpec("target-a")], str(tmp_path / "a"),
+    monkeypatch.setattr(runner, "CHUNK", 8)
+    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "a"),
                              formats=("obj", "npz", "glb", "csv"), filter=False)
-    full = pipeline.run_take(spec)
+    full = runner.run_take(spec)
 
     def stop_at_21(done, total, seconds, what):
         if done == 21:
             raise KeyboardInterrupt
 
-    spec_b = pipeline.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
+    spec_b = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
     with pytest.raises(KeyboardInterrupt):
-        pipeline.run_take(spec_b, report=stop_at_21)
+        runner.run_take(spec_b, report=stop_at_21)
     b = tmp_path / "b"
     assert not (b / "run.json").exists() and not (b / "target-a" / "target-a.npz").exists()
-    chunks = sorted((b / pipeline.PARTIAL).glob("track-*.npz"))
+    chunks = sorted((b / take_spec.PARTIAL).glob("track-*.npz"))
     assert [c.name for c in chunks] == ["track-0000000.npz", "track-0000008.npz", "track-0000016.npz"]
     assert not [p for p in b.rglob("*") if ".tmp" in p.name]
     rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--formats", "obj,npz,glb,csv",
@@ -146,12 +148,12 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     assert np.abs(A["frames"] - B["frames"]).max() < 1e-3
     assert (tmp_path / "a" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
     # a finished run resumed again does nothing; other settings refuse to resume
-    assert pipeline.run_take(pipeline.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
-    spec_c = pipeline.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "c")})
+    assert runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
+    spec_c = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "c")})
     with pytest.raises(KeyboardInterrupt):
-        pipeline.run_take(spec_c, report=stop_at_21)
-    with pytest.raises(pipeline.PipelineError, match="made with other settings"):
-        pipeline.run_take(pipeline.TakeSpec(**{**spec_c.__dict__, "resume": True, "method": "laplacian"}))
+        runner.run_take(spec_c, report=stop_at_21)
+    with pytest.raises(take_spec.PipelineError, match="made with other settings"):
+        runner.run_take(take_spec.TakeSpec(**{**spec_c.__dict__, "resume": True, "method": "laplacian"}))
 
 
 def _manifest(tmp_path, n=2):
@@ -169,7 +171,7 @@ def _manifest(tmp_path, n=2):
 def test_manifest_matches_schema_and_runs_on_local_processes(tmp_path, capsys):
     jsonschema = pytest.importorskip("jsonschema")
     p, doc = _manifest(tmp_path)
-    schema = json.loads((pipeline.Path(__file__).parents[1] / "data_schema" / "manifest.schema.json").read_text())
+    schema = json.loads((Path(__file__).parents[2] / "data_schema" / "manifest.schema.json").read_text())
     jsonschema.validate(doc, schema)
     for bad in ({**doc, "defaults": {**doc["defaults"], "out": "x"}},
                 {**doc, "takes": doc["takes"] + [{"recording": "x.npz", "metod": "rbf"}]}):
@@ -181,7 +183,7 @@ def test_manifest_matches_schema_and_runs_on_local_processes(tmp_path, capsys):
     a = load_animation(tmp_path / "out" / "take0" / "target-a" / "target-a.npz")
     b = load_animation(tmp_path / "out" / "last" / "target-b" / "target-b.npz")
     assert len(a["frames"]) == 14 and len(b["frames"]) == 15 and b["meta"]["method"] == "laplacian"
-    run_schema = json.loads((pipeline.Path(__file__).parents[1] / "data_schema" / "run.schema.json").read_text())
+    run_schema = json.loads((Path(__file__).parents[2] / "data_schema" / "run.schema.json").read_text())
     jsonschema.validate(json.loads((tmp_path / "out" / "last" / "run.json").read_text()), run_schema)
 
 
@@ -290,7 +292,7 @@ def test_rendered_rgbd_recording_end_to_end(short_recording, tmp_path, capsys):
     a = load_animation(out / "target-b" / "target-b.npz")
     t = load_target("target-b")
     # held disgust: the upper lip pulls the mouth corners up ~7-8 mm (ground truth), tracked too
-    c = pipeline.load_target_spec(pipeline.TargetSpec("target-b")).correspondences
+    c = take_spec.load_target_spec(take_spec.TargetSpec("target-b")).correspondences
     corners = c.target_vertices[[c.index("mouth_corner_l"), c.index("mouth_corner_r")]]
     held = a["frames"][-4:].mean(axis=0)
     true = t.expression("disgust")
@@ -308,7 +310,7 @@ def test_rendered_rgbd_recording_end_to_end(short_recording, tmp_path, capsys):
 def test_the_recording_is_closed_when_a_take_fails_before_tracking(tmp_path, monkeypatch):
     rec, _ = make_stream(tmp_path / "take.npz", T=4)
     opened = []
-    real_open = pipeline.open_recording
+    real_open = take_spec.open_recording
 
     def spy(path):
         src = real_open(path)
@@ -325,11 +327,11 @@ def test_the_recording_is_closed_when_a_take_fails_before_tracking(tmp_path, mon
     def full_disk(out, targets):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(pipeline, "open_recording", spy)
-    monkeypatch.setattr(pipeline, "_start_over", full_disk)
-    spec = pipeline.TakeSpec(str(rec), [pipeline.TargetSpec("target-a")], str(tmp_path / "out"), filter=False)
+    monkeypatch.setattr(take_spec, "open_recording", spy)
+    monkeypatch.setattr(runner, "_start_over", full_disk)
+    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "out"), filter=False)
     with pytest.raises(OSError, match="No space left"):
-        pipeline.run_take(spec)
+        runner.run_take(spec)
     assert len(opened) == 1 and opened[0].closes == 1
 
 

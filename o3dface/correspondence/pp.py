@@ -30,8 +30,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from . import atomic
-from .mesh import snap_to_vertices  # noqa: F401  (re-exported)
+from .. import atomic
+from ..mesh import snap_to_vertices  # noqa: F401  (re-exported)
 
 __all__ = ["MeshlabPPError", "read_pp", "write_pp", "read_pptpl", "write_pptpl", "import_pp",
            "export_pp", "snap_to_vertices", "READERS", "WRITERS"]

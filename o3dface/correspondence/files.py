@@ -7,9 +7,9 @@ picked), plus the identities of the two meshes it was made for. Files are JSON
 
     c = load_correspondences(path, target=(V, F))   # refuses a file made for another mesh
     save_correspondences(path, c, source=(Vs, Fs), target=(Vt, Ft))
-    c2 = suggest(c, source=(Vs, Fs), target=(Vt, Ft))  # fill the unpicked from >= 4 picked
 
-MeshLab picked-points files (.pp, .pptpl) are read and written by `o3dface.meshlab_pp`.
+Auto-suggest lives in `o3dface.correspondence.suggest`; MeshLab picked-points files (.pp,
+.pptpl) in `o3dface.correspondence.pp`.
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import atomic, controls
-from .mesh import mesh_identity, same_mesh, snap_to_vertices
+from .. import atomic, controls
+from ..mesh import mesh_identity, same_mesh
 
 __all__ = ["CorrespondenceError", "Correspondences", "new_correspondences", "load_correspondences",
-           "save_correspondences", "to_dict", "from_dict", "suggest", "FORMAT", "SCHEMA_VERSION"]
+           "save_correspondences", "to_dict", "from_dict", "FORMAT", "SCHEMA_VERSION"]
 
 FORMAT = "o3dface.correspondences"
 SCHEMA_VERSION = 1
@@ -236,53 +236,3 @@ def load_correspondences(path, target=None, source=None):
 def save_correspondences(path, c, source=None, target=None):
     """Write `c` as JSON atomically (temp file + rename); returns the path."""
     return atomic.write_json(path, to_dict(c, source, target))
-
-
-def suggest(c, source, target, min_pairs=4, keep_picked=True):
-    """Propose target vertices for the unpicked points from the picked ones.
-
-    source, target : (V, F) meshes (the source in any pose/scale: e.g. the canonical or a
-    neutral tracked mesh). Fits a similarity transform from the picked pairs, then warps the
-    residuals with a thin-plate spline so the picked points land exactly (>= 4 pairs), and
-    snaps each moved source point to the nearest vertex of the nearest target triangle.
-    Returns a new Correspondences; picked points are kept unless keep_picked is False.
-    """
-    from .transform import apply, similarity_fit
-
-    picked = np.flatnonzero(c.picked)
-    if len(picked) < min_pairs:
-        raise CorrespondenceError(f"auto-suggest needs at least {min_pairs} picked pairs, have {len(picked)}")
-    Vs = np.asarray(source[0], np.float64)
-    Vt, Ft = np.asarray(target[0], np.float64), np.asarray(target[1], np.int64)
-    A, B = Vs[c.source_vertices[picked]], Vt[c.target_vertices[picked]]
-    s, R, t = similarity_fit(A, B)
-    P = apply(s, R, t, Vs[c.source_vertices])
-    residual = B - apply(s, R, t, A)
-    if len(picked) >= 5:
-        from scipy.interpolate import RBFInterpolator
-
-        size = float(np.ptp(Vt, axis=0).max())
-        warp = RBFInterpolator(apply(s, R, t, A) / size, residual / size, kernel="thin_plate_spline",
-                               degree=1, smoothing=1e-6)
-        P = P + warp(P / size) * size
-    tv = snap_to_vertices(Vt, Ft, P)[0]
-    if keep_picked:
-        tv[picked] = c.target_vertices[picked]
-    tv = _dedupe(tv, Vt, P, fixed=set(picked.tolist()) if keep_picked else set())
-    return replace(c, target_vertices=tv, target_identity=mesh_identity(Vt, Ft))
-
-
-def _dedupe(tv, V, P, fixed):
-    """Give points that snapped to one vertex the next-nearest free vertex instead."""
-    tv = tv.copy()
-    used = {}
-    order = sorted(range(len(tv)), key=lambda i: (i not in fixed, np.linalg.norm(V[tv[i]] - P[i])))
-    for i in order:
-        if tv[i] in used.values():
-            dist = np.linalg.norm(V - P[i], axis=1)
-            for v in np.argsort(dist):
-                if int(v) not in used.values():
-                    tv[i] = int(v)
-                    break
-        used[i] = int(tv[i])
-    return tv

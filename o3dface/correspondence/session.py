@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import correspondence as corr
+from . import files as corr
+from .suggest import suggest as _suggest
 
 __all__ = ["PickingSession", "PlaybackClock", "autosave_path_for", "suggested_from_meta", "STATUS"]
 
@@ -161,7 +162,7 @@ class PickingSession:
         fixed = np.flatnonzero(self.c.picked)
         fixed = [int(i) for i in fixed if int(i) not in self.suggested]
         base = _with_targets(self.c, np.where(np.isin(np.arange(len(self.c)), fixed), self.c.target_vertices, -1))
-        new = corr.suggest(base, source=self.source, target=self.target, min_pairs=min_pairs)
+        new = _suggest(base, source=self.source, target=self.target, min_pairs=min_pairs)
         proposed = {i for i in range(len(self.c)) if i not in fixed}
         self._push(new, proposed)
         return len(proposed)
@@ -225,7 +226,7 @@ class PickingSession:
             raise corr.CorrespondenceError(f"{path}: has other control points ({len(c)}) than this session ({len(self.c)})")
 
     def import_pp(self, path, side="target"):
-        from . import meshlab_pp
+        from . import pp as meshlab_pp
 
         mesh = self.target if side == "target" else self.source
         c = meshlab_pp.import_pp(path, self.c, mesh, side=side)
@@ -233,7 +234,7 @@ class PickingSession:
         return self._push(c, self.suggested - changed)
 
     def export_pp(self, path, side="target", mesh_name=""):
-        from . import meshlab_pp
+        from . import pp as meshlab_pp
 
         return meshlab_pp.export_pp(path, self.c, self.target if side == "target" else self.source,
                                     side=side, mesh_name=mesh_name)

@@ -10,7 +10,7 @@ import pytest
 
 from apps.sources import source_mesh
 from o3dface import correspondence as corr, sample
-from o3dface.picking import PickingSession, PlaybackClock, autosave_path_for
+from o3dface.correspondence.session import PickingSession, PlaybackClock, autosave_path_for
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,151 @@
+"""The `o3dface retarget` command (see `o3dface.take` for what a take writes)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import __doc__ as _TAKE_DOC
+from .manifest import load_manifest, run_takes, takes_from_folder
+from .runner import run_take
+from .spec import DEFAULT_FORMATS, FORMATS, PipelineError, TakeSpec, TargetSpec, check_formats, check_method
+
+# ------------------------------------------------------------------------- command
+
+def _parse_option(text):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"option {text!r} must look like name=value")
+    k, v = text.split("=", 1)
+    try:
+        return k.strip(), json.loads(v)
+    except json.JSONDecodeError:
+        return k.strip(), v
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="o3dface retarget", description=_TAKE_DOC.splitlines()[0])
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--recording", help="a recording: image folder, .bag, .mkv, video, landmark stream; "
+                                         "'sample' = the embedded sample (made on first use)")
+    src.add_argument("--manifest", help="a manifest JSON of many takes, or a folder of recordings")
+    ap.add_argument("--target", action="append", default=[], metavar="T",
+                    help="target mesh file or sample name (target-a, target-b); repeat for several")
+    ap.add_argument("--correspondences", action="append", default=[], metavar="C",
+                    help="correspondence JSON per --target, in order (sample targets: optional)")
+    ap.add_argument("--method", default="rbf", help="deformation method (default rbf)")
+    ap.add_argument("--option", action="append", default=[], type=_parse_option, metavar="NAME=VALUE",
+                    help="method option, e.g. affine=true, sigma=64, blend=smooth, weights=cotan")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
+                    help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")
+    ap.add_argument("--glb-basis", choices=("frames", "pca"), default="frames",
+                    help="glTF morph targets: one per frame (exact; default) or 114 principal "
+                         "components (compact for long takes)")
+    ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
+    ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
+    ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    ap.add_argument("--jobs", type=int, help="local processes for many takes (default: the cores)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="run the takes on this Dask scheduler (tcp://host:8786)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    return ap
+
+
+class _Bar:
+    """A progress line on stderr (carriage return on a terminal, a few lines otherwise)."""
+
+    def __init__(self, quiet):
+        self.quiet, self.tty, self.last, self.step = quiet, sys.stderr.isatty(), 0.0, -1
+
+    def __call__(self, done, total, seconds, what):
+        if self.quiet:
+            return
+        rate = done / seconds if seconds > 0 else 0.0
+        if total:
+            frac = min(1.0, done / total)
+            bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+            text = f"[{bar}] {done}/{total} {what}  {rate:.1f}/s"
+            step = int(frac * 4)
+        else:
+            text, step = f"{done} {what}  {rate:.1f}/s", done // 100
+        now = time.perf_counter()
+        if self.tty and (now - self.last > 0.1 or done == total):
+            print("\r" + text, end="\n" if done == total else "", file=sys.stderr, flush=True)
+            self.last = now
+        elif not self.tty and step != self.step:
+            print(text, file=sys.stderr, flush=True)
+            self.step = step
+        if done == total:
+            self.step = -1
+
+
+def _print_summary(s, out=None):
+    out = out or sys.stdout
+    if "error" in s:
+        print(f"{s.get('name')}: FAILED: {s['error']}", file=out)
+        return
+    sk = ", ".join(f"{k} {v}" for k, v in s["skipped"].items()) or "none"
+    ms = ", ".join(f"{k} {v:.1f}" for k, v in s["ms_median"].items())
+    dm = ", ".join(f"{k} {v:.3f}" for k, v in s["deform_ms"].items())
+    print(f"{s['name']}: {s['frames']} frames, {s['tracked']} tracked, skipped: {sk}", file=out)
+    print(f"  median ms per frame: {ms}; deform: {dm}", file=out)
+    for name, t in s["targets"].items():
+        print(f"  {name}: {', '.join(t['outputs'])}", file=out)
+    if s.get("resumed_from_frame"):
+        print(f"  resumed after {s['resumed_from_frame']} saved frames", file=out)
+
+
+def main(argv=None):
+    from ..cli import UserError
+
+    args = _parser().parse_args(argv)
+    formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
+    options = dict(args.option)
+    if args.correspondences and len(args.correspondences) != len(args.target):
+        raise UserError(f"give one --correspondences per --target ({len(args.target)} targets, "
+                        f"{len(args.correspondences)} correspondence files)")
+    tspecs = [TargetSpec(t, args.correspondences[i] if args.correspondences else None) for i, t in enumerate(args.target)]
+    bar = _Bar(args.quiet)
+    try:
+        check_formats(formats)
+        check_method(args.method, options)
+        if args.recording:
+            spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
+                            name=Path(args.out).name, neutral_frames=args.neutral_frames,
+                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis)
+            try:
+                summary = run_take(spec, report=bar)
+            except KeyboardInterrupt:
+                print("interrupted: the frames tracked so far are saved; continue with --resume", file=sys.stderr)
+                return 130
+            _print_summary(summary)
+            return 0
+        defaults = {"method": args.method, "options": options, "formats": list(formats),
+                    "neutral_frames": args.neutral_frames, "filter": not args.no_filter,
+                    "glb_basis": args.glb_basis}
+        if tspecs:
+            defaults["targets"] = [dict(t.__dict__) for t in tspecs]
+        m = Path(args.manifest)
+        if m.is_dir():
+            if not tspecs:
+                raise UserError("a folder of recordings needs --target (and --correspondences for mesh files)")
+            specs = takes_from_folder(m, args.out, defaults)
+        else:
+            specs = load_manifest(m, args.out, defaults)
+        for s in specs:
+            s.resume = args.resume
+        failed = 0
+        where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
+        print(f"{len(specs)} takes on {where}", file=sys.stderr)
+        for k, s in enumerate(run_takes(specs, args.jobs, args.scheduler), 1):
+            failed += "error" in s
+            _print_summary(s)
+            bar(k, len(specs), 1.0, "takes")
+        if failed:
+            print(f"{failed} of {len(specs)} takes failed", file=sys.stderr)
+            return 1
+        return 0
+    except PipelineError as exc:
+        raise UserError(str(exc)) from None

@@ -1,0 +1,180 @@
+"""Many takes: manifests (data_schema/manifest.schema.json), folders of recordings, local or Dask runs."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .spec import DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, TargetSpec, _fail
+from .runner import run_take
+
+# ------------------------------------------------------------------------- many takes
+
+def _take_from_doc(doc, where, base, out, defaults):
+    if not isinstance(doc, dict):
+        _fail(f"{where}: must be an object")
+    _check_keys(doc, TAKE_KEYS, where)
+    d = {**defaults, **doc}
+    if d.get("recording") is None:
+        _fail(f"{where}: has no 'recording'")
+    _check_take_values(d, where)
+    rec = Path(d["recording"])
+    rec = rec if rec.is_absolute() or ":" in str(rec) else base / rec
+    targets = d.get("targets")
+    if not isinstance(targets, list) or not targets:
+        _fail(f"{where}: 'targets' must be a non-empty list")
+    tspecs = []
+    for j, t in enumerate(targets):
+        if isinstance(t, str):
+            t = {"target": t}
+        if not isinstance(t, dict) or not isinstance(t.get("target"), str):
+            _fail(f"{where}: target {j} must be a name, a path or an object with 'target'")
+        for key in ("correspondences", "name"):
+            if t.get(key) is not None and not isinstance(t[key], str):
+                _fail(f"{where}: target {j}: '{key}' must be a string")
+        tgt = t["target"]
+        from ..sample import TARGET_NAMES
+
+        if tgt not in TARGET_NAMES and not Path(tgt).is_absolute():
+            tgt = str(base / tgt)
+        c = t.get("correspondences")
+        if c is not None and not Path(c).is_absolute():
+            c = str(base / c)
+        tspecs.append(TargetSpec(tgt, c, t.get("name")))
+    name = str(d.get("name") or rec.stem)
+    take_out = d.get("out")
+    take_out = Path(take_out) if take_out else out / name
+    if not take_out.is_absolute() and d.get("out"):
+        take_out = base / take_out
+    formats = d.get("formats", DEFAULT_FORMATS)
+    if isinstance(formats, str):
+        formats = formats.split(",")
+    return TakeSpec(str(rec), tspecs, str(take_out), method=str(d.get("method", "rbf")),
+                    options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
+                    neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
+                    glb_basis=str(d.get("glb_basis", "frames")))
+
+
+_TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_schema/manifest.schema.json
+    "recording": (str, "a string"), "name": (str, "a string"), "out": (str, "a string"),
+    "method": (str, "a string"), "options": (dict, "an object"), "formats": ((list, str), "a list of formats"),
+    "neutral_frames": (int, "an integer >= 0"), "filter": (bool, "true or false"),
+    "glb_basis": (str, "a string"),
+}
+
+
+SETTING_KEYS = ("targets", "method", "options", "formats", "neutral_frames", "filter", "glb_basis")
+TAKE_KEYS = ("recording", "name", "out") + SETTING_KEYS
+
+
+def _check_keys(doc, known, where):
+    """PipelineError for a key the manifest does not define (a typo would be silently ignored)."""
+    unknown = [k for k in doc if k not in known]
+    if unknown:
+        _fail(f"{where}: unknown key {unknown[0]!r}; known: {', '.join(known)}")
+
+
+def _check_take_values(d, where):
+    """PipelineError for a take value of the wrong type (a manifest is JSON: anything goes)."""
+    for key, (kind, what) in _TAKE_VALUES.items():
+        v = d.get(key)
+        if v is None:
+            continue
+        ok = isinstance(v, kind) and not (kind is int and isinstance(v, bool))
+        if key == "neutral_frames":
+            ok = ok and v >= 0
+        if key == "formats" and isinstance(v, list):
+            ok = all(isinstance(f, str) for f in v)
+        if not ok:
+            _fail(f"{where}: '{key}' must be {what}, got {v!r}")
+
+
+def load_manifest(path, out, defaults=None):
+    """TakeSpecs of a manifest JSON (data_schema/manifest.schema.json); paths in it are
+    relative to its folder. PipelineError with one message for a malformed file."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        _fail(f"manifest {path}: no such file")
+    except (OSError, UnicodeDecodeError) as exc:
+        _fail(f"manifest {path}: cannot be read ({exc})")
+    except json.JSONDecodeError as exc:
+        _fail(f"manifest {path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})")
+    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
+        _fail(f"manifest {path}: not an o3dface manifest (expected \"format\": \"{MANIFEST_FORMAT}\")")
+    if doc.get("version") != 1:
+        _fail(f"manifest {path}: unsupported version {doc.get('version')!r} (this o3dface reads version 1)")
+    takes = doc.get("takes")
+    if not isinstance(takes, list) or not takes:
+        _fail(f"manifest {path}: 'takes' must be a non-empty list")
+    if not isinstance(doc.get("defaults") or {}, dict):
+        _fail(f"manifest {path}: 'defaults' must be an object")
+    _check_keys(doc.get("defaults") or {}, SETTING_KEYS, f"manifest {path}: defaults")
+    d0 = {**(defaults or {}), **(doc.get("defaults") or {})}
+    specs = [_take_from_doc(t, f"manifest {path}: take {i}", path.parent, Path(out), d0) for i, t in enumerate(takes)]
+    names = [s.out for s in specs]
+    if len(set(names)) != len(names):
+        _fail(f"manifest {path}: two takes write to one folder ({sorted({n for n in names if names.count(n) > 1})[0]})")
+    return specs
+
+
+def takes_from_folder(folder, out, defaults):
+    """One TakeSpec per recording in `folder` (sub-folders and files open_source reads)."""
+    from ..capture import LANDMARK_ENDINGS, VIDEO_ENDINGS
+
+    endings = {".bag", ".mkv", *LANDMARK_ENDINGS, *VIDEO_ENDINGS}
+    entries = sorted(p for p in Path(folder).iterdir()
+                     if not p.name.startswith(".") and (p.is_dir() or p.suffix.lower() in endings))
+    if not entries:
+        _fail(f"{folder}: no recordings in this folder (sub-folders, .bag, .mkv, videos, landmark streams)")
+    return [_take_from_doc({"recording": str(p), "name": p.stem}, f"{folder}", Path(folder), Path(out), defaults)
+            for p in entries]
+
+
+def _run_take_dict(d):
+    """Worker entry point (picklable): a summary dict, or {'error': message}."""
+    try:
+        return run_take(d)
+    except PipelineError as exc:
+        return {"name": d.get("name"), "error": str(exc)}
+    except OSError as exc:        # this take's folder unwritable, its disk full: the other takes go on
+        where = f": {exc.filename}" if exc.filename else ""
+        return {"name": d.get("name"), "error": f"{exc.strerror or exc}{where}"}
+
+
+def run_takes(specs, jobs=None, scheduler=None, report=None):
+    """Run many takes: a local process pool (jobs, default the cores) or a Dask cluster at
+    `scheduler` (one task per take). Yields summary dicts (with 'error' for a failed take)
+    in completion order."""
+    docs = [s.to_dict() for s in specs]
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            _fail("--scheduler needs dask.distributed: pip install 'o3dface[cluster]'")
+        try:
+            client = Client(scheduler, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            _fail(f"cannot reach the Dask scheduler at {scheduler} ({type(exc).__name__}: {exc})")
+        try:
+            futures = client.map(_run_take_dict, docs, pure=False, key=[f"o3dface-take-{d['name']}-{i}"
+                                                                        for i, d in enumerate(docs)])
+            for fut in as_completed(futures, loop=client.loop):
+                yield fut.result()
+        finally:
+            client.close()
+        return
+    jobs = max(1, int(jobs or os.cpu_count() or 1))
+    if jobs == 1 or len(docs) == 1:
+        for d in docs:
+            yield _run_take_dict(d)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed as done
+
+    with ProcessPoolExecutor(max_workers=min(jobs, len(docs)), mp_context=mp.get_context("spawn")) as ex:
+        futs = [ex.submit(_run_take_dict, d) for d in docs]
+        for f in done(futs):
+            yield f.result()

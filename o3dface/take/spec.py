@@ -1,0 +1,161 @@
+"""Take specifications and their inputs: targets, correspondences, recording, method."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FORMATS = ("obj", "ply", "npz", "glb", "csv")
+DEFAULT_FORMATS = ("npz", "glb", "csv")
+PARTIAL = ".o3dface-partial"
+CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
+WARMUP = 10                     # saved frames re-tracked (results dropped) when resuming
+MANIFEST_FORMAT = "o3dface.manifest"
+
+
+class PipelineError(ValueError):
+    """A take that cannot run, with a message that says why (becomes UserError in main)."""
+
+
+@dataclass
+class TargetSpec:
+    """A target: a sample name ('target-a') or a mesh path, and its correspondence file
+    (None: the sample's own file, for sample targets only)."""
+
+    target: str
+    correspondences: str | None = None
+    name: str | None = None
+
+
+@dataclass
+class TakeSpec:
+    """One recording onto its targets, written to `out`."""
+
+    recording: str
+    targets: list
+    out: str
+    method: str = "rbf"
+    options: dict = field(default_factory=dict)
+    formats: tuple = DEFAULT_FORMATS
+    name: str | None = None
+    neutral_frames: int = 10
+    filter: bool = True
+    resume: bool = False
+    glb_basis: str = "frames"
+
+    def to_dict(self):
+        d = dict(self.__dict__)
+        d["targets"] = [dict(t.__dict__) for t in self.targets]
+        d["formats"] = list(self.formats)
+        return d
+
+
+# ------------------------------------------------------------------------- loading inputs
+
+def _fail(msg):
+    raise PipelineError(msg)
+
+
+@dataclass
+class LoadedTarget:
+    name: str
+    V: np.ndarray
+    F: np.ndarray
+    correspondences: object
+    regions: np.ndarray | None
+    source: str
+
+
+def load_target_spec(spec):
+    """Mesh + checked correspondences of a TargetSpec, or PipelineError with one message."""
+    from ..correspondence import CorrespondenceError, load_correspondences
+    from ..mesh import MeshError, load_mesh
+    from ..sample import TARGET_NAMES, correspondences_path, load_target
+
+    regions = None
+    if spec.target in TARGET_NAMES:
+        t = load_target(spec.target)
+        V, F, regions, name = t.V, t.F, t.regions, spec.target
+        corr = spec.correspondences or str(correspondences_path(spec.target))
+    else:
+        try:
+            V, F = load_mesh(spec.target)
+        except MeshError as exc:
+            _fail(f"target {exc}")
+        name = Path(spec.target).stem
+        corr = spec.correspondences
+        if corr is None:
+            _fail(f"target {spec.target}: needs a correspondence file (--correspondences), "
+                  "made with `o3dface app` or MeshLab")
+    try:
+        c = load_correspondences(corr, target=(V, F))
+    except CorrespondenceError as exc:
+        _fail(f"correspondences {exc}")
+    if not c.complete:
+        _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
+    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target)
+
+
+def check_method(method, options):
+    from ..deform import DEFORMERS
+
+    if method not in DEFORMERS:
+        _fail(f"unknown method {method!r}; known: {', '.join(sorted(DEFORMERS))}")
+    if not isinstance(options, dict):
+        _fail("method options must be an object of name: value")
+
+
+def check_formats(formats):
+    bad = [f for f in formats if f not in FORMATS]
+    if bad:
+        _fail(f"unknown output format {bad[0]!r}; known: {', '.join(FORMATS)}")
+    return tuple(dict.fromkeys(formats))
+
+
+def open_recording(path):
+    from ..capture import SourceError, open_source
+
+    if str(path) == "sample":
+        from ..sample.recording import ensure_sample_recording
+
+        path = ensure_sample_recording()
+    try:
+        return open_source(path)
+    except SourceError as exc:
+        _fail(f"recording {exc}" if str(path) not in str(exc) else str(exc))
+
+
+def prepare(spec):
+    """Everything a take needs that can fail on bad input, before any file is written."""
+    formats = check_formats(spec.formats)
+    if spec.glb_basis not in ("frames", "pca"):
+        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: frames, pca")
+    check_method(spec.method, spec.options)
+    if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
+        _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
+    if not spec.targets:
+        _fail("no target given (--target)")
+    targets = [load_target_spec(t) for t in spec.targets]
+    names = [t.name for t in targets]
+    if len(set(names)) != len(names):
+        _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")
+    # each deformer is built here (a bad option fails before anything is written); the
+    # retargeting similarity is re-fitted to the performer's neutral once it is known
+    from ..tracking import canonical_mesh
+
+    Vs, _ = canonical_mesh()
+    rigs = [_rig(t, Vs, spec.method, spec.options) for t in targets]
+    src = open_recording(spec.recording)
+    return formats, targets, rigs, src
+
+
+def _rig(t, source_neutral, method, options):
+    from ..retarget import TargetRig
+
+    try:
+        return TargetRig(t.name, t.V, t.F, t.correspondences, np.asarray(source_neutral, np.float64),
+                         method=method, options=dict(options), regions=t.regions)
+    except (TypeError, ValueError) as exc:
+        _fail(f"method {method!r} on {t.name}: {exc}")
