@@ -13,12 +13,12 @@ by sorted position. A folder with colour only is read too (depth None).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from o3dface.capture import Frame, Source, SourceError, check_frame_images, depth_to_mm, positive_number
+from o3dface.capture.images import read_image
 
 __all__ = ["FolderSource", "read_intrinsic_json", "COLOR_DIRS", "INTRINSIC_NAMES"]
 
@@ -27,36 +27,31 @@ INTRINSIC_NAMES = ("intrinsic.json", "camera_intrinsic.json")
 IMAGE_ENDINGS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
+MAX_SIDE = 65536      # pixels: the largest width or height an intrinsic JSON may claim
+
+
 def read_intrinsic_json(path):
-    """(K (3, 3) float64, (W, H), extras dict) from an Open3D intrinsic JSON; SourceError if bad."""
+    """(K (3, 3) float64, (W, H), extras dict) from an Open3D intrinsic JSON; SourceError if bad
+    (read through o3dface.safeio: a regular file of at most 1 MB, bounded JSON)."""
+    from o3dface.safeio import load_json
+
+    doc = load_json(path, SourceError, max_bytes=2**20, what="intrinsic JSON")
     try:
-        doc = json.loads(Path(path).read_text())
         m = np.asarray(doc["intrinsic_matrix"], np.float64)
         if m.shape != (9,):
             raise ValueError
         K = m.reshape(3, 3).T  # Open3D writes it column-major
-        size = (int(doc["width"]), int(doc["height"]))
-    except (OSError, ValueError, KeyError, TypeError):
+        w, h = doc["width"], doc["height"]
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in (w, h)):
+            raise ValueError
+    except (ValueError, KeyError, TypeError):
         raise SourceError(f"{path}: not an Open3D intrinsic JSON (needs width, height and a "
                           f"9-number intrinsic_matrix)") from None
+    if not (0 < w <= MAX_SIDE and 0 < h <= MAX_SIDE):
+        raise SourceError(f"{path}: width and height must be whole numbers from 1 to {MAX_SIDE}, got {w} x {h}")
     if not (K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] == 1):
         raise SourceError(f"{path}: intrinsic_matrix has no positive focal lengths")
-    return K, size, {k: v for k, v in doc.items() if k not in ("intrinsic_matrix", "width", "height")}
-
-
-def _decode(path, flags):
-    """The image in file `path` (cv2 flags), or None when unreadable or cut short. OpenCV
-    decodes a truncated JPEG without an error, greying out the missing part: a JPEG must end
-    with its end-of-image marker."""
-    import cv2
-
-    try:
-        data = Path(path).read_bytes()
-    except OSError:
-        return None
-    if data[:2] == b"\xff\xd8" and data.rstrip(b"\x00")[-2:] != b"\xff\xd9":
-        return None
-    return cv2.imdecode(np.frombuffer(data, np.uint8), flags) if data else None
+    return K, (w, h), {k: v for k, v in doc.items() if k not in ("intrinsic_matrix", "width", "height")}
 
 
 def _images(folder):
@@ -98,20 +93,14 @@ class FolderSource(Source):
 
     def read(self, i):
         """(Frame i, None), or (None, reason) when it is unusable; counts nothing (iteration does)."""
-        import cv2
-
-        bgr = _decode(self.colors[i], cv2.IMREAD_COLOR)
-        color = None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        color, reason = read_image(self.colors[i], "color")
+        if reason:
+            return None, reason
         depth = None
         if self.depths is not None:
-            dp = self.depths[i]
-            if not dp.is_file():
-                return None, "missing depth file"
-            raw = cv2.imread(str(dp), cv2.IMREAD_ANYDEPTH)
-            if raw is None:
-                return None, "unreadable depth image"
-            if raw.ndim != 2:
-                return None, "depth image is not single-channel"
+            raw, reason = read_image(self.depths[i], "depth")
+            if reason:
+                return None, reason
             depth = depth_to_mm(raw, self.depth_scale)
         size = None if self.size is None else (self.size[1], self.size[0])
         reason = check_frame_images(color, depth, size)

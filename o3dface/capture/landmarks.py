@@ -8,15 +8,34 @@ data_schema/landmark_stream.schema.json (JSON; CSV and NPZ are described there t
     NPZ   points (T, N, 3); optional timestamps (T,), fps (), units ()
 
 Coordinates are camera space (x right, y down, z away from the camera), converted to mm from
-`units` (mm, cm or m). Without an fps, it comes from the timestamps. A frame with the wrong number of points or non-finite values is skipped
-and counted. Frames carry `landmarks` (N, 3) float64 and no images.
+`units` (mm, cm or m). Without an fps, it comes from the timestamps. Frames carry `landmarks`
+(N, 3) float64 and no images.
+
+The index rule. Frame indices (JSON `index`, CSV `frame`; NPZ frames are numbered by
+position) are whole numbers from 0 to 2^31 - 1 that strictly increase in file order; gaps
+are allowed (frames the other tracker dropped). A JSON frame without an index follows the
+one before (the first is 0). A stream with a repeated, decreasing, negative or non-integer
+index is refused as a whole (SourceError naming the first offending frame): a shuffled or
+duplicated stream cannot be played back without guessing, and guessing loses frames. In a
+CSV the rows of one frame are contiguous (a frame number seen again after another frame is a
+repeat); its point numbers are 0..N-1, each once, in any row order.
+
+Per frame, never aborting the stream: a frame with a missing or repeated point number, a
+point count other than the stream's usual N, or a non-finite coordinate is skipped and
+counted by reason ("malformed points", "wrong point count", "non-finite points"). A timestamp
+that is absent or not a finite number is replaced by index / fps.
+
+Hostile files: regular files only, at most MAX_STREAM_BYTES; JSON through o3dface.safeio
+(bounded depth, no NaN / Infinity / huge integers); an NPZ's array headers are read first and
+a shape claiming more bytes than the member holds is refused before anything is allocated;
+'timestamps' must be (T,). Every problem is one SourceError naming the file.
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -29,14 +48,46 @@ UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 FORMAT = "o3dface-landmark-stream"
 
 
+MAX_INDEX = 2**31 - 1
+MAX_STREAM_BYTES = 2**30       # a landmark file over 1 GB is refused before it is read
+NPZ_MAX_RATIO = 1100           # deflate cannot expand more than ~1032x
+
+
 def _units(u, path):
     if not isinstance(u, str) or u not in UNITS:
         raise SourceError(f"{path}: unknown units {u!r} (known: mm, cm, m)")
     return UNITS[u]
 
 
+def _time(t):
+    """A timestamp in seconds, or nan (absent, or not a finite number: index / fps is used)."""
+    if isinstance(t, bool) or not isinstance(t, (int, float)):
+        return np.nan
+    t = float(t)
+    return t if np.isfinite(t) else np.nan
+
+
+def check_indices(path, indices):
+    """SourceError unless frame `indices` are whole numbers 0 <= i <= MAX_INDEX that strictly
+    increase in file order (see the module docstring: the index rule)."""
+    prev = -1
+    for pos, i in enumerate(indices):
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i <= MAX_INDEX:
+            raise SourceError(f"{path}: frame {pos}: index {i!r} is not a whole number from 0 to {MAX_INDEX}")
+        if i <= prev:
+            what = "repeats" if i == prev else "is lower than"
+            raise SourceError(f"{path}: frame {pos}: index {i} {what} the previous frame's ({prev}); frame indices "
+                              f"must strictly increase in file order")
+        prev = i
+
+
 def _read_csv(path, units):
-    rows = {}
+    from o3dface.safeio import check_regular
+
+    st = check_regular(path, SourceError)
+    if st.st_size > MAX_STREAM_BYTES:
+        raise SourceError(f"{path}: {st.st_size} bytes, over the {MAX_STREAM_BYTES} byte limit for a landmark stream")
+    order, rows = [], {}
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
@@ -45,52 +96,113 @@ def _read_csv(path, units):
                 raise SourceError(f"{path}: a landmark CSV needs the header frame,timestamp,point,x,y,z")
             for line, r in enumerate(reader, start=2):
                 try:
-                    f, t, k = int(r["frame"]), float(r["timestamp"]), int(r["point"])
+                    f, k = int(r["frame"]), int(r["point"])
+                    t = float(r["timestamp"])
                     xyz = (float(r["x"]), float(r["y"]), float(r["z"]))
                 except (TypeError, ValueError):
                     raise SourceError(f"{path}: line {line}: not numbers") from None
-                rows.setdefault(f, [t, {}])[1][k] = xyz
+                if not order or order[-1] != f:
+                    if f in rows:
+                        raise SourceError(f"{path}: line {line}: frame {f} appears again after frame {order[-1]}; "
+                                          "a frame's rows must be together and frame numbers must strictly increase")
+                    order.append(f)
+                    rows[f] = [t, {}, False]
+                entry = rows[f]
+                if k in entry[1] or not 0 <= k <= MAX_INDEX:
+                    entry[2] = True            # a repeated or impossible point number: the frame is malformed
+                entry[1][k] = xyz
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise SourceError(f"{path}: cannot read ({exc})") from None
+    check_indices(path, order)
     frames = []
-    for f in sorted(rows):
-        t, pts = rows[f]
+    for f in order:
+        t, pts, bad = rows[f]
         ids = sorted(pts)
-        P = np.array([pts[k] for k in ids], np.float64) if ids == list(range(len(ids))) else None
-        frames.append((f, t, P))
+        ok = not bad and ids == list(range(len(ids)))
+        P = np.array([pts[k] for k in ids], np.float64) if ok else None
+        frames.append((f, _time(t), P))
     return frames, None, _units(units, path)
 
 
 def _read_json(path, units):
-    try:
-        doc = json.loads(Path(path).read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        raise SourceError(f"{path}: not a JSON file") from None
+    from o3dface.safeio import load_json
+
+    doc = load_json(path, SourceError, max_bytes=MAX_STREAM_BYTES, what="landmark stream")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("frames"), list):
         raise SourceError(f"{path}: not a landmark stream (needs \"format\": \"{FORMAT}\" and a frames list)")
     scale = _units(doc.get("units", units), path)
-    frames = []
-    for i, fr in enumerate(doc["frames"]):
+    frames, prev = [], -1
+    for pos, fr in enumerate(doc["frames"]):
+        fr = fr if isinstance(fr, dict) else {}
+        index = fr.get("index", prev + 1)
         try:
             P = np.asarray(fr["points"], np.float64)
-            frames.append((int(fr.get("index", i)), float(fr.get("timestamp", np.nan)), P))
         except (KeyError, TypeError, ValueError):
-            frames.append((i, np.nan, None))
+            P = None
+        frames.append((index, _time(fr.get("timestamp")), P))
+        prev = index if isinstance(index, int) and not isinstance(index, bool) else prev + 1
+    check_indices(path, [f[0] for f in frames])
     return frames, doc.get("fps"), scale
 
 
+def _npz_headers(path):
+    """{member: (shape, dtype)} of an NPZ's arrays, read from their headers, after checking
+    that each claimed size fits in the member and the member in its compressed bytes: a tiny
+    file cannot make np.load allocate gigabytes."""
+    out = {}
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            if info.file_size > NPZ_MAX_RATIO * info.compress_size + 2**20 or info.file_size > 4 * MAX_STREAM_BYTES:
+                raise SourceError(f"{path}: member {name!r} claims {info.file_size} bytes from "
+                                  f"{info.compress_size} compressed bytes")
+            with zf.open(info) as fh:
+                major, _ = np.lib.format.read_magic(fh)
+                read = {1: np.lib.format.read_array_header_1_0, 2: np.lib.format.read_array_header_2_0}.get(major)
+                if read is None:
+                    raise ValueError(f"unsupported .npy version {major}")
+                shape, _, dtype = read(fh)
+            if dtype.hasobject:
+                raise SourceError(f"{path}: member {name!r} holds Python objects (not read, for safety)")
+            if any(int(n) < 0 for n in shape):
+                raise ValueError(f"negative dimension in {name!r}")
+            need = int(np.prod([int(n) for n in shape], dtype=object)) * dtype.itemsize
+            if need > info.file_size:
+                raise SourceError(f"{path}: member {name!r} claims shape {tuple(shape)} ({need} bytes) but holds "
+                                  f"{info.file_size} bytes")
+            out[name] = (tuple(shape), dtype)
+    return out
+
+
 def _read_npz(path, units):
+    from o3dface.safeio import check_regular
+
+    st = check_regular(path, SourceError)
+    if st.st_size > MAX_STREAM_BYTES:
+        raise SourceError(f"{path}: {st.st_size} bytes, over the {MAX_STREAM_BYTES} byte limit for a landmark stream")
     try:
+        if st.st_size == 0:
+            raise ValueError("empty file")
+        heads = _npz_headers(path)
+        if "points" not in heads:
+            raise KeyError("points")
+        shape, dtype = heads["points"]
+        if len(shape) != 3 or shape[2] != 3 or dtype.kind not in "biuf":
+            raise SourceError(f"{path}: 'points' must be (T, N, 3) numbers, got {shape} {dtype}")
+        if "timestamps" in heads and heads["timestamps"][0] != (shape[0],):
+            raise SourceError(f"{path}: 'timestamps' must be ({shape[0]},), one per frame, got "
+                              f"{heads['timestamps'][0]}")
         with np.load(path, allow_pickle=False) as d:
             P = np.asarray(d["points"], np.float64)
             ts = np.asarray(d["timestamps"], np.float64) if "timestamps" in d.files else None
             fps = d["fps"][()] if "fps" in d.files else None
             units = str(d["units"]) if "units" in d.files else units
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except SourceError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile, NotImplementedError,
+            RuntimeError, zlib.error) as exc:
         raise SourceError(f"{path}: not a landmark NPZ with a (T, N, 3) 'points' array ({exc})") from None
-    if P.ndim != 3 or P.shape[2] != 3:
-        raise SourceError(f"{path}: 'points' must be (T, N, 3), got {P.shape}")
-    frames = [(i, np.nan if ts is None or i >= len(ts) else float(ts[i]), P[i]) for i in range(len(P))]
+    frames = [(i, np.nan if ts is None else _time(float(ts[i])), P[i]) for i in range(len(P))]
     return frames, fps, _units(units, path)
 
 

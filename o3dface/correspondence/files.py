@@ -14,7 +14,6 @@ Auto-suggest lives in `o3dface.correspondence.suggest`; MeshLab picked-points fi
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -194,7 +193,14 @@ def from_dict(doc, where="correspondences"):
     if len(set(picked)) != len(picked):
         _fail(where, "two points share one target vertex")
     return Correspondences(tuple(names), tuple(regions), np.array(sv, np.int64), np.array(tv, np.int64),
-                           src_id, tgt_id, dict(doc.get("meta") or {}))
+                           src_id, tgt_id, _meta(where, doc))
+
+
+def _meta(where, doc):
+    meta = doc.get("meta")
+    if meta is not None and not isinstance(meta, dict):
+        _fail(where, f"'meta' must be an object, got {type(meta).__name__}")
+    return dict(meta or {})
 
 
 def check_target(c, target, where="correspondences"):
@@ -211,18 +217,10 @@ def check_target(c, target, where="correspondences"):
 
 def load_correspondences(path, target=None, source=None):
     """Read a correspondence JSON file; with target=(V, F), refuse one made for another mesh."""
-    path = Path(path)
+    from ..safeio import load_json
+
     where = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        _fail(where, "no such file")
-    except (OSError, UnicodeDecodeError) as exc:
-        _fail(where, f"cannot be read ({exc})")
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        _fail(where, f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})")
+    doc = load_json(path, CorrespondenceError, what="correspondence file")
     c = from_dict(doc, where)
     if target is not None:
         check_target(c, target, where)

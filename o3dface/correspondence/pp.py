@@ -41,18 +41,39 @@ class MeshlabPPError(ValueError):
     """A MeshLab .pp / .pptpl file that cannot be used, with a message that says why."""
 
 
+PP_MAX_BYTES = 16 * 2**20     # a MeshLab .pp of thousands of points is a few hundred kB
+PP_MAX_DEPTH = 32             # <PickedPoints><DocumentData><x/>: 3 levels
+PP_MAX_COORD = 1e9            # |x|, |y|, |z| in mesh units
+
+
 def _parse(path, root_tag):
+    """The root element of a MeshLab XML file, read through o3dface.safeio (a regular file,
+    at most PP_MAX_BYTES), refusing DTD entities (billion laughs, external entities) and
+    nesting deeper than PP_MAX_DEPTH before building the tree."""
+    from ..safeio import read_regular
+
     path = Path(path)
+    data = read_regular(path, PP_MAX_BYTES, MeshlabPPError, what="MeshLab file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MeshlabPPError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MeshlabPPError(f"{path}: cannot be read ({exc})") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MeshlabPPError(f"{path}: cannot be read (not UTF-8 text at byte {exc.start})") from None
+    if "<!ENTITY" in text.upper():
+        raise MeshlabPPError(f"{path}: declares XML entities, which MeshLab never writes (refused)")
+    parser = ET.XMLPullParser(events=("start", "end"))
+    depth, root = 0, None
     try:
-        root = ET.fromstring(text)
+        parser.feed(text)
+        parser.close()
+        for event, el in parser.read_events():
+            depth += 1 if event == "start" else -1
+            if depth > PP_MAX_DEPTH:
+                raise MeshlabPPError(f"{path}: XML nested deeper than {PP_MAX_DEPTH} levels")
+            root = el if root is None else root
     except ET.ParseError as exc:
         raise MeshlabPPError(f"{path}: not valid XML ({exc})") from None
+    if root is None:
+        raise MeshlabPPError(f"{path}: not valid XML (no element)")
     if root.tag != root_tag:
         raise MeshlabPPError(f"{path}: not a MeshLab {root_tag} file (root element is <{root.tag}>)")
     return root
@@ -75,6 +96,9 @@ def read_pp(path):
             raise MeshlabPPError(f"{path}: point {i} has a coordinate that is not a number") from None
         if not np.all(np.isfinite(xyz)):
             raise MeshlabPPError(f"{path}: point {i} has a coordinate that is not finite")
+        if np.abs(xyz).max() > PP_MAX_COORD:
+            raise MeshlabPPError(f"{path}: point {i} has a coordinate beyond +-{PP_MAX_COORD:g} "
+                                 f"({max(xyz, key=abs):g})")
         names.append(el.attrib.get("name", str(i + 1)))
         pts.append(xyz)
         active.append(el.attrib.get("active", "1") != "0")

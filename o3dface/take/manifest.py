@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -10,6 +9,13 @@ from .spec import DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, Tar
 from .runner import run_take
 
 # ------------------------------------------------------------------------- many takes
+
+class _ManifestError(PipelineError):
+    """A manifest refused by the bounded JSON reader: its message starts with 'manifest '."""
+
+    def __init__(self, msg):
+        super().__init__(f"manifest {msg}")
+
 
 def _take_from_doc(doc, where, base, out, defaults):
     if not isinstance(doc, dict):
@@ -93,15 +99,10 @@ def _check_take_values(d, where):
 def load_manifest(path, out, defaults=None):
     """TakeSpecs of a manifest JSON (data_schema/manifest.schema.json); paths in it are
     relative to its folder. PipelineError with one message for a malformed file."""
+    from ..safeio import load_json
+
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        _fail(f"manifest {path}: no such file")
-    except (OSError, UnicodeDecodeError) as exc:
-        _fail(f"manifest {path}: cannot be read ({exc})")
-    except json.JSONDecodeError as exc:
-        _fail(f"manifest {path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})")
+    doc = load_json(path, _ManifestError, max_bytes=64 * 2**20, what="manifest")
     if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
         _fail(f"manifest {path}: not an o3dface manifest (expected \"format\": \"{MANIFEST_FORMAT}\")")
     if doc.get("version") != 1:
@@ -114,10 +115,20 @@ def load_manifest(path, out, defaults=None):
     _check_keys(doc.get("defaults") or {}, SETTING_KEYS, f"manifest {path}: defaults")
     d0 = {**(defaults or {}), **(doc.get("defaults") or {})}
     specs = [_take_from_doc(t, f"manifest {path}: take {i}", path.parent, Path(out), d0) for i, t in enumerate(takes)]
-    names = [s.out for s in specs]
-    if len(set(names)) != len(names):
-        _fail(f"manifest {path}: two takes write to one folder ({sorted({n for n in names if names.count(n) > 1})[0]})")
+    _check_distinct_outputs(specs, f"manifest {path}")
     return specs
+
+
+def _check_distinct_outputs(specs, where):
+    """PipelineError when two takes resolve to one output folder ('o' and 'x/../o', or a
+    symlink to it): they would write into each other."""
+    seen = {}
+    for i, s in enumerate(specs):
+        key = os.path.realpath(os.path.abspath(s.out))
+        if key in seen:
+            j = seen[key]
+            _fail(f"{where}: takes {j} and {i} write to one folder ({specs[j].out} and {s.out} are both {key})")
+        seen[key] = i
 
 
 def takes_from_folder(folder, out, defaults):
@@ -129,8 +140,10 @@ def takes_from_folder(folder, out, defaults):
                      if not p.name.startswith(".") and (p.is_dir() or p.suffix.lower() in endings))
     if not entries:
         _fail(f"{folder}: no recordings in this folder (sub-folders, .bag, .mkv, videos, landmark streams)")
-    return [_take_from_doc({"recording": str(p), "name": p.stem}, f"{folder}", Path(folder), Path(out), defaults)
-            for p in entries]
+    specs = [_take_from_doc({"recording": str(p), "name": p.stem}, f"{folder}", Path(folder), Path(out), defaults)
+             for p in entries]
+    _check_distinct_outputs(specs, str(folder))       # take.npz and take/ share a name
+    return specs
 
 
 def _run_take_dict(d):

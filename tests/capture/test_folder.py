@@ -108,7 +108,7 @@ def test_malformed_intrinsic_json_is_one_clear_error(tmp_path):
     with pytest.raises(SourceError, match=r"not an Open3D intrinsic JSON \(needs width, height and a 9-number"):
         open_source(tmp_path)
     (tmp_path / "intrinsic.json").write_text("{truncated")
-    with pytest.raises(ValueError, match="not an Open3D intrinsic JSON"):
+    with pytest.raises(SourceError, match=r"intrinsic.json: not valid JSON \(line 1, column 2"):
         open_source(tmp_path)
 
 
