@@ -85,6 +85,8 @@ def _tiff(b):
 def image_header(data):
     """(width, height, channels or None, bits or None) from an image file's first bytes, or
     None when the format is not PNG, JPEG, BMP or TIFF or its header is cut short."""
+    if bytes(data[:4]) in (b"II*\x00", b"MM\x00*"):
+        return _tiff(bytes(data))              # the first IFD may sit at the end of the file
     b = bytes(data[:65536])
     if b[:8] == b"\x89PNG\r\n\x1a\n":
         return _png(b)
@@ -92,8 +94,6 @@ def image_header(data):
         return _jpeg(b)
     if b[:2] == b"BM":
         return _bmp(b)
-    if b[:4] in (b"II*\x00", b"MM\x00*"):
-        return _tiff(b)
     return None
 
 

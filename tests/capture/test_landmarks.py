@@ -103,3 +103,68 @@ def test_the_json_writer_output_validates_against_the_schema(tmp_path):
     doc["frames"][1]["points"][0] = [1.0, 2.0]  # a point needs x, y and z
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(doc, schema)
+
+
+def _json_stream(path, indices, n=3):
+    import json
+
+    frames = [{"points": [[1.0, 2.0, 3.0]] * n} if i is None else {"index": i, "points": [[1.0, 2.0, 3.0]] * n}
+              for i in indices]
+    path.write_text(json.dumps({"format": "o3dface-landmark-stream", "version": 1, "frames": frames}))
+    return path
+
+
+@pytest.mark.parametrize("indices, message", [
+    ([0, 1, 1, 2], "frame 2: index 1 repeats the previous frame's \\(1\\)"),
+    ([0, 2, 1, 3], "frame 2: index 1 is lower than the previous frame's \\(2\\)"),
+    ([-1, 0, 1], "frame 0: index -1 is not a whole number from 0 to 2147483647"),
+    ([0, 1.5, 2], "frame 1: index 1.5 is not a whole number"),
+    ([0, 2**40], "frame 1: index 1099511627776 is not a whole number"),
+    ([3, None, 4], "frame 2: index 4 repeats"),                 # a frame without an index follows the one before
+])
+def test_the_index_rule_refuses_repeated_decreasing_or_negative_indices(tmp_path, indices, message):
+    with pytest.raises(SourceError, match=f"s.json: {message}"):
+        open_source(_json_stream(tmp_path / "s.json", indices))
+
+
+def test_gaps_and_missing_indices_follow_the_rule(tmp_path):
+    frames = list(open_source(_json_stream(tmp_path / "s.json", [None, 4, None, 9])))
+    assert [f.index for f in frames] == [0, 4, 5, 9]
+
+
+def test_csv_rows_of_a_frame_are_together_and_points_appear_once(tmp_path):
+    head = "frame,timestamp,point,x,y,z\n"
+    rows = lambda f, ks: "".join(f"{f},{f / 30},{k},1,2,3\n" for k in ks)
+    (tmp_path / "a.csv").write_text(head + rows(0, [0, 1]) + rows(1, [0, 1]) + rows(0, [0, 1]))
+    with pytest.raises(SourceError, match="a.csv: line 6: frame 0 appears again after frame 1"):
+        open_source(tmp_path / "a.csv")
+    (tmp_path / "b.csv").write_text(head + rows(0, [1, 0]) + rows(1, [0, 0]) + rows(2, [0, 1]) + rows(3, [0, 1, 2]))
+    src = open_source(tmp_path / "b.csv")
+    with pytest.warns(UserWarning):
+        frames = list(src)
+    assert [f.index for f in frames] == [0, 2]      # shuffled point rows are fine; a repeated point is not
+    assert src.skipped == {"malformed points": 1, "wrong point count": 1}
+    (tmp_path / "c.csv").write_text(head + rows(5, [0]) + rows(2, [0]))
+    with pytest.raises(SourceError, match="c.csv: frame 1: index 2 is lower than the previous frame's \\(5\\)"):
+        open_source(tmp_path / "c.csv")
+
+
+def test_npz_header_sizes_and_timestamps_are_checked_before_loading(tmp_path):
+    import io
+    import zipfile
+
+    # a header claiming 2^40 frames over a few bytes of data: refused before np.load allocates
+    hdr = io.BytesIO()
+    np.lib.format.write_array_header_1_0(hdr, {"descr": "<f8", "fortran_order": False, "shape": (2**40, 468, 3)})
+    with zipfile.ZipFile(tmp_path / "big.npz", "w") as zf:
+        zf.writestr("points.npy", hdr.getvalue() + b"\x00" * 64)
+    with pytest.raises(SourceError, match=r"big.npz: member 'points' claims shape \(1099511627776, 468, 3\)"):
+        open_source(tmp_path / "big.npz")
+    np.savez(tmp_path / "ts.npz", points=np.zeros((3, 4, 3)), timestamps=np.zeros((3, 2)))
+    with pytest.raises(SourceError, match=r"ts.npz: 'timestamps' must be \(3,\), one per frame, got \(3, 2\)"):
+        open_source(tmp_path / "ts.npz")
+    np.savez(tmp_path / "obj.npz", points=np.array([None, 1], dtype=object))
+    with pytest.raises(SourceError, match="obj.npz: member 'points' holds Python objects"):
+        open_source(tmp_path / "obj.npz")
+    np.savez(tmp_path / "inf.npz", points=np.zeros((2, 4, 3)), timestamps=np.array([0.0, np.inf]))
+    assert [f.timestamp for f in open_source(tmp_path / "inf.npz")] == [0.0, 1 / 30.0]  # not finite: index / fps
