@@ -6,11 +6,13 @@ import json
 import shutil
 import time
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from .spec import CHUNK, PARTIAL, WARMUP, TakeSpec, TargetSpec, _fail, prepare
+from .lock import folder_lock
+from .spec import CHUNK, PARTIAL, WARMUP, PipelineError, TakeSpec, TargetSpec, _fail, prepare
 
 # ------------------------------------------------------------------------- tracking state
 
@@ -23,6 +25,7 @@ class TrackLog:
         self.head, self.pose, self.ms = [], [], []
         self.neutral = None
         self.source_skipped = {}
+        self.state = None              # (frames logged, tracker.checkpoint()) after the last add
         self._saved = 0
 
     def add(self, r):
@@ -42,10 +45,19 @@ class TrackLog:
     def last_index(self):
         return self.index[-1] if self.index else -1
 
-    def flush(self, force=False):
-        """Save the unsaved frames as one chunk when CHUNK are waiting (or `force`)."""
-        from .. import atomic
+    def _lists(self):
+        return (self.index, self.timestamp, self.ok, self.reason, self.head, self.pose, self.ms)
 
+    def flush(self, force=False):
+        """Save the unsaved frames as one chunk when CHUNK are waiting (or `force`), with the
+        tracker's state after the chunk's last frame. Frames logged after the last state (an
+        interrupt between the two) are dropped first: they are tracked again on resume."""
+        from .. import atomic
+        from ..tracking.checkpoint import to_fields
+
+        if self.state is not None:
+            for lst in self._lists():
+                del lst[self.state[0]:]
         n = len(self) - self._saved
         if n <= 0 or (n < CHUNK and not force):
             return
@@ -55,25 +67,35 @@ class TrackLog:
                         reason=np.array(self.reason[a:b], dtype=str), head=np.stack(self.head[a:b]),
                         pose=np.stack(self.pose[a:b]), ms=np.array(json.dumps(self.ms[a:b])),
                         neutral=np.asarray(self.neutral if self.neutral is not None else np.zeros((0, 3))),
-                        source_skipped=np.array(json.dumps(self.source_skipped)))
+                        source_skipped=np.array(json.dumps(self.source_skipped)),
+                        **(to_fields(self.state[1]) if self.state is not None else {}))
         self._saved = b
 
     @classmethod
     def load(cls, folder):
-        """The saved chunks of an interrupted run, in order (a torn chunk cannot exist)."""
+        """The saved chunks of an interrupted run, in order (a torn chunk cannot exist), and
+        the tracker state saved with the last one. PipelineError when they are damaged."""
+        from ..tracking.checkpoint import CheckpointError, from_fields
+
         log = cls(folder)
         for p in sorted(Path(folder).glob("track-*.npz")):
-            with np.load(p) as d:
-                log.index += d["index"].tolist()
-                log.timestamp += d["timestamp"].tolist()
-                log.ok += d["ok"].tolist()
-                log.reason += [str(s) for s in d["reason"]]
-                log.head += list(d["head"])
-                log.pose += list(d["pose"])
-                log.ms += json.loads(str(d["ms"]))
-                if d["neutral"].size:
-                    log.neutral = d["neutral"].astype(np.float64)
-                log.source_skipped = json.loads(str(d["source_skipped"]))
+            try:
+                if int(p.stem.split("-")[1]) != len(log):
+                    raise ValueError(f"chunk {p.name} does not follow frame {len(log)}")
+                with np.load(p, allow_pickle=False) as d:
+                    lists = [d["index"].tolist(), d["timestamp"].tolist(), d["ok"].tolist(),
+                             [str(x) for x in d["reason"]], list(d["head"]), list(d["pose"]), json.loads(str(d["ms"]))]
+                    if len({len(x) for x in lists}) != 1:
+                        raise ValueError(f"chunk {p.name} has lists of different lengths")
+                    for lst, new in zip(log._lists(), lists):
+                        lst += new
+                    if d["neutral"].size:
+                        log.neutral = d["neutral"].astype(np.float64)
+                    log.source_skipped = json.loads(str(d["source_skipped"]))
+                    log.state = (len(log), from_fields(d)) if "state" in d.files else None
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, CheckpointError) as exc:
+                _fail(f"{folder}: the interrupted run's saved state is damaged ({exc}); run without "
+                      "--resume to start over")
         log._saved = len(log)
         return log
 
@@ -103,75 +125,102 @@ def run_take(spec, report=None):
     """Run one take; returns its summary dict (also written to OUT/run.json).
 
     spec : TakeSpec (or its dict).  report : callable(done, total, seconds, what) or None.
-    Raises PipelineError for bad input before writing anything.
+    Raises PipelineError for bad input before writing anything, and when another run holds
+    the output folder (o3dface.take.lock) or no frame could be tracked (then nothing is left
+    in the output folder either).
     """
+    if isinstance(spec, dict):
+        spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
+    formats, targets, rigs, src = prepare(spec)
+    out = Path(spec.out)
+    created = not out.exists()
+    try:
+        with folder_lock(out):
+            return _run_locked(spec, formats, targets, rigs, src, report)
+    except _NothingRead as exc:                   # no frame tracked: leave nothing behind
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        else:
+            shutil.rmtree(out / PARTIAL, ignore_errors=True)
+        _fail(str(exc))
+    finally:
+        src.close()
+
+
+class _NothingRead(PipelineError):
+    pass
+
+
+def _run_locked(spec, formats, targets, rigs, src, report):
     from .. import atomic
     from ..export import save_animation, write_glb, write_mesh
     from ..tracking import FaceTracker
 
-    if isinstance(spec, dict):
-        spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
-    formats, targets, rigs, src = prepare(spec)
-    try:                               # until the tracking loop's `with src` owns the source
-        out = Path(spec.out)
-        partial = out / PARTIAL
-        config = _config(spec, targets)
-        t_start = time.perf_counter()
-        resumed_from = 0
-        if spec.resume and (partial / "config.json").is_file():
+    out = Path(spec.out)
+    partial = out / PARTIAL
+    config = _config(spec, targets)
+    t_start = time.perf_counter()
+    resumed_from = 0
+    if spec.resume and (partial / "config.json").is_file():
+        try:
             old = json.loads((partial / "config.json").read_text())
-            if old != json.loads(json.dumps(config)):
-                _fail(f"{out}: the interrupted run there was made with other settings; run without --resume "
-                      "to start over")
-            log = TrackLog.load(partial)
-            resumed_from = len(log)
-        elif spec.resume and (out / "run.json").is_file():
-            summary = json.loads((out / "run.json").read_text())
-            summary["resumed"] = "already complete"
-            src.close()
-            return summary
-        else:
-            _start_over(out, targets)
-            atomic.write_json(partial / "config.json", config)
-            log = TrackLog(partial)
-        _drop_temp_files(out, targets)
+        except (OSError, ValueError):
+            old = None
+        if old != json.loads(json.dumps(config)):
+            _fail(f"{out}: the interrupted run there was made with other settings; run without --resume "
+                  "to start over")
+        log = TrackLog.load(partial)
+        resumed_from = len(log)
+    elif spec.resume and (out / "run.json").is_file():
+        summary = json.loads((out / "run.json").read_text())
+        summary["resumed"] = "already complete"
+        return summary
+    else:
+        _start_over(out, targets)
+        atomic.write_json(partial / "config.json", config)
+        log = TrackLog(partial)
+    _drop_temp_files(out, targets)
 
-        # -- capture + tracking ------------------------------------------------------------
-        tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
-        if log.neutral is not None:
-            tracker.set_neutral(log.neutral)
-    except BaseException:
-        src.close()
-        raise
+    # -- capture + tracking ------------------------------------------------------------
+    tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
+    warmup = 0
+    if log.state is not None:
+        tracker.restore(log.state[1])            # exactly where the saved chunk ended
+    elif log.neutral is not None:                # a chunk without state (an older o3dface)
+        tracker.set_neutral(log.neutral)
+        warmup = WARMUP
     try:
         total = len(src)
     except TypeError:                  # live sources and some streams have no length
         total = None
     t0 = time.perf_counter()
     try:
-        with src, warnings.catch_warnings():
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # skipped frames are counted and summarised
             for frame in src:
                 if frame.index <= log.last_index:
-                    if frame.index > log.last_index - WARMUP:
-                        tracker.process(frame)   # resuming: warm the filter and ROI up, keep the saved result
+                    if frame.index > log.last_index - warmup:
+                        tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
                     continue
                 r = tracker.process(frame)
+                state = tracker.checkpoint()
                 if tracker.neutral is not None and log.neutral is None:
                     log.neutral = tracker.neutral.copy()
                 log.source_skipped = dict(src.skipped)
                 log.add(r)
+                log.state = (len(log), state)
                 log.flush()
                 _progress(report, len(log), total, t0)
+        log.source_skipped = dict(src.skipped)   # frames skipped after the last one read count too
     finally:
         log.flush(force=True)          # Ctrl-C or a crash: keep every frame tracked so far
     fps = float(getattr(src, "fps", 30.0) or 30.0)
     ok = np.array(log.ok, bool)
     heads = np.stack(log.head).astype(np.float64) if len(log) else np.zeros((0, 468, 3))
     if not ok.any():
-        _write_frames_csv(out / "frames.csv", log, None) if "csv" in formats else None
-        _fail(f"recording {spec.recording}: no face was tracked in any of {len(log)} frames "
-              f"({_reasons(log, src)})")
+        n = len(log) + sum(log.source_skipped.values())
+        what = f"no face was tracked in any of {n} frames" if len(log) else f"no frame could be read (of {n})"
+        raise _NothingRead(f"recording {spec.recording}: {what} ({_reasons(log, src)}); nothing written")
     neutral = log.neutral if log.neutral is not None else np.median(heads[ok], axis=0)
     disp = heads[ok] - neutral
     idx = np.array(log.index)[ok]
@@ -220,6 +269,7 @@ def run_take(spec, report=None):
         "retarget_scale": scales,
     }
     atomic.write_json(out / "run.json", summary)
+    (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)
     return summary
 

@@ -362,3 +362,24 @@ class FaceTracker:
         self.neutral = N.copy()
         self._neutral_normals = geometry.vertex_normals(self.neutral, _canonical()[1])
         self._calib = []
+
+    # -- checkpoints (--resume) -------------------------------------------------------------
+    _NOT_STATE = ("_detector", "_landmarker")    # the DNN models: stateless, loaded again on use
+
+    def checkpoint(self):
+        """Everything this tracker remembers (face ROI, filter, neutral, calibration frames,
+        scale, options) as a dict of copies, without the DNN models. `restore` it into a
+        FaceTracker to continue exactly where this one stopped (the next `process` gives
+        bit-identical results). Generic over the tracker's attributes and those of the objects
+        it holds (o3dface.tracking.checkpoint), so state added later is included."""
+        from o3dface.tracking.checkpoint import snapshot
+
+        return snapshot(self, skip=self._NOT_STATE)
+
+    def restore(self, state):
+        """Continue from a `checkpoint()` dict (models are kept). CheckpointError (a
+        ValueError) when it is not one."""
+        from o3dface.tracking.checkpoint import restore_into
+
+        restore_into(self, state, skip=self._NOT_STATE)
+        return self
