@@ -145,7 +145,7 @@ def main(argv=None):
             bar(k, len(specs), 1.0, "takes")
         if failed:
             print(f"{failed} of {len(specs)} takes failed", file=sys.stderr)
-            return 1
+            return 2
         return 0
     except PipelineError as exc:
         raise UserError(str(exc)) from None

@@ -147,7 +147,8 @@ def takes_from_folder(folder, out, defaults):
 
 
 def _run_take_dict(d):
-    """Worker entry point (picklable): a summary dict, or {'error': message}."""
+    """Worker entry point (picklable): a summary dict, or {'name', 'error': one line}. No
+    exception escapes: one take's failure, whatever it is, never stops the others."""
     try:
         return run_take(d)
     except PipelineError as exc:
@@ -155,12 +156,63 @@ def _run_take_dict(d):
     except OSError as exc:        # this take's folder unwritable, its disk full: the other takes go on
         where = f": {exc.filename}" if exc.filename else ""
         return {"name": d.get("name"), "error": f"{exc.strerror or exc}{where}"}
+    except (Exception, KeyboardInterrupt) as exc:    # a bug or a resource limit: still one line
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        text = " ".join(str(exc).split()) or "no message"
+        return {"name": d.get("name"), "error": f"{type(exc).__name__}: {text[:300]}"}
+
+
+def _worker(d, conn):
+    try:
+        conn.send(_run_take_dict(d))
+    finally:
+        conn.close()
+
+
+def _died(d, code):
+    import signal
+
+    how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+    return {"name": d.get("name"), "error": f"its worker process died ({how}); the other takes went on"}
+
+
+def _run_local(docs, jobs):
+    """One spawned process per take, at most `jobs` at once; a worker that dies (a native
+    crash, the OOM killer) fails its own take only. Yields in completion order."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("spawn")
+    pending, running = list(docs), {}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                d = pending.pop(0)
+                r, w = ctx.Pipe(duplex=False)
+                p = ctx.Process(target=_worker, args=(d, w), daemon=True)
+                p.start()
+                w.close()
+                running[r] = (p, d)
+            for conn in wait(list(running)):
+                p, d = running.pop(conn)
+                try:
+                    result = conn.recv()
+                except (EOFError, OSError):
+                    result = None
+                conn.close()
+                p.join()
+                yield result if result is not None else _died(d, p.exitcode)
+    finally:
+        for p, _ in running.values():
+            p.terminate()
+            p.join()
 
 
 def run_takes(specs, jobs=None, scheduler=None, report=None):
-    """Run many takes: a local process pool (jobs, default the cores) or a Dask cluster at
+    """Run many takes: local processes (jobs, default the cores) or a Dask cluster at
     `scheduler` (one task per take). Yields summary dicts (with 'error' for a failed take)
-    in completion order."""
+    in completion order; every take is yielded once, whatever happens to the others."""
     docs = [s.to_dict() for s in specs]
     if scheduler:
         try:
@@ -174,8 +226,12 @@ def run_takes(specs, jobs=None, scheduler=None, report=None):
         try:
             futures = client.map(_run_take_dict, docs, pure=False, key=[f"o3dface-take-{d['name']}-{i}"
                                                                         for i, d in enumerate(docs)])
+            which = {f.key: d for f, d in zip(futures, docs)}
             for fut in as_completed(futures, loop=client.loop):
-                yield fut.result()
+                try:
+                    yield fut.result()
+                except Exception as exc:      # the worker died or the task was lost
+                    yield {"name": which[fut.key].get("name"), "error": f"{type(exc).__name__}: {exc}"}
         finally:
             client.close()
         return
@@ -184,10 +240,4 @@ def run_takes(specs, jobs=None, scheduler=None, report=None):
         for d in docs:
             yield _run_take_dict(d)
         return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed as done
-
-    with ProcessPoolExecutor(max_workers=min(jobs, len(docs)), mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(_run_take_dict, d) for d in docs]
-        for f in done(futs):
-            yield f.result()
+    yield from _run_local(docs, min(jobs, len(docs)))

@@ -219,8 +219,9 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     heads = np.stack(log.head).astype(np.float64) if len(log) else np.zeros((0, 468, 3))
     if not ok.any():
         n = len(log) + sum(log.source_skipped.values())
-        what = f"no face was tracked in any of {n} frames" if len(log) else f"no frame could be read (of {n})"
-        raise _NothingRead(f"recording {spec.recording}: {what} ({_reasons(log, src)}); nothing written")
+        what = f"no face was tracked in any of {n} frames" if len(log) else f"no frame could be read ({n} skipped"
+        what += f" ({_reasons(log, src)})" if len(log) else f": {_reasons(log, src)})"
+        raise _NothingRead(f"recording {spec.recording}: {what}; nothing written")
     neutral = log.neutral if log.neutral is not None else np.median(heads[ok], axis=0)
     disp = heads[ok] - neutral
     idx = np.array(log.index)[ok]

@@ -210,7 +210,7 @@ def test_a_failing_take_is_reported_and_the_others_finish(tmp_path, capsys):
     doc["takes"].append({"recording": "recs/missing.npz"})
     p.write_text(json.dumps(doc))
     rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"], capsys)
-    assert rc == 1
+    assert rc == 2
     assert "missing: FAILED: no such file or folder:" in text and "1 of 3 takes failed" in err
     assert (tmp_path / "out" / "take0" / "run.json").is_file()
 
@@ -221,7 +221,7 @@ def test_a_take_that_cannot_write_is_reported_and_the_next_still_runs(tmp_path, 
     doc["takes"][0]["out"] = "blocker/take0"
     p.write_text(json.dumps(doc))
     rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"], capsys)
-    assert rc == 1
+    assert rc == 2
     assert f"take0: FAILED: Not a directory: {tmp_path / 'blocker' / 'take0'}" in text
     assert "1 of 2 takes failed" in err
     assert (tmp_path / "out" / "last" / "run.json").is_file()

@@ -1,0 +1,189 @@
+"""Faults around takes: locks, resume after SIGKILL, batches whose takes fail alone."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from o3dface import cli
+from o3dface.export import load_animation
+from o3dface.take import lock, manifest, runner, spec as take_spec
+from test_take import _manifest, make_stream
+
+ROOT = Path(__file__).parents[2]
+
+
+def run_cli(argv, capsys):
+    rc = cli.main(["retarget"] + argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _dead_pid():
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_second_run_into_a_locked_folder_is_refused_naming_the_first(tmp_path, capsys):
+    import socket
+
+    rec, _ = make_stream(tmp_path / "take.npz", T=14)
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / lock.LOCK_NAME).write_text(f"{holder.pid} {socket.gethostname()}\n")
+        rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"], capsys)
+        assert rc == 2
+        assert err.strip() == (f"o3dface retarget: error: {out}: is being written by another run (process "
+                               f"{holder.pid}); wait for it to finish, or remove {out / lock.LOCK_NAME} if that run is gone")
+        assert sorted(p.name for p in out.iterdir()) == [lock.LOCK_NAME]      # nothing written
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: its lock is stale and taken over, and released at the end
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0, err
+    assert (out / "run.json").is_file() and not (out / lock.LOCK_NAME).exists()
+
+
+def test_a_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
+    import socket
+
+    (tmp_path / lock.LOCK_NAME).write_text(f"{_dead_pid()} {socket.gethostname()}\n")
+    with lock.folder_lock(tmp_path) as p:
+        assert p.read_text().split()[0] == str(os.getpid())
+    assert not p.exists()
+
+
+def test_two_takes_resolving_to_one_folder_are_refused(tmp_path, capsys):
+    p, doc = _manifest(tmp_path)
+    doc["takes"][0]["out"] = "o"
+    doc["takes"][1]["out"] = "x/../o"
+    p.write_text(json.dumps(doc))
+    rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert rc == 2
+    assert f"takes 0 and 1 write to one folder ({tmp_path / 'o'} and {tmp_path / 'x/../o'} are both {tmp_path / 'o'})" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_nothing_readable_leaves_nothing_in_out(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=3, bad=(0, 1, 2))
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"], capsys)
+    assert rc == 2
+    assert err.strip().endswith("no frame could be read (3 skipped: non-finite points: 3); nothing written"), err
+    assert not out.exists()
+
+
+class _DieWithSignal:
+    """Unpickling this in a worker kills the worker (as a native crash would)."""
+
+    def __reduce__(self):
+        return (os.abort, ())
+
+
+def test_a_worker_that_dies_fails_its_take_alone(tmp_path):
+    p, doc = _manifest(tmp_path)
+    specs = manifest.load_manifest(p, tmp_path / "out")
+    docs = [s.to_dict() for s in specs]
+    docs.insert(1, {"name": "crash", "bomb": _DieWithSignal()})
+    results = list(manifest._run_local(docs, jobs=2))
+    assert len(results) == 3
+    by_name = {r["name"]: r for r in results}
+    assert by_name["crash"]["error"] == "its worker process died (signal SIGABRT); the other takes went on"
+    assert all("error" not in by_name[s.name] for s in specs)
+
+
+def test_a_manifest_with_a_bad_take_on_two_jobs_reports_each_and_exits_2(tmp_path, capsys):
+    p, doc = _manifest(tmp_path)
+    doc["takes"].insert(0, {"recording": "recs/missing.npz"})
+    (tmp_path / "recs" / "bad.json").write_text('{"frames": ' + "[" * 100 + "]" * 100 + "}")
+    doc["takes"].insert(2, {"recording": "recs/bad.json"})
+    p.write_text(json.dumps(doc))
+    rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "2", "--quiet"], capsys)
+    assert rc == 2
+    failed = [line for line in text.splitlines() if "FAILED" in line]
+    assert len(failed) == 2
+    assert any(line.startswith("missing: FAILED: no such file or folder:") for line in failed)
+    assert any(line.startswith("bad: FAILED: ") and "JSON nested deeper than 64 levels" in line for line in failed)
+    assert "2 of 4 takes failed" in err
+    for name in ("take0", "last"):
+        assert (tmp_path / "out" / name / "run.json").is_file()
+
+
+# ------------------------------------------------------------------------- resume after SIGKILL
+
+_RUN = ("import sys, o3dface.take.runner as r; r.CHUNK = 16; from o3dface import cli; "
+        "sys.exit(cli.main(['retarget'] + sys.argv[1:]))")
+
+
+def _retarget(args, **kw):
+    return subprocess.Popen([sys.executable, "-c", _RUN] + args, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, **kw)
+
+
+def _comparable(out):
+    """Every output of a finished take, with what legitimately differs run to run (timings,
+    the NPZ's zip time stamps) taken out: everything else must be byte-identical."""
+    got = {}
+    for p in sorted(out.rglob("*")):
+        rel = str(p.relative_to(out))
+        if p.is_dir():
+            continue
+        if p.suffix == ".npz":
+            a = load_animation(p)
+            got[rel] = {k: (v.tobytes() if isinstance(v, np.ndarray) else v) for k, v in a.items()}
+        elif p.name == "frames.csv":
+            rows = [r.split(",") for r in p.read_text().splitlines()]
+            keep = [i for i, c in enumerate(rows[0]) if not c.startswith("ms_")]
+            got[rel] = [[r[i] for i in keep if i < len(r)] for r in rows]
+        elif p.name == "run.json":
+            s = json.loads(p.read_text())
+            got[rel] = {k: v for k, v in s.items() if k not in ("seconds", "ms_median", "deform_ms", "resumed_from_frame")}
+        else:
+            got[rel] = p.read_bytes()
+    return got
+
+
+def _kill_when(proc, done, timeout=60):
+    """SIGKILL `proc` as soon as done() is true (polled every ms); False if it ended first."""
+    t = time.perf_counter()
+    while proc.poll() is None and time.perf_counter() - t < timeout:
+        if done():
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            return True
+        time.sleep(0.001)
+    return False
+
+
+def test_resume_after_sigkill_at_random_points_is_identical_to_an_uninterrupted_run(tmp_path):
+    rec, _ = make_stream(tmp_path / "take.npz", T=600, seed=3)
+    args = lambda out: ["--recording", str(rec), "--target", "target-a", "--formats", "npz,glb,csv",
+                        "--out", str(out), "--quiet"]           # the filter on: its state must carry over
+    full = _retarget(args(tmp_path / "a" / "take"))
+    assert full.wait(120) == 0, full.stderr.read()
+    want = _comparable(tmp_path / "a" / "take")
+    b = tmp_path / "b" / "take"
+    chunks = lambda: len(list((b / take_spec.PARTIAL).glob("track-*.npz")))
+    rng = np.random.default_rng(11)
+    # killed while tracking, after a random number of saved chunks (600 frames = 38 chunks of 16) ...
+    for target in sorted(rng.choice(np.arange(2, 36), 3, replace=False)):
+        proc = _retarget(args(b) + (["--resume"] if b.exists() else []))
+        assert _kill_when(proc, lambda: chunks() >= target), "the run ended before it could be killed"
+        assert not (b / "run.json").exists()
+    # ... and once at a random moment after tracking (exporting, or writing run.json)
+    proc = _retarget(args(b) + ["--resume"])
+    exporting = lambda: chunks() >= 38 or (b / "frames.csv").exists()
+    _kill_when(proc, exporting)
+    last = _retarget(args(b) + ["--resume"])
+    assert last.wait(120) == 0, last.stderr.read()
+    assert _comparable(b) == want
