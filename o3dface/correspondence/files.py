@@ -41,6 +41,8 @@ class Correspondences:
     names : tuple of str.  regions : tuple of str ('top' | 'middle' | 'bottom').
     source_vertices : (k,) int64.  target_vertices : (k,) int64, -1 = not picked.
     source_identity / target_identity : dict from `mesh_identity` (or None when unknown).
+    dense : tuple of (source_vertex, target_vertex) int pairs for dense driving (every source
+        point with a target vertex, the named ones included; distinct target vertices), or None.
     """
 
     names: tuple
@@ -50,6 +52,7 @@ class Correspondences:
     source_identity: dict | None = None
     target_identity: dict | None = None
     meta: dict = field(default_factory=dict)
+    dense: tuple | None = None
 
     def __len__(self):
         return len(self.names)
@@ -129,6 +132,8 @@ def to_dict(c, source=None, target=None):
         "target_mesh": mesh_identity(*target) if target is not None else c.target_identity,
         "meta": dict(c.meta),
         "points": points,
+        **({"dense": [{"source_vertex": int(a), "target_vertex": int(b)} for a, b in c.dense]}
+           if c.dense is not None else {}),
     }
 
 
@@ -193,8 +198,35 @@ def from_dict(doc, where="correspondences"):
     picked = [v for v in tv if v >= 0]
     if len(set(picked)) != len(picked):
         _fail(where, "two points share one target vertex")
+    dense = _check_dense(where, doc.get("dense"), src_id, tgt_id)
     return Correspondences(tuple(names), tuple(regions), np.array(sv, np.int64), np.array(tv, np.int64),
-                           src_id, tgt_id, dict(doc.get("meta") or {}))
+                           src_id, tgt_id, dict(doc.get("meta") or {}), dense)
+
+
+def _check_dense(where, dense, src_id, tgt_id):
+    """The optional 'dense' list as a tuple of (source, target) pairs, or None."""
+    if dense is None:
+        return None
+    if not isinstance(dense, list):
+        _fail(where, "'dense' must be a list of {\"source_vertex\", \"target_vertex\"} objects")
+    pairs = []
+    for i, p in enumerate(dense):
+        if not isinstance(p, dict) or not {"source_vertex", "target_vertex"} <= set(p):
+            _fail(where, f"dense pair {i} must be an object with 'source_vertex' and 'target_vertex'")
+        a, b = p["source_vertex"], p["target_vertex"]
+        for key, v in (("source_vertex", a), ("target_vertex", b)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                _fail(where, f"dense pair {i}: '{key}' must be a vertex index >= 0, got {v!r}")
+        pairs.append((a, b))
+    for k, ident, side in ((0, src_id, "source"), (1, tgt_id, "target")):
+        if ident is not None and pairs and max(p[k] for p in pairs) >= ident["vertices"]:
+            _fail(where, f"a dense {side} vertex index ({max(p[k] for p in pairs)}) is out of range "
+                         f"for its mesh of {ident['vertices']} vertices")
+    if len({a for a, _ in pairs}) != len(pairs):
+        _fail(where, "two dense pairs share one source vertex")
+    if len({b for _, b in pairs}) != len(pairs):
+        _fail(where, "two dense pairs share one target vertex")
+    return tuple(pairs)
 
 
 def check_target(c, target, where="correspondences"):
@@ -230,6 +262,8 @@ def load_correspondences(path, target=None, source=None):
             _fail(where, "a target vertex index is out of range for the target mesh")
     if source is not None and c.source_vertices.max() >= len(source[0]):
         _fail(where, "a source vertex index is out of range for the source mesh")
+    if c.dense and target is not None and max(b for _, b in c.dense) >= len(target[0]):
+        _fail(where, "a dense target vertex index is out of range for the target mesh")
     return c
 
 

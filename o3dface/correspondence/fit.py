@@ -383,5 +383,6 @@ def fit_correspondences(V, F, dense=False, progress=None, symmetric=True):
     if dense_pairs is not None:
         meta["dense_placed"] = len(dense_pairs)
         meta["dense_unplaced"] = int(len(P) - len(dense_pairs))
-    c = replace(c, meta=meta, target_identity=mesh_identity(V, F))
+    c = replace(c, meta=meta, target_identity=mesh_identity(V, F),
+                dense=tuple(dense_pairs) if dense_pairs is not None else None)
     return FitResult(c, ctrl_conf, dense_pairs, P, conf, fwd, up, float(s), float(score), ms)

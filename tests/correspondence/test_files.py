@@ -146,3 +146,57 @@ def test_same_mesh_resaved_as_obj_is_accepted(tmp_path, target):
                                   target=target)
     resaved = load_mesh(save_mesh(tmp_path / "t.obj", *target))   # text round trip: rounded positions
     assert corr.load_correspondences(p, target=resaved).target_vertices[0] == 5
+
+
+# ------------------------------------------------------------------------- the dense list
+
+def _schema():
+    from pathlib import Path
+
+    return json.loads((Path(__file__).parents[2] / "data_schema" / "correspondences.schema.json").read_text())
+
+
+def test_dense_list_round_trips_and_matches_the_schema(tmp_path, target):
+    import jsonschema
+
+    c = corr.new_correspondences(target=target).with_target(0, 5)
+    c = replace(c, dense=((152, 5), (1, 40), (2, 41)))
+    from o3dface.tracking import canonical_mesh
+
+    p = corr.save_correspondences(tmp_path / "c.json", c, source=canonical_mesh(), target=target)
+    doc = json.loads(p.read_text())
+    jsonschema.validate(doc, _schema())
+    assert doc["dense"][1] == {"source_vertex": 1, "target_vertex": 40}
+    back = corr.load_correspondences(p, target=target)
+    assert back.dense == ((152, 5), (1, 40), (2, 41))
+
+
+@pytest.mark.parametrize("name", ["target-a", "target-b"])
+def test_old_files_without_dense_still_validate_and_load(name):
+    import jsonschema
+
+    from o3dface.sample import correspondences_path
+
+    doc = json.loads(correspondences_path(name).read_text())
+    assert "dense" not in doc
+    jsonschema.validate(doc, _schema())
+    c = corr.load_correspondences(correspondences_path(name))
+    assert c.dense is None and c.complete
+    assert "dense" not in corr.to_dict(c)
+
+
+@pytest.mark.parametrize("dense, message", [
+    ({"a": 1}, "'dense' must be a list"),
+    ([{"source_vertex": 1}], "dense pair 0 must be an object with 'source_vertex' and 'target_vertex'"),
+    ([{"source_vertex": 1, "target_vertex": -3}], "dense pair 0: 'target_vertex' must be a vertex index >= 0, got -3"),
+    ([{"source_vertex": 1, "target_vertex": 4}, {"source_vertex": 1, "target_vertex": 5}], "two dense pairs share one source vertex"),
+    ([{"source_vertex": 1, "target_vertex": 4}, {"source_vertex": 2, "target_vertex": 4}], "two dense pairs share one target vertex"),
+    ([{"source_vertex": 1, "target_vertex": 99999}], r"a dense target vertex index \(99999\) is out of range for its mesh of 2994 vertices"),
+])
+def test_malformed_dense_lists_get_one_exact_message(tmp_path, target, dense, message):
+    doc = corr.to_dict(corr.new_correspondences(target=target), target=target)
+    doc["dense"] = dense
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(corr.CorrespondenceError, match=f"{p}: {message}"):
+        corr.load_correspondences(p)
