@@ -14,6 +14,7 @@ import sys
 COMMANDS = {
     ("app",): ("apps.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
     ("retarget",): ("o3dface.take.cli", "main", "headless retargeting of recordings onto targets, with export"),
+    ("fit",): ("o3dface.correspondence.cli", "main", "find the 38 control points (and --dense, all 468) on a target mesh with no clicks"),
     ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
     ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),
     ("evaluate", "tracking"): ("o3dface.evaluate.tracking", "main", "tracking accuracy on a recording with ground truth"),

@@ -163,10 +163,11 @@ class MeshScene:
         return q, tri[np.arange(len(q)), d.argmin(axis=1)].astype(np.int64)
 
 
-def preview(V, F, forward, up, points, colors, size=640, labels=None, rings=None):
+def preview(V, F, forward, up, points, colors, size=640, labels=None, rings=None, small=None):
     """(size, size, 3) uint8 RGB picture of the face seen from `forward` with `up` up, and a
     dot at each of `points` ((k, 3) mesh coordinates, NaN rows skipped) in its `colors` ((k, 3)
-    float RGB in [0, 1]); rings : optional (j, 3) points drawn as white circles (references)."""
+    float RGB in [0, 1]); rings : optional (j, 3) points drawn as white circles (references);
+    small : optional (j, 3) points drawn as small pale-yellow dots (the dense points)."""
     import cv2
 
     V = np.asarray(V, np.float64)
@@ -180,6 +181,10 @@ def preview(V, F, forward, up, points, colors, size=640, labels=None, rings=None
     scene = MeshScene(V, F)
     img = np.ascontiguousarray(scene.render(view))
     r = max(2, size // 110)
+    if small is not None:
+        Q = np.asarray(small, np.float64).reshape(-1, 3)
+        for x, y in view.project(Q[np.isfinite(Q).all(1)]):
+            cv2.circle(img, (int(round(x)), int(round(y))), max(1, r // 2), (255, 240, 120), -1, cv2.LINE_AA)
     if rings is not None:
         Q = np.asarray(rings, np.float64).reshape(-1, 3)
         for x, y in view.project(Q[np.isfinite(Q).all(1)]):
