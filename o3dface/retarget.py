@@ -12,6 +12,13 @@ displacements.
 
 `TargetRig` bundles one target: its mesh, correspondences, retargeter and deformer, so a
 frame is `rig.deform(source_displacements_468)` -> (n, 3). Thread role: safe in a worker.
+
+Controls: "38" drives the target with the 38 named points; "dense" with every source point
+that has a target vertex (the correspondence file's `dense` list, made by `o3dface fit
+--dense`, plus the 38, whose own pairs win; one source point per target vertex). The
+similarity is fitted on the 38 either way, so the two differ only in what drives the deformer.
+`soft` > 0 smooths the source displacements over the 468-vertex tracking mesh first,
+(I + soft * L)^-1 with L its uniform graph Laplacian, to average out tracker noise.
 """
 
 from __future__ import annotations
@@ -22,7 +29,41 @@ import numpy as np
 
 from .transform import similarity_fit
 
-__all__ = ["Retargeter", "TargetRig"]
+__all__ = ["Retargeter", "TargetRig", "CONTROLS", "control_pairs", "smoothing_matrix"]
+
+CONTROLS = ("38", "dense")
+
+
+def control_pairs(c, controls="38"):
+    """(source ids (k,), target ids (k,)) int64 of a Correspondences for `controls`.
+
+    "38": its named points, in preset order. "dense": those first, then every other pair of
+    its `dense` list by source vertex, skipping a pair whose target vertex is already used.
+    """
+    src = np.asarray(c.source_vertices, np.int64)
+    dst = np.asarray(c.target_vertices, np.int64)
+    if controls == "38":
+        return src, dst
+    used_s, used_t = set(src.tolist()), set(dst.tolist())
+    extra = []
+    for a, b in sorted(c.dense or ()):
+        if a not in used_s and b not in used_t:
+            extra.append((a, b))
+            used_s.add(a)
+            used_t.add(b)
+    if not extra:
+        return src, dst
+    e = np.array(extra, np.int64)
+    return np.concatenate([src, e[:, 0]]), np.concatenate([dst, e[:, 1]])
+
+
+def smoothing_matrix(F, n, soft):
+    """(n, n) float64 (I + soft * L)^-1, L the uniform graph Laplacian of triangles F (m, 3)."""
+    A = np.zeros((n, n))
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        A[F[:, i], F[:, j]] = A[F[:, j], F[:, i]] = 1.0
+    L = np.diag(A.sum(1)) - A
+    return np.linalg.inv(np.eye(n) + float(soft) * L)
 
 
 class Retargeter:
@@ -42,7 +83,8 @@ class Retargeter:
 
 @dataclass
 class TargetRig:
-    """One target face driven by the 38 source control points.
+    """One target face driven by the 38 source control points (or, controls="dense", every
+    source point with a correspondence; see the module docstring).
 
     V : (n, 3) float64 rest vertices.   F : (m, 3) int64.
     correspondences : o3dface.correspondence.Correspondences (complete).
@@ -58,26 +100,61 @@ class TargetRig:
     method: str = "rbf"
     options: dict | None = None
     regions: np.ndarray | None = None   # (n,) int 0 top / 1 middle / 2 bottom, for rbf-regions
+    controls: str = "38"                # "38" | "dense"
+    soft: float = 0.0                   # > 0: smooth source displacements first (see module doc)
 
     def __post_init__(self):
         c = self.correspondences
         if not c.complete:
             raise ValueError(f"{self.name}: correspondences are incomplete ({c.n_picked} / {len(c)} picked)")
-        self.source_ids = np.asarray(c.source_vertices, np.int64)
-        self.target_ids = np.asarray(c.target_vertices, np.int64)
+        self.source_ids, self.target_ids = self._pairs(self.controls)
+        self.set_soft(self.soft)
         self.set_source_neutral(self.source_neutral)
         self.set_method(self.method, **(self.options or {}))
 
+    def _pairs(self, controls):
+        if controls not in CONTROLS:
+            raise ValueError(f"{self.name}: unknown controls {controls!r}; known: {', '.join(map(repr, CONTROLS))}")
+        if controls == "dense" and not self.correspondences.dense:
+            raise ValueError(f"{self.name}: dense driving needs a correspondence file with a 'dense' list "
+                             "(make one with `o3dface fit --dense`)")
+        return control_pairs(self.correspondences, controls)
+
+    def set_controls(self, controls):
+        """Drive with "38" or "dense" controls: builds the new deformer first (the old one
+        serves until done; on an error the rig is unchanged). Returns the new deformer."""
+        src, dst = self._pairs(controls)
+        deformer = self._build(self.method, self.options or {}, dst)
+        self.source_ids, self.target_ids, self.deformer, self.controls = src, dst, deformer, controls
+        return deformer
+
+    def set_soft(self, soft):
+        """Smooth source displacements by (I + soft * L)^-1 on the tracking mesh (0 = off)."""
+        soft = float(soft)
+        if not soft >= 0:
+            raise ValueError(f"{self.name}: soft must be >= 0, got {soft!r}")
+        self.soft = soft
+        if soft > 0:
+            from .tracking import canonical_mesh
+
+            Fs = canonical_mesh()[1]
+            self._smooth = smoothing_matrix(Fs, int(Fs.max()) + 1, soft)
+        else:
+            self._smooth = None
+
     def set_method(self, method, **options):
         """Build a new deformer (all precomputation here); the old one serves until done."""
+        deformer = self._build(method, options, self.target_ids)
+        self.method, self.options, self.deformer = method, dict(options), deformer
+        return deformer
+
+    def _build(self, method, options, target_ids):
         from .deform import make_deformer
 
         kw = dict(options)
         if method == "rbf-regions" and "regions" not in kw and self.regions is not None:
             kw["regions"] = self.regions
-        deformer = make_deformer(method, self.V, self.F, self.target_ids, **kw)
-        self.method, self.options, self.deformer = method, dict(options), deformer
-        return deformer
+        return make_deformer(method, self.V, self.F, target_ids, **kw)
 
     def set_source_neutral(self, source_neutral):
         """Re-fit the retargeting similarity to a new source neutral ((468, 3) head space, mm),
@@ -86,12 +163,16 @@ class TargetRig:
         if N.ndim != 2 or N.shape[1] != 3 or len(N) <= self.source_ids.max():
             raise ValueError(f"{self.name}: source neutral must be a (468, 3) array, got {N.shape}")
         self.source_neutral = N
-        self.retargeter = Retargeter(N[self.source_ids], self.V[self.target_ids])
+        c = self.correspondences           # the similarity comes from the 38, whatever drives
+        self.retargeter = Retargeter(N[np.asarray(c.source_vertices)], self.V[np.asarray(c.target_vertices)])
         return self.retargeter
 
     def target_displacements(self, source_displacements):
         """(468, 3) source displacements (head space) -> (k, 3) target control displacements."""
-        return self.retargeter(np.asarray(source_displacements)[self.source_ids])
+        D = np.asarray(source_displacements, np.float64)
+        if self._smooth is not None and len(D) == len(self._smooth):
+            D = self._smooth @ D
+        return self.retargeter(D[self.source_ids])
 
     def deform(self, source_displacements):
         """(468, 3) source displacements -> (n, 3) deformed target vertices."""

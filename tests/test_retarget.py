@@ -68,3 +68,70 @@ def test_rig_region_labels_reach_rbf_regions():
     assert np.array_equal(rig.deformer.labels, t.regions)
     other = TargetRig("target-a", t.V, t.F, c, canonical_mesh()[0], method="rbf-regions", options={"blend": "none"})
     assert not np.array_equal(other.deformer.labels, t.regions)      # without them: its default split
+
+
+# ------------------------------------------------------------------------- dense driving
+
+def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, **opts):
+    """The canonical face, 1.1x, as its own target: every source point has its own vertex."""
+    from dataclasses import replace
+
+    from o3dface.correspondence import new_correspondences
+
+    Vs, F = canonical_mesh()
+    V = 1.1 * Vs
+    c = new_correspondences(target=(V, F))
+    c = replace(c, target_vertices=c.source_vertices.copy(),
+                dense=tuple((i, i) for i in range(468)) if dense else None)
+    return V, c, TargetRig("face", V, F, c, Vs, method=method, options=opts, controls=controls, soft=soft)
+
+
+@pytest.mark.parametrize("method", ["rbf", "rbf-regions", "laplacian"])
+def test_dense_driving_reproduces_a_whole_field_through_every_deformer(method):
+    from o3dface.deform import DEFORMERS
+
+    assert set(DEFORMERS) == {"rbf", "rbf-regions", "laplacian"}   # a new deformer: add it above
+    V, c, rig = _canonical_rig(method)
+    assert rig.deformer.k == 468 and np.array_equal(rig.source_ids[:38], c.source_vertices)
+    Vs = canonical_mesh()[0]
+    D = 0.03 * np.column_stack([np.sin(Vs[:, 1] / 15.0), np.cos(Vs[:, 0] / 20.0), Vs[:, 0] / 40.0])  # mm
+    err_dense = np.abs(rig.deform(D) - (V + 1.1 * D)).max()
+    rig.set_controls("38")
+    assert rig.deformer.k == 38 and rig.controls == "38"
+    err_38 = np.abs(rig.deform(D) - (V + 1.1 * D)).max()
+    tol = 0.02 * np.abs(1.1 * D).max()        # laplacian's soft controls land within ~1%
+    assert err_dense <= tol < err_38
+
+
+def test_dense_pairs_skip_a_target_vertex_already_used():
+    from dataclasses import replace
+
+    from o3dface.retarget import control_pairs
+
+    V, c, _ = _canonical_rig(controls="38")
+    taken = int(c.target_vertices[0])
+    c2 = replace(c, dense=((1, taken), (2, 2), (int(c.source_vertices[0]), 3)))
+    src, dst = control_pairs(c2, "dense")
+    assert len(src) == 39 and (src[-1], dst[-1]) == (2, 2)
+    assert len(set(dst.tolist())) == len(dst) and len(set(src.tolist())) == len(src)
+
+
+def test_dense_needs_a_dense_list_and_controls_are_checked():
+    with pytest.raises(ValueError, match=r"face: dense driving needs a correspondence file with a 'dense' list "
+                                         r"\(make one with `o3dface fit --dense`\)"):
+        _canonical_rig(dense=False)
+    _, _, rig = _canonical_rig(controls="38")
+    with pytest.raises(ValueError, match=r"face: unknown controls '100'; known: '38', 'dense'"):
+        rig.set_controls("100")
+    assert rig.controls == "38" and rig.deformer.k == 38
+
+
+def test_soft_keeps_a_uniform_motion_and_averages_noise():
+    _, c, rig = _canonical_rig(soft=2.0)
+    src = np.tile([0.5, -1.0, 2.0], (468, 1))
+    assert np.allclose(rig.target_displacements(src), 1.1 * src[rig.source_ids], atol=1e-9)
+    rng = np.random.default_rng(1)
+    noise = rng.normal(size=(468, 3))
+    assert np.std(rig.target_displacements(noise)) < 0.5 * 1.1 * np.std(noise)
+    with pytest.raises(ValueError, match="face: soft must be >= 0, got -1.0"):
+        rig.set_soft(-1)
