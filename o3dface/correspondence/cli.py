@@ -122,3 +122,49 @@ def _png(rgb):
     if not ok:  # pragma: no cover
         raise OSError("could not encode the preview PNG")
     return buf.tobytes()
+
+
+def fitted_path(out, name):
+    """Where `retarget` keeps a target's fitted file: <out>/<name>/<name>.correspondences.json."""
+    return Path(out) / name / f"{name}.correspondences.json"
+
+
+def correspondences_for_take(V, F, name, out, have=None, dense=False):
+    """Correspondences for a take's target that has no file (have=None), or whose file has no
+    dense list when dense driving is asked for (have = its Correspondences: its 38 are kept,
+    the fit adds the dense list).
+
+    A file fitted by an earlier run in `out` (fitted_path) is used again when it matches the
+    mesh (and has a dense list if one is needed): delete it to fit again.
+    Returns (Correspondences, the path to save it to or None, a one-line message).
+    Raises CorrespondenceError (FitError when no face is found).
+    """
+    from dataclasses import replace
+
+    from .files import load_correspondences
+
+    path = fitted_path(out, name)
+    if path.is_file():
+        try:
+            c = load_correspondences(path, target=(V, F))
+            if c.complete and (c.dense or not dense):
+                return c, None, f"{name}: using {path} (fitted by an earlier run; delete it to fit again)"
+        except CorrespondenceError:
+            pass
+    from .fit import fit_correspondences
+
+    t0 = time.perf_counter()
+    r = fit_correspondences(V, F, dense=True)
+    c = r.correspondences
+    secs = time.perf_counter() - t0
+    if have is not None:
+        c = replace(have, dense=c.dense, meta={**have.meta, "dense_made_by": "o3dface fit"})
+        return c, path, (f"{name}: its correspondence file has no dense list: fitted {len(c.dense)} dense points "
+                         f"in {secs:.1f} s, saved to {path}")
+    if not c.complete:
+        raise CorrespondenceError(f"{name}: the automatic fit placed only {c.n_picked} of {len(c)} control points "
+                                  f"(unplaced: {', '.join(c.meta['unplaced'])}); saved nothing: pick them in "
+                                  "`o3dface app` (or run `o3dface fit --out` and complete the file), then pass "
+                                  "it with --correspondences")
+    return c, path, (f"{name}: no correspondence file: fitted automatically in {secs:.1f} s (38 / 38 points, "
+                     f"score {r.score:.2f}), saved to {path}")

@@ -38,6 +38,9 @@ def _parser():
     ap.add_argument("--method", default="rbf", help="deformation method (default rbf)")
     ap.add_argument("--option", action="append", default=[], type=_parse_option, metavar="NAME=VALUE",
                     help="method option, e.g. affine=true, sigma=64, blend=smooth, weights=cotan")
+    ap.add_argument("--controls", choices=("38", "dense"), default="38",
+                    help="drive each target with the 38 named points (default) or with every source point "
+                         "that has a correspondence (dense; fitted when the file has no dense list)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
                     help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")
@@ -114,7 +117,8 @@ def main(argv=None):
         if args.recording:
             spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
-                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis)
+                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
+                            controls=args.controls)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:
@@ -124,7 +128,7 @@ def main(argv=None):
             return 0
         defaults = {"method": args.method, "options": options, "formats": list(formats),
                     "neutral_frames": args.neutral_frames, "filter": not args.no_filter,
-                    "glb_basis": args.glb_basis}
+                    "glb_basis": args.glb_basis, "controls": args.controls}
         if tspecs:
             defaults["targets"] = [dict(t.__dict__) for t in tspecs]
         m = Path(args.manifest)

@@ -53,7 +53,7 @@ def _take_from_doc(doc, where, base, out, defaults):
     return TakeSpec(str(rec), tspecs, str(take_out), method=str(d.get("method", "rbf")),
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
-                    glb_basis=str(d.get("glb_basis", "frames")))
+                    glb_basis=str(d.get("glb_basis", "frames")), controls=str(d.get("controls", "38")))
 
 
 _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_schema/manifest.schema.json
@@ -61,10 +61,11 @@ _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_sche
     "method": (str, "a string"), "options": (dict, "an object"), "formats": ((list, str), "a list of formats"),
     "neutral_frames": (int, "an integer >= 0"), "filter": (bool, "true or false"),
     "glb_basis": (str, "a string"),
+    "controls": (str, "a string"),
 }
 
 
-SETTING_KEYS = ("targets", "method", "options", "formats", "neutral_frames", "filter", "glb_basis")
+SETTING_KEYS = ("targets", "method", "options", "formats", "neutral_frames", "filter", "glb_basis", "controls")
 TAKE_KEYS = ("recording", "name", "out") + SETTING_KEYS
 
 

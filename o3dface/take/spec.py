@@ -44,6 +44,7 @@ class TakeSpec:
     filter: bool = True
     resume: bool = False
     glb_basis: str = "frames"
+    controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -66,9 +67,10 @@ class LoadedTarget:
     correspondences: object
     regions: np.ndarray | None
     source: str
+    fitted: str | None = None       # the fit made the correspondences: save them here
 
 
-def load_target_spec(spec):
+def load_target_spec(spec, out=None, controls="38"):
     """Mesh + checked correspondences of a TargetSpec, or PipelineError with one message."""
     from ..correspondence import CorrespondenceError, load_correspondences
     from ..mesh import MeshError, load_mesh
@@ -86,16 +88,27 @@ def load_target_spec(spec):
             _fail(f"target {exc}")
         name = Path(spec.target).stem
         corr = spec.correspondences
-        if corr is None:
-            _fail(f"target {spec.target}: needs a correspondence file (--correspondences), "
-                  "made with `o3dface app` or MeshLab")
-    try:
-        c = load_correspondences(corr, target=(V, F))
-    except CorrespondenceError as exc:
-        _fail(f"correspondences {exc}")
-    if not c.complete:
-        _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
-    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target)
+    c = None
+    if corr is not None:
+        try:
+            c = load_correspondences(corr, target=(V, F))
+        except CorrespondenceError as exc:
+            _fail(f"correspondences {exc}")
+        if not c.complete:
+            _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
+    fitted = None
+    if c is None or (controls == "dense" and not c.dense):   # the zero-click fit (issue 9)
+        import sys
+
+        from ..correspondence.cli import correspondences_for_take
+
+        try:
+            c, fitted, message = correspondences_for_take(V, F, spec.name or name, out or ".", have=c,
+                                                          dense=controls == "dense")
+        except CorrespondenceError as exc:
+            _fail(f"target {spec.target}: {exc}")
+        print(message, file=sys.stderr, flush=True)
+    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, fitted=fitted and str(fitted))
 
 
 def check_method(method, options):
@@ -137,7 +150,9 @@ def prepare(spec):
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
     if not spec.targets:
         _fail("no target given (--target)")
-    targets = [load_target_spec(t) for t in spec.targets]
+    if spec.controls not in ("38", "dense"):
+        _fail(f"unknown controls {spec.controls!r}; known: 38, dense")
+    targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
         _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")
@@ -146,16 +161,21 @@ def prepare(spec):
     from ..tracking import canonical_mesh
 
     Vs, _ = canonical_mesh()
-    rigs = [_rig(t, Vs, spec.method, spec.options) for t in targets]
+    rigs = [_rig(t, Vs, spec.method, spec.options, spec.controls) for t in targets]
     src = open_recording(spec.recording)
+    from ..correspondence import save_correspondences
+
+    for t in targets:          # fitted files are written once every input has been checked
+        if t.fitted:
+            save_correspondences(t.fitted, t.correspondences, source=canonical_mesh(), target=(t.V, t.F))
     return formats, targets, rigs, src
 
 
-def _rig(t, source_neutral, method, options):
+def _rig(t, source_neutral, method, options, controls="38"):
     from ..retarget import TargetRig
 
     try:
         return TargetRig(t.name, t.V, t.F, t.correspondences, np.asarray(source_neutral, np.float64),
-                         method=method, options=dict(options), regions=t.regions)
+                         method=method, options=dict(options), regions=t.regions, controls=controls)
     except (TypeError, ValueError) as exc:
         _fail(f"method {method!r} on {t.name}: {exc}")

@@ -1,0 +1,84 @@
+"""`retarget` on a target with no correspondence file (the zero-click fit) and --controls dense."""
+
+import json
+
+import numpy as np
+
+from o3dface import cli
+from o3dface.correspondence import load_correspondences
+from o3dface.export import load_animation
+from o3dface.mesh import save_mesh
+from o3dface.capture.landmarks import write_landmark_stream
+from o3dface.sample import correspondences_path, load_target
+from o3dface.tracking import canonical_mesh
+
+
+def jaw_amounts(T):
+    """mm of jaw drop per frame: 12 neutral frames, then a ramp to 8 mm and back."""
+    a = np.zeros(T)
+    k = np.arange(T - 12)
+    a[12:] = 8.0 * np.sin(np.pi * k / max(1, T - 13))
+    return a
+
+
+def make_stream(path, T):
+    """A landmark stream of the canonical face opening its jaw (as tests/take/test_take.py's)."""
+    V, _ = canonical_mesh()
+    low = np.clip((V[:, 1].max() - V[:, 1]) / np.ptp(V[:, 1]) - 0.55, 0, None) / 0.45
+    P = []
+    for a in jaw_amounts(T):
+        head = V.copy()
+        head[:, 1] -= a * low
+        P.append(head @ np.diag([1.0, -1.0, -1.0]) + [10.0, -5.0, 550.0])
+    write_landmark_stream(path, np.array(P), fps=30.0)
+    return path, low
+
+
+def _run(argv, capsys):
+    rc = cli.main(["retarget"] + argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_a_new_target_with_no_correspondence_file_is_fitted_and_runs(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=24)
+    t = load_target("target-b")
+    head = save_mesh(tmp_path / "newhead.ply", t.V / 10.0, t.F)      # centimetres
+    out = tmp_path / "out"
+    rc, text, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
+                          "--quiet"], capsys)
+    assert rc == 0, err
+    saved = out / "newhead" / "newhead.correspondences.json"
+    lines = [ln for ln in err.splitlines() if "newhead" in ln]
+    assert len(lines) == 1 and "no correspondence file: fitted automatically" in lines[0] and str(saved) in lines[0]
+    c = load_correspondences(saved, target=(t.V / 10.0, t.F))
+    assert c.complete and c.dense
+    a = load_animation(out / "newhead" / "newhead.npz")
+    chin = c.target_vertices[c.index("chin_bottom")]
+    peak = int(np.argmax(jaw_amounts(24)[a["frame_index"]]))
+    assert (a["frames"][peak, chin] - t.V[chin] / 10.0)[1] < -0.2          # the jaw opens (cm)
+    assert np.abs(a["frames"][:10] - t.V / 10.0).max() < 0.01
+    # a second run uses the saved file (the user may have corrected it)
+    rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
+                       "--quiet"], capsys)
+    assert rc == 0 and f"newhead: using {saved} (fitted by an earlier run" in err
+
+
+def test_dense_controls_on_a_sample_target(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=16)
+    out = tmp_path / "out"
+    rc, text, err = _run(["--recording", str(rec), "--target", "target-a", "--controls", "dense",
+                          "--out", str(out), "--no-filter", "--quiet"], capsys)
+    assert rc == 0, err
+    assert "target-a: its correspondence file has no dense list: fitted" in err
+    c = load_correspondences(out / "target-a" / "target-a.correspondences.json")
+    shipped = load_correspondences(correspondences_path("target-a"))
+    assert np.array_equal(c.target_vertices, shipped.target_vertices) and len(c.dense) > 300
+    run = json.loads((out / "run.json").read_text())
+    assert run["tracked"] == 16
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        _run(["--recording", str(rec), "--target", "target-a", "--controls", "many", "--out",
+              str(tmp_path / "o2"), "--quiet"], capsys)
+    assert exc.value.code == 2 and "invalid choice: 'many'" in capsys.readouterr().err
