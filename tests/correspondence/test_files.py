@@ -103,11 +103,37 @@ def test_suggest_recovers_a_known_similarity(target):
     truth = rng.choice(len(V), 38, replace=False)
     c = corr.new_correspondences()
     c = replace(c, source_vertices=truth.copy())
-    for i in range(6):
+    for i in (0, 1, 8, 9, 22, 23):               # two picks in each region
         c = c.with_target(i, truth[i])
     out = corr.suggest(c, source=(Vs, F), target=(V, F))
     assert out.complete
     assert np.array_equal(out.target_vertices, truth)
+
+
+@pytest.mark.parametrize("picks, message", [
+    (["chin_bottom", "inner_upper_lip", "mouth_corner_l", "mouth_corner_r", "chin_l"],
+     r"pick at least one point in the top \(eyes, brows\) and middle \(nose, cheeks\) regions too \(picked: 5 in bottom\)"),
+    (["eye_outer_l", "eye_outer_r", "nose_tip", "cheek_l"],
+     r"pick at least one point in the bottom \(mouth, chin\) region too \(picked: 2 in top, 2 in middle\)"),
+])
+def test_suggest_from_one_part_of_the_face_names_the_regions_that_need_a_pick(target, picks, message):
+    from o3dface.tracking import canonical_mesh
+
+    c = corr.new_correspondences()
+    for k, name in enumerate(picks):
+        c = c.with_target(name, 100 + 37 * k)
+    with pytest.raises(corr.CorrespondenceError, match="^auto-suggest needs picks spread over the face: " + message + "$"):
+        corr.suggest(c, source=canonical_mesh(), target=target)
+
+
+def test_suggest_accepts_top_and_bottom_picks_and_interpolates_the_middle(target):
+    from o3dface.correspondence.suggest import regions_needing_a_pick
+
+    c = corr.new_correspondences()
+    for k, name in enumerate(["eye_outer_l", "eye_outer_r", "mouth_corner_l", "mouth_corner_r"]):
+        c = c.with_target(name, 100 + 37 * k)
+    assert regions_needing_a_pick(c) == []
+    assert regions_needing_a_pick(c.with_target("eye_outer_l", -1).with_target("eye_outer_r", -1)) == ["top", "middle"]
 
 
 def test_suggest_needs_four_pairs(target):

@@ -113,7 +113,7 @@ def test_suggest_from_a_few_pairs_then_accept(session, truth):
 
 def test_save_load_round_trip_keeps_suggestions(session, meshes, truth, tmp_path):
     src, tgt = meshes
-    for a in truth.names[:6]:
+    for a in ("chin_bottom", "mouth_corner_l", "nose_tip", "cheek_r", "eye_outer_l", "brow_top_r"):  # spread
         session.pick_target(truth.target_vertices[truth.index(a)], i=a)
     session.suggest()
     session.save(tmp_path / "mine.json")
