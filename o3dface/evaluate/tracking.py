@@ -1,6 +1,7 @@
 """`o3dface evaluate tracking`: how well the tracker follows a recording with ground truth.
 
     o3dface evaluate tracking [--recording R] [--json OUT] [--min-cutoff HZ] [--beta B]
+                              [--color-only [--guess-intrinsics]]
 
 On the sample recording (the default) or any recording in its layout (data_schema/recording.md)
 it prints: the share of frames tracked; the head-pose error (degrees, relative to the first
@@ -8,6 +9,11 @@ frame, median); each control point's head-space displacement from the neutral ag
 displacement of the same surface point (mm, median, all / moving / per region); the jitter the
 One Euro filter removes on the still segment and the lag it adds; and timings (ms per frame,
 median: tracking alone, reading + tracking + lifting). Timings are measured, never asserted.
+
+--color-only measures the same figures twice: on the RGB-D frames, then on their colour alone
+(depth dropped; the intrinsics kept, or with --guess-intrinsics guessed from the image size as
+for a webcam): what a webcam user gets. The true surface points are the same in both (anchored
+by the RGB-D run's neutral landmarks).
 """
 
 from __future__ import annotations
@@ -20,10 +26,12 @@ import numpy as np
 __all__ = ["track_recording", "evaluate", "format_report", "main"]
 
 
-def track_recording(recording, **tracker_options):
+def track_recording(recording, color_only=False, guess_intrinsics=False, **tracker_options):
     """Track every frame of a recording: (results list (one per frame, None where the reader
     skipped it), read ms list, the FaceTracker). tracker_options go to FaceTracker.
+    color_only: drop each frame's depth (and with guess_intrinsics its intrinsics).
     ValueError when the recording's frames and its ground truth differ in number."""
+    from o3dface.capture import Frame
     from o3dface.tracking import FaceTracker
 
     src = recording.source()
@@ -38,6 +46,9 @@ def track_recording(recording, **tracker_options):
         if frame is None:
             src.skipped[reason] = src.skipped.get(reason, 0) + 1
             continue
+        if color_only:
+            frame = Frame(color=frame.color, intrinsics=None if guess_intrinsics else frame.intrinsics,
+                          timestamp=frame.timestamp, index=frame.index)
         results[i] = tr.process(frame)
     return results, read_ms, tr
 
@@ -67,8 +78,10 @@ def _lag_frames(f, u, max_shift=8.0, step=0.05):
     return float(best)
 
 
-def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=None):
-    """Figures of the tracker on a recording with ground truth (a dict; see format_report)."""
+def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=None, color_only=False,
+             guess_intrinsics=False, **tracker_options):
+    """Figures of the tracker on a recording with ground truth (a dict; see format_report).
+    color_only / guess_intrinsics: track the colour frames alone (track_recording)."""
     from o3dface.controls import REGIONS, region_labels, source_vertices
     from o3dface.sample.recording import load_recording, true_control_displacements
 
@@ -79,15 +92,17 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
     T = len(rec)
     ctrl, regions = source_vertices(), region_labels()
     runs = {}
+    what = ("colour only, " + ("guessed intrinsics, " if guess_intrinsics else "")) if color_only else ""
     for name, flt in (("filtered", True), ("raw", False)):
         if log:
-            log(f"tracking {T} frames of {rec.path} ({name})...")
-        runs[name] = track_recording(rec, filter=flt, neutral_frames=neutral_frames,
-                                     min_cutoff=min_cutoff, beta=beta)
+            log(f"tracking {T} frames of {rec.path} ({what}{name})...")
+        runs[name] = track_recording(rec, color_only, guess_intrinsics, filter=flt, neutral_frames=neutral_frames,
+                                     min_cutoff=min_cutoff, beta=beta, **tracker_options)
     res, read_ms, _ = runs["filtered"]
     raw, _, _ = runs["raw"]
     ok = np.array([r is not None and r.ok for r in res])
-    out = {"recording": str(rec.path), "frames": T, "tracked": int(ok.sum()),
+    out = {"recording": str(rec.path), "mode": ("colour only" + (", guessed intrinsics" if guess_intrinsics else ""))
+           if color_only else "RGB-D", "frames": T, "tracked": int(ok.sum()),
            "tracked_percent": 100.0 * ok.mean(), "neutral_frames": neutral_frames,
            "filter": {"min_cutoff": min_cutoff, "beta": beta}}
     if ok.sum() < neutral_frames + 2:
@@ -106,7 +121,11 @@ def evaluate(recording=None, neutral_frames=10, min_cutoff=1.0, beta=0.5, log=No
     R_align = _nearest_rotation(sum(Rg[t].T @ Rt[t] for t in align))
     # the true displacement of the surface points under the neutral landmarks
     calib = [t for t in okf[:neutral_frames]]
-    anchors = np.median(np.stack([raw[t].points[ctrl] for t in calib if raw[t] is not None and raw[t].ok]), axis=0)
+    lifted = raw
+    if color_only:  # the same surface points as the RGB-D figures: anchored by depth
+        lifted, _, _ = track_recording(rec, filter=False, neutral_frames=neutral_frames)
+    anchors = np.median(np.stack([lifted[t].points[ctrl] for t in calib if lifted[t] is not None and lifted[t].ok]),
+                        axis=0)
     true = true_control_displacements(rec, anchors, frame=int(calib[0]))
     have = np.array([r is not None and r.ok and r.displacement is not None for r in res])
     idx = np.nonzero(have)[0]
@@ -163,7 +182,7 @@ def format_report(r):
     """The figures as the lines the command prints."""
     from o3dface.controls import preset
 
-    L = [f"recording: {r['recording']}",
+    L = [f"recording: {r['recording']} ({r.get('mode', 'RGB-D')})",
          f"frames tracked: {r['tracked']}/{r['frames']} ({r['tracked_percent']:.1f}%)   target >= 98%"]
     if "pose_error_deg" not in r:
         return "\n".join(L + ["too few frames tracked for the other figures"])
@@ -196,6 +215,16 @@ def format_report(r):
     return "\n".join(L)
 
 
+def color_only_summary(rgbd, color):
+    """One line comparing the colour-only figures with the RGB-D ones."""
+    if "control_error_mm" not in rgbd or "control_error_mm" not in color:
+        return "colour only vs RGB-D: too few frames tracked to compare"
+    a, b = rgbd["control_error_mm"]["median"], color["control_error_mm"]["median"]
+    pa, pb = rgbd["pose_error_deg"]["median"], color["pose_error_deg"]["median"]
+    return (f"colour only vs RGB-D: control error {b:.2f} vs {a:.2f} mm median ({b / a:.2f}x; target <= 1.5x), "
+            f"head pose {pb:.2f} vs {pa:.2f} deg")
+
+
 def main(argv=None):
     from o3dface.cli import UserError
 
@@ -205,17 +234,34 @@ def main(argv=None):
     ap.add_argument("--min-cutoff", type=float, default=1.0, help="One Euro min cutoff, Hz")
     ap.add_argument("--beta", type=float, default=0.5, help="One Euro speed coefficient, 1/mm")
     ap.add_argument("--threads", type=int, help="OpenCV threads for the models (default: OpenCV's choice)")
+    ap.add_argument("--color-only", action="store_true",
+                    help="also track the colour frames alone (depth dropped) and print both sets of figures")
+    ap.add_argument("--guess-intrinsics", action="store_true",
+                    help="with --color-only: guess the intrinsics from the image size (a webcam)")
+    ap.add_argument("--color-depth", choices=("pose", "model-z", "spread"), default="pose",
+                    help="colour-only depth: from the PnP head pose (default), the model's z mapped by "
+                         "that pose, or the old landmark-spread guess")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     import cv2
 
     if args.threads:
         cv2.setNumThreads(args.threads)
+    if args.guess_intrinsics and not args.color_only:
+        raise UserError("--guess-intrinsics needs --color-only (RGB-D frames have their intrinsics)")
     try:
         r = evaluate(args.recording, args.neutral_frames, args.min_cutoff, args.beta, log=print)
+        if args.color_only:
+            c = evaluate(args.recording, args.neutral_frames, args.min_cutoff, args.beta, log=print, color_only=True,
+                         guess_intrinsics=args.guess_intrinsics, color_depth=args.color_depth)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     print(format_report(r))
+    if args.color_only:
+        print()
+        print(format_report(c))
+        print(color_only_summary(r, c))
+        r = {"rgbd": r, "color_only": c}
     if args.json:
         from o3dface import atomic
 

@@ -11,7 +11,7 @@ import numpy as np
 from ..mesh import vertex_normals  # noqa: F401  (re-exported)
 from ..transform import rigid_fit, similarity_fit  # noqa: F401  (re-exported: the tracker's fits)
 
-__all__ = ["lift_landmarks", "lift_without_depth", "rigid_fit", "similarity_fit", "default_intrinsics",
+__all__ = ["lift_landmarks", "lift_without_depth", "lift_by_pose", "fit_pose_pnp", "rigid_fit", "similarity_fit", "default_intrinsics",
            "vertex_normals", "view_cosines", "shrink_along_rays"]
 
 
@@ -104,6 +104,86 @@ def lift_without_depth(landmarks_px, K, reference):
     Z0 = f * spread_mm / max(spread_px, 1e-9)
     d = Z0 + (P[:, 2] - P[:, 2].mean()) * Z0 / f
     return _backproject(P, d, K)
+
+
+def _rodrigues(w):
+    th = np.linalg.norm(w)
+    if th < 1e-12:
+        return np.eye(3)
+    k = w / th
+    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(th) * Kx + (1 - np.cos(th)) * Kx @ Kx
+
+
+def fit_pose_pnp(X, uv, K, weights, guess=None, iterations=8, robust_px=None):
+    """Weighted perspective-n-point: R, t with uv ~ project(K, X @ R.T + t).
+
+    X : (n, 3) float64 model points (mm).  uv : (n, 2) float64 pixels.  K : (3, 3) intrinsics.
+    weights : (n,) float64 >= 0.  guess : (R, t) to start from, or None (cv2.solvePnP's SQPnP
+    on the weighted points).  robust_px : Cauchy scale (pixels) that down-weights points far
+    off the fit (an expression moving them), or None. Gauss-Newton on the weighted squared
+    reprojection error (cv2.solvePnP has no weights). Returns R (3, 3), t (3,) float64.
+    """
+    X, uv, w = np.asarray(X, np.float64), np.asarray(uv, np.float64), np.asarray(weights, np.float64)
+    if guess is None:
+        import cv2
+
+        use = w > 0
+        ok, rvec, tvec = cv2.solvePnP(X[use], uv[use], K, None, flags=cv2.SOLVEPNP_SQPNP)
+        R, t = cv2.Rodrigues(rvec)[0], tvec.ravel().astype(np.float64)
+    else:
+        R, t = np.asarray(guess[0], np.float64), np.asarray(guess[1], np.float64)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    for _ in range(iterations):
+        RX = X @ R.T
+        Y = RX + t
+        z = np.maximum(Y[:, 2], 1e-6)
+        r = np.column_stack([fx * Y[:, 0] / z + cx, fy * Y[:, 1] / z + cy]) - uv     # (n, 2)
+        wi = w if robust_px is None else w / (1.0 + (np.linalg.norm(r, axis=1) / robust_px) ** 2)
+        # d proj / dY (n, 2, 3); dY / d(omega) = -[RX]x, dY / dt = I
+        Jp = np.zeros((len(X), 2, 3))
+        Jp[:, 0, 0], Jp[:, 0, 2] = fx / z, -fx * Y[:, 0] / z ** 2
+        Jp[:, 1, 1], Jp[:, 1, 2] = fy / z, -fy * Y[:, 1] / z ** 2
+        Sx = np.zeros((len(X), 3, 3))
+        Sx[:, 0, 1], Sx[:, 0, 2], Sx[:, 1, 2] = -RX[:, 2], RX[:, 1], -RX[:, 0]
+        Sx[:, 1, 0], Sx[:, 2, 0], Sx[:, 2, 1] = RX[:, 2], -RX[:, 1], RX[:, 0]
+        J = np.concatenate([-Jp @ Sx, Jp], axis=2)                                    # (n, 2, 6)
+        A = np.einsum("n,nki,nkj->ij", wi, J, J)
+        b = np.einsum("n,nki,nk->i", wi, J, r)
+        step = -np.linalg.solve(A + 1e-9 * np.eye(6), b)
+        R, t = _rodrigues(step[:3]) @ R, t + step[3:]
+        if np.abs(step).max() < 1e-7:
+            break
+    return R, t
+
+
+def lift_by_pose(landmarks_px, K, reference, weights, guess=None, model_z=True):
+    """3D camera-space points from landmarks alone, depth from the head pose fitted by PnP.
+
+    landmarks_px : (n, 3) float64 pixels (x, y, relative z).  reference : (n, 3) float64
+    head-space mm (the neutral, or the canonical face).  weights : (n,) pose weights.
+    The reference is posed by a weighted, robust PnP fit of its points to the landmarks'
+    (x, y) (`fit_pose_pnp`): the distance comes from the fit, not from the landmarks' spread
+    (which an open mouth changes). Each landmark then gets the depth of the posed reference
+    at it, or with `model_z`, the model's relative z mapped to depth by a robust line fitted
+    to those depths (so expression relief the model sees stays). Returns (points (n, 3)
+    float64 mm, R (3, 3), t (3,)).
+    """
+    P = np.asarray(landmarks_px, np.float64)
+    spread = np.sqrt(((P[:, :2] - P[:, :2].mean(0)) ** 2).sum(1).mean())
+    R, t = fit_pose_pnp(reference, P[:, :2], K, weights, guess, robust_px=max(0.02 * spread, 0.5))
+    d_ref = reference @ R[2] + t[2]
+    if model_z:
+        a, b = np.median(d_ref), 0.0
+        z = P[:, 2]
+        for _ in range(3):
+            res = d_ref - (a + b * z)
+            s = max(1.4826 * np.median(np.abs(res - np.median(res))), 1.0)
+            a, b = _fit_line(z, d_ref, np.sqrt(1.0 / (1.0 + (res / (2.5 * s)) ** 2)))
+        d = a + b * z
+    else:
+        d = d_ref
+    return _backproject(P, d, K), R, t
 
 
 def view_cosines(normals, points, floor=0.02):

@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from o3dface.tracking import geometry
+from o3dface.tracking import faces, geometry
 from o3dface.tracking.filters import OneEuroFilter
 from o3dface.tracking.models import model_path
 
@@ -102,6 +102,12 @@ class TrackResult:
     measured : (468,) bool, landmarks whose depth came from the depth image.
     view_cos : (468,) float64 |cos| of the angle between the face's normal at each landmark
         and its viewing ray (1 facing the camera, ~0 on the silhouette), or None (no depth).
+    face_px : the tracked face's size in the image (px, the larger side of its landmark box;
+        0 without one).  shot : the shot number (0, +1 at each cut the tracker saw).
+    flags : what happened, in words: 'cut' (a new shot: the colours changed), 'jump' (the
+        landmarks jumped: tracked again from a detection), 'found' (the performer found again
+        after a cut or a loss), 'small face' (under 64 px: landmarks less accurate),
+        'others N' (N other faces seen and left alone).
     ms : {stage: milliseconds}.
     """
 
@@ -119,6 +125,9 @@ class TrackResult:
     view_cos: np.ndarray | None = None
     presence: float = 0.0
     detected: bool = False
+    face_px: float = 0.0
+    shot: int = 0
+    flags: list = field(default_factory=list)
     ms: dict = field(default_factory=dict)
 
 
@@ -165,7 +174,8 @@ class FaceTracker:
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
-                 view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5):
+                 view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5, face=None,
+                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose"):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -186,7 +196,14 @@ class FaceTracker:
         self.view_weights = bool(view_weights)
         self.motion_sigma = None if motion_sigma_mm is None else float(motion_sigma_mm)
         self.landmark_sigma_px = float(landmark_sigma_px)
+        if color_depth not in ("pose", "model-z", "spread"):
+            raise ValueError(f"color_depth must be 'pose', 'model-z' or 'spread', not {color_depth!r}")
+        self.color_depth = color_depth
+        self.tile_px = int(tile_px or 0)
+        self.cut_threshold = None if cut_threshold is None else float(cut_threshold)
         self._detector = self._landmarker = None
+        self.performer = None
+        self.select_face(face)
         self.reset()
 
     # -- models ---------------------------------------------------------------------------
@@ -201,12 +218,16 @@ class FaceTracker:
     def reset(self, keep_neutral=False):
         """Forget the ROI, the filter and (unless keep_neutral) the neutral."""
         self._prev_px = None
+        self._prev_sig = None
+        self._pnp = None
+        self.shot = 0
         self.filter.reset()
         if not keep_neutral:
             self.neutral = None
             self._neutral_normals = None
             self._scale = None
             self._calib = []
+            self.performer = self.performer if self._choice[0] == "identity" else None
 
     def detect(self, rgb):
         """(468, 3) float64 landmarks of the most confident face in `rgb` ((H, W, 3) uint8 RGB):
@@ -224,29 +245,139 @@ class FaceTracker:
         presence, lm2 = lmk(rgb, lmk.roi(lm))
         return lm2 if presence >= self.min_presence else lm
 
-    def _landmarks(self, rgb, ms):
-        """Track from the previous ROI; detect when there is none or the face was lost."""
+    def select_face(self, face=None, point=None, identity=None, keep_neutral=False):
+        """Choose the performer among the faces in view (the app's click, `--face N`).
+
+        face : None / 'largest' (the default: the largest face found), or N >= 1: the N-th face
+            from the left.  point : (x, y) image pixels, e.g. a click: the face under it, else
+            the nearest.  identity : a faces.Identity (`faces.find_performer`): only a face that
+            matches it, from the first frame on.
+        Takes effect at the next frame (which detects again); the old performer and, unless
+        keep_neutral, its neutral are forgotten (the neutral is the performer's own face).
+        """
+        if point is not None:
+            x, y = (float(v) for v in point)
+            self._choice = ("point", x, y)
+        elif identity is not None:
+            if not isinstance(identity, faces.Identity):
+                raise ValueError("identity must be a faces.Identity")
+            self._choice = ("identity", identity)
+        elif face is None or face == "largest":
+            self._choice = ("largest",)
+        elif isinstance(face, (int, np.integer)) and not isinstance(face, bool) and face >= 1:
+            self._choice = ("index", int(face))
+        else:
+            raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
+        self.performer = identity
+        self._prev_px = None
+        if hasattr(self, "neutral") and not keep_neutral:
+            self.reset()
+
+    def _continues(self, lm):
+        """Whether landmarks tracked from the last ROI are the same face, not a jump."""
+        if self._prev_px is None:
+            return True
+        size0, size1 = faces.face_px(self._prev_px), faces.face_px(lm)
+        jump = np.linalg.norm(lm[:, :2].mean(0) - self._prev_px[:, :2].mean(0))
+        return jump < 0.5 * size0 and 0.67 < size1 / max(size0, 1e-9) < 1.5
+
+    def _candidates(self, rgb, tiles, full=True):
+        """(presence, landmarks) of each face the detector finds (refined once on its ROI)."""
         det, lmk = self._models()
-        detected = False
+        out = []
+        for d in faces.find_faces(det, rgb, self.tile_px if tiles else 0, full=full)[:8]:
+            presence, lm = lmk(rgb, det.roi(d))
+            if presence >= self.min_presence:
+                p2, lm2 = lmk(rgb, lmk.roi(lm))
+                if p2 >= self.min_presence:
+                    presence, lm = p2, lm2
+                if all(faces.face_px(lm) < 0.5 * faces.face_px(o) or
+                       np.linalg.norm(lm[:, :2].mean(0) - o[:, :2].mean(0)) > 0.3 * faces.face_px(o)
+                       for _, o in out):   # two detections of one face: keep the first
+                    out.append((presence, lm))
+        return out
+
+    def _choose(self, rgb, cands, index):
+        """Index into cands of the performer (None: not among them)."""
+        if not cands:
+            return None
+        if self.performer is not None:
+            d = [self.performer.distance(lm, faces.appearance(rgb, lm)) for _, lm in cands]
+            best = int(np.argmin(d))
+            return best if d[best] < faces.Identity.MATCH else None
+        kind = self._choice[0]
+        size = [faces.face_px(lm) for _, lm in cands]
+        centre = [lm[:, :2].mean(0) for _, lm in cands]
+        if kind == "largest":
+            return int(np.argmax(size))
+        if kind == "index":
+            order = np.argsort([c[0] for c in centre])
+            n = self._choice[1]
+            return int(order[n - 1]) if n <= len(order) else None
+        q = np.array(self._choice[1:], np.float64)  # a point: the face under it, else the nearest
+        inside = [i for i, (_, lm) in enumerate(cands) if np.all(lm[:, :2].min(0) <= q) and np.all(q <= lm[:, :2].max(0))]
+        pool = inside or range(len(cands))
+        return min(pool, key=lambda i: np.linalg.norm(centre[i] - q))
+
+    def _landmarks(self, rgb, ms, res=None):
+        """Track from the previous ROI; detect when there is none, the face was lost or it
+        jumped; among several faces keep the performer (`select_face`, faces.Identity)."""
+        det, lmk = self._models()
+        res = res if res is not None else TrackResult(ok=False)
         if self._prev_px is not None:
             t = time.perf_counter()
             presence, lm = lmk(rgb, lmk.roi(self._prev_px))
             ms["landmarks"] = (time.perf_counter() - t) * 1e3
+            if presence >= self.min_presence and self._continues(lm):
+                if self.performer is not None:
+                    self.performer.update(rgb, lm, res.index)
+                return presence, lm, False
             if presence >= self.min_presence:
-                return presence, lm, detected
+                res.flags.append("jump")
         t = time.perf_counter()
-        found = det(rgb)
+        known = self.performer is not None
+        # a known performer or 'the largest' can be found in one full-frame pass; the tiles
+        # (small faces) only when that fails, or to see every face for 'N-th' / a click
+        cands = self._candidates(rgb, tiles=self._choice[0] in ("index", "point") and not known)
+        pick = self._choose(rgb, cands, res.index)
+        if (pick is None or (not known and self._choice[0] == "largest")) and self.tile_px:
+            more = self._candidates(rgb, tiles=True, full=False)
+            seen = [lm for _, lm in cands]
+            cands += [c for c in more if all(np.linalg.norm(c[1][:, :2].mean(0) - o[:, :2].mean(0))
+                                             > 0.3 * faces.face_px(o) for o in seen)]
+            pick = self._choose(rgb, cands, res.index)
         ms["detect"] = (time.perf_counter() - t) * 1e3
-        if not found:
+        others = len(cands) - (pick is not None)
+        if others:
+            res.flags.append(f"others {others}")
+        if pick is None:
+            if cands:
+                res.reason = (f"face {self._choice[1]} asked for; {len(cands)} found" if self._choice[0] == "index"
+                              and not known else f"performer not in view ({len(cands)} other face{'s' * (len(cands) > 1)})")
             return 0.0, None, True
-        t = time.perf_counter()
-        presence, lm = lmk(rgb, det.roi(found[0]))
-        if presence >= self.min_presence:  # refine once on the landmark ROI
-            p2, lm2 = lmk(rgb, lmk.roi(lm))
-            if p2 >= self.min_presence:
-                presence, lm = p2, lm2
-        ms["landmarks"] = ms.get("landmarks", 0.0) + (time.perf_counter() - t) * 1e3
-        return presence, (lm if presence >= self.min_presence else None), True
+        presence, lm = cands[pick]
+        if self.performer is None:
+            self.performer = faces.Identity.of(rgb, lm, res.index)
+        else:
+            if res.index - self.performer.seen > 1 or "cut" in res.flags:
+                res.flags.append("found")
+            self.performer.update(rgb, lm, res.index)
+        return presence, lm, True
+
+    def _cut(self, rgb):
+        """Whether `rgb` starts a new shot (its colours differ from the last frame's); then
+        the ROI and filter are dropped and the shot count goes up."""
+        if self.cut_threshold is None:
+            return False
+        sig = faces.frame_signature(rgb)
+        cut = self._prev_sig is not None and faces.cut_distance(sig, self._prev_sig) > self.cut_threshold
+        self._prev_sig = sig
+        if cut:
+            self._prev_px = self._pnp = None
+            self.filter.reset()
+            self.shot += 1
+            self._calib = []   # a neutral is made of one shot's frames
+        return cut
 
     # -- per frame ------------------------------------------------------------------------
     def process(self, frame):
@@ -271,14 +402,20 @@ class FaceTracker:
             except (ValueError, AttributeError):
                 res.reason = "bad frame"
                 return res
-            res.presence, lm, res.detected = self._landmarks(rgb, ms)
+            if self._cut(rgb):
+                res.flags.append("cut")
+            res.shot = self.shot
+            res.presence, lm, res.detected = self._landmarks(rgb, ms, res)
             if lm is None:
-                self._prev_px = None
-                res.reason = "no face"
+                self._prev_px = self._pnp = None
+                res.reason = res.reason or "no face"
                 ms["total"] = (time.perf_counter() - t0) * 1e3
                 return res
             self._prev_px = lm
             res.landmarks_px = lm
+            res.face_px = faces.face_px(lm)
+            if res.face_px < 64:
+                res.flags.append("small face")
             t = time.perf_counter()
             H, W = rgb.shape[:2]
             K = frame.intrinsics if frame.intrinsics is not None else geometry.default_intrinsics(W, H)
@@ -291,7 +428,12 @@ class FaceTracker:
                 res.depth_source = "depth"
             else:
                 ref = self.neutral if self.neutral is not None else _canonical()[0] * (self._scale or 1.0)
-                res.points = geometry.lift_without_depth(lm, K, ref)
+                if self.color_depth == "spread":
+                    res.points = geometry.lift_without_depth(lm, K, ref)
+                else:
+                    res.points, R, tt = geometry.lift_by_pose(lm, K, ref, self.pose_weights, self._pnp,
+                                                              model_z=self.color_depth == "model-z")
+                    self._pnp = (R, tt)
                 res.measured = np.zeros(NUM_LANDMARKS, bool)
                 res.depth_source = "model"
             ms["lift"] = (time.perf_counter() - t) * 1e3

@@ -1,0 +1,184 @@
+"""Several faces: finding small ones, telling the performer from other people, shot cuts.
+
+- `find_faces(detector, rgb, tile)`: MediaPipe's short-range detector sees a face only when it
+  is >= ~80 px in a 640x360 frame (its input is 128x128). A second pass over overlapping square
+  tiles (default 256 px, 40% overlap, each letterboxed to 128) finds faces down to 30 px.
+  Measured on composites of the sample (`scripts/make_test_videos.py`; /tmp-free numbers in
+  .notes/issue-13.md): 256 px tiles found 30-120 px faces 10/10 at 18 ms for 8 tiles; 320 px
+  tiles miss 30 px faces; 128 px (upscaled) crops find all but cost 90 ms (40 crops).
+- `Identity`: the performer's landmark shape (similarity-invariant, lips and jaw left out: an
+  expression moves them) and appearance (skin and hair chromaticity and lightness pattern at
+  fixed landmarks), compared with a face found in a new frame (`Identity.distance`).
+- `frame_signature` / `cut_distance`: a hue-saturation histogram of a thumbnail of the frame;
+  a shot cut changes it (Bhattacharyya distance), a moving face in one shot hardly does.
+
+Pure functions over arrays, plus the small picklable Identity (the tracker's checkpoint keeps it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
+           "frame_signature", "cut_distance", "TILE_PX"]
+
+TILE_PX = 256
+# skin: forehead, cheeks, nose, chin (a point above the forehead, for the hair, fell on the
+# background of small faces: more change for the same face than between two people)
+_SKIN = (10, 151, 9, 50, 280, 205, 425, 117, 346, 4, 195, 152, 199, 101, 330)
+
+
+def tile_origins(width, height, tile, overlap=0.4):
+    """Top-left corners (x, y) of square tiles of side `tile` covering a width x height image,
+    neighbours overlapping by `overlap` of a tile (the last row/column flush with the edge)."""
+    step = max(int(tile * (1 - overlap)), 1)
+
+    def starts(n):
+        s = list(range(0, max(n - tile, 0) + 1, step))
+        if s[-1] != max(n - tile, 0):
+            s.append(max(n - tile, 0))
+        return s
+
+    return [(x, y) for y in starts(height) for x in starts(width)]
+
+
+def _nms(dets, iou_max=0.3):
+    """Detections merged across passes: the best-scoring of each overlapping group."""
+    dets = sorted(dets, key=lambda d: -d[0])
+    keep = []
+    for d in dets:
+        b = d[1]
+        if all(_iou(b, k[1]) <= iou_max for k in keep):
+            keep.append(d)
+    return keep
+
+
+def _iou(a, b):
+    x0, y0, x1, y1 = max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])
+    inter = max(x1 - x0, 0.0) * max(y1 - y0, 0.0)
+    area = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / max(area, 1e-9)
+
+
+def find_faces(detector, rgb, tile=TILE_PX, overlap=0.4, full=True):
+    """Faces in `rgb` ((H, W, 3) uint8): the detector on the whole frame (if `full`), then on
+    tiles of side `tile` px (0/None: no tiles; skipped when the frame is under 1.25 tiles).
+    Returns detections as the detector's: list of (score, box (4,) x0 y0 x1 y1, keypoints
+    (6, 2)), image pixels, overlapping ones merged, best first."""
+    H, W = rgb.shape[:2]
+    dets = list(detector(rgb)) if full else []
+    if tile and max(H, W) > 1.25 * tile:
+        for x, y in tile_origins(W, H, int(tile), overlap):
+            off = np.array([x, y, x, y], np.float64)
+            for s, b, k in detector(np.ascontiguousarray(rgb[y:y + tile, x:x + tile])):
+                dets.append((s, b + off, k + off[:2]))
+    return _nms(dets)
+
+
+def face_px(landmarks_px):
+    """The face's size in the image: the larger side (px) of its landmarks' bounding box."""
+    p = np.asarray(landmarks_px)[:, :2]
+    return float(np.ptp(p, axis=0).max())
+
+
+@lru_cache(maxsize=None)
+def _shape_ids():
+    """Landmarks of the identity shape: all but the lips, mouth and lower jaw (canonical y
+    below the nose's base, within 55 mm of the midline), which an expression moves most."""
+    from o3dface.tracking.tracker import canonical_mesh
+
+    V, _ = canonical_mesh()
+    ids = np.nonzero((V[:, 1] > V[2, 1]) | (np.abs(V[:, 0]) > 55))[0]
+    ids.setflags(write=False)
+    return ids
+
+
+def shape_distance(A, B):
+    """Shape difference of two landmark sets A, B ((468, 3) float64 pixels, relative z): RMS
+    residual of the best 3D similarity fit of A onto B over the identity landmarks, over B's
+    RMS size (0 = the same shape; pose, position and scale do not count)."""
+    from o3dface.transform import similarity_fit
+
+    ids = _shape_ids()
+    X, Y = np.asarray(A, np.float64)[ids], np.asarray(B, np.float64)[ids]
+    s, R, t = similarity_fit(X, Y)
+    r = s * X @ R.T + t - Y
+    return float(np.sqrt((r ** 2).sum(1).mean() / max(((Y - Y.mean(0)) ** 2).sum(1).mean(), 1e-12)))
+
+
+def appearance(rgb, landmarks_px):
+    """(15, 3) float64 appearance of a face: at 15 skin landmarks, the median colour of a small window as (r, g) chromaticity and lightness over the
+    face's mean lightness. Lighting level cancels; hue and the light/dark pattern stay."""
+    H, W = rgb.shape[:2]
+    P = np.asarray(landmarks_px, np.float64)[:, :2]
+    pts = P[list(_SKIN)]
+    r = max(1, int(round(face_px(landmarks_px) / 40)))
+    out = []
+    for x, y in pts:
+        x0, x1 = int(np.clip(round(x) - r, 0, W - 1)), int(np.clip(round(x) + r + 1, 1, W))
+        y0, y1 = int(np.clip(round(y) - r, 0, H - 1)), int(np.clip(round(y) + r + 1, 1, H))
+        c = np.median(rgb[y0:y1, x0:x1].reshape(-1, 3).astype(np.float64), axis=0) + 1.0
+        out.append([c[0] / c.sum(), c[1] / c.sum(), c.sum()])
+    a = np.array(out)
+    a[:, 2] /= a[:, 2].mean()
+    return a
+
+
+def _appearance_distance(a, b):
+    return float(np.sqrt((((a - b) * [4.0, 4.0, 1.0]) ** 2).sum(1).mean()))
+
+
+@dataclass
+class Identity:
+    """Who the performer is: shape ((468, 3) landmarks of a reference frame), colour ((15, 3)
+    appearance), size (face px), centre ((2,) px), seen (last frame index), n (frames folded in).
+
+    distance(landmarks, colour) = shape_distance / 0.03 + appearance distance / 0.05: about 1
+    for the same face in another expression, pose or shot; a threshold of `MATCH` separates
+    the sample performer from the astronaut photograph (tests/tracking/test_faces.py).
+    """
+
+    shape: np.ndarray
+    colour: np.ndarray
+    size: float
+    centre: np.ndarray
+    seen: int = 0
+    n: int = 1
+
+    MATCH = 2.5
+
+    @classmethod
+    def of(cls, rgb, landmarks_px, index=0):
+        lm = np.asarray(landmarks_px, np.float64)
+        return cls(lm.copy(), appearance(rgb, lm), face_px(lm), lm[:, :2].mean(0), int(index))
+
+    def distance(self, landmarks_px, colour):
+        return shape_distance(landmarks_px, self.shape) / 0.03 + _appearance_distance(colour, self.colour) / 0.05
+
+    def update(self, rgb, landmarks_px, index, learn=30):
+        """Fold a tracked frame in: position and size always; appearance as a running mean over
+        the first `learn` frames (then fixed, so a slow drift to another face cannot teach it)."""
+        lm = np.asarray(landmarks_px, np.float64)
+        self.size, self.centre, self.seen = face_px(lm), lm[:, :2].mean(0), int(index)
+        if self.n < learn:
+            self.n += 1
+            self.colour = self.colour + (appearance(rgb, lm) - self.colour) / self.n
+
+
+def frame_signature(rgb):
+    """(16 * 8,) float32 normalised hue-saturation histogram of a 64-px-wide thumbnail."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    small = cv2.resize(rgb, (64, max(1, int(round(64 * h / w)))), interpolation=cv2.INTER_AREA)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], None, [16, 8], [0, 180, 0, 256]).ravel()
+    return (hist / max(hist.sum(), 1e-9)).astype(np.float32)
+
+
+def cut_distance(a, b):
+    """Bhattacharyya distance in [0, 1] between two frame signatures (0 = the same colours)."""
+    return float(np.sqrt(max(0.0, 1.0 - np.sqrt(np.asarray(a, np.float64) * np.asarray(b, np.float64)).sum())))

@@ -1,0 +1,194 @@
+"""Test videos for the colour-only tracker, made from the sample recording's colour frames.
+
+    python scripts/make_test_videos.py --out videos/ [--frames N] [--recording R]
+
+Writes four short 640x360 MJPG .avi clips and truth.json beside them:
+  small.avi        the sample performer composited small (face about 48 px) on a busy scene,
+                   drifting slowly across it;
+  two.avi          two copies of the performer side by side: the larger (face ~90 px) on the
+                   left, a smaller one (~50 px) on the right playing the recording backwards;
+  cut.avi          shot 1 the performer at ~130 px; cut to shot 2, another person (scikit-image's
+                   astronaut photograph) alone; cut to shot 3, the performer small (~50 px) in
+                   another place on another background (a zoom and position jump);
+  other_first.avi  the other person alone first, then the performer joins beside them, larger.
+truth.json holds, per clip and frame, the shot number and where each face was pasted
+(`layers`: who, the sample frame shown, scale, x, y of the pasted frame's top-left corner), so a
+test maps the sample's own landmarks into the clip.
+
+The functions (`make_videos(frames, other)`, `composite`, ...) build the same clips in memory
+for the tests (tests/tracking/conftest.py), from any list of sample colour frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+W, H = 640, 360
+# the sample's face (landmark box ~150 px wide) -> these scales give the sizes above
+SMALL, LARGE, MEDIUM, SHOT = 0.32, 0.6, 0.34, 0.85
+OTHER_BOX = (120, 10, 340, 250)   # x0, y0, x1, y1 of the astronaut's head in her 512x512 photo
+
+
+def background(seed, width=W, height=H):
+    """(height, width, 3) uint8 RGB: a seeded 'scene' (a colour gradient, blocks, noise)."""
+    rng = np.random.default_rng(seed)
+    c0, c1 = rng.integers(40, 220, 3), rng.integers(40, 220, 3)
+    t = np.linspace(0, 1, width)[None, :, None]
+    img = (c0 * (1 - t) + c1 * t) * np.ones((height, 1, 1))
+    for _ in range(12):
+        x, y = rng.integers(0, width), rng.integers(0, height)
+        w, h = rng.integers(20, 160), rng.integers(20, 120)
+        img[y:y + h, x:x + w] = rng.integers(0, 256, 3)
+    img += rng.normal(0, 6, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def paste(canvas, img, scale, x, y, key=True):
+    """Paste `img` ((h, w, 3) uint8) resized by `scale` into `canvas` (in place) with its
+    top-left corner at (x, y) pixels (clipped at the canvas edges); returns canvas. key: leave
+    out the sample's flat light-grey backdrop (the scene shows through)."""
+    import cv2
+
+    h, w = img.shape[:2]
+    nw, nh = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+    small = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+    X0, Y0 = max(0, x), max(0, y)
+    X1, Y1 = min(canvas.shape[1], x + nw), min(canvas.shape[0], y + nh)
+    if X1 > X0 and Y1 > Y0:
+        part = small[Y0 - y:Y1 - y, X0 - x:X1 - x]
+        # the sample's flat grey backdrop is replaced by the scene: keep only the rendered head
+        grey = np.zeros(part.shape[:2], bool)
+        if key:
+            grey = (np.abs(part.astype(np.int16) - part.mean(2, keepdims=True)).max(2) < 6) & (part.mean(2) > 150)
+        region = canvas[Y0:Y1, X0:X1]
+        region[~grey] = part[~grey]
+    return canvas
+
+
+def composite(bg, layers, frames, other):
+    """One clip frame: copy of `bg` with each layer pasted. layers : list of dicts
+    {who: 'performer'|'other', frame: sample frame index, scale, x, y}."""
+    out = bg.copy()
+    for L in layers:
+        img = frames[L["frame"]] if L["who"] == "performer" else other
+        paste(out, img, L["scale"], L["x"], L["y"], key=L["who"] == "performer")
+    return out
+
+
+def other_face():
+    """(240, 220, 3) uint8 RGB: the astronaut's head and shoulders (scikit-image's photo), on
+    a flat grey-free crop (it is pasted whole)."""
+    from skimage import data
+
+    x0, y0, x1, y1 = OTHER_BOX
+    return np.ascontiguousarray(data.astronaut()[y0:y1, x0:x1])
+
+
+def _place(scale, cx, cy):
+    """Top-left corner that puts the sample frame's face centre (~(322, 220) in 640x480) at (cx, cy)."""
+    return int(round(cx - 322 * scale)), int(round(cy - 220 * scale))
+
+
+def clip_layers(name, T):
+    """Per-frame (shot, layers) of clip `name` for a sample of T frames (see the module doc)."""
+    out = []
+    for i in range(T):
+        if name == "small":
+            x, y = _place(SMALL, 200 + 200 * i / max(T - 1, 1), 200)
+            out.append((0, [dict(who="performer", frame=i, scale=SMALL, x=x, y=y)]))
+        elif name == "two":
+            xa, ya = _place(LARGE, 190, 180)
+            xb, yb = _place(MEDIUM, 470, 200)
+            out.append((0, [dict(who="performer", frame=i, scale=LARGE, x=xa, y=ya),
+                            dict(who="performer", frame=T - 1 - i, scale=MEDIUM, x=xb, y=yb)]))
+        elif name == "cut":
+            a, b = T // 2, T // 2 + max(T // 6, 4)
+            if i < a:
+                x, y = _place(SHOT, 320, 175)
+                out.append((0, [dict(who="performer", frame=i, scale=SHOT, x=x, y=y)]))
+            elif i < b:
+                out.append((1, [dict(who="other", frame=i, scale=0.9, x=220 + (i % 3), y=60)]))
+            else:
+                x, y = _place(MEDIUM, 150, 220)
+                out.append((2, [dict(who="performer", frame=i, scale=MEDIUM, x=x, y=y)]))
+        elif name == "other_first":
+            k = max(T // 4, 6)
+            lay = [dict(who="other", frame=i, scale=0.55, x=470 + (i % 3), y=120)]
+            if i >= k:
+                x, y = _place(LARGE, 220, 180)
+                lay.append(dict(who="performer", frame=i - k, scale=LARGE, x=x, y=y))
+            out.append((0, lay))
+        else:
+            raise ValueError(f"unknown test clip '{name}' (known: {', '.join(CLIPS)})")
+    return out
+
+
+CLIPS = ("small", "two", "cut", "other_first")
+BACKGROUNDS = {"small": (1,), "two": (2,), "cut": (3, 4, 5), "other_first": (6,)}
+
+
+def make_clip(name, frames, other=None):
+    """(list of (H, W, 3) uint8 RGB frames, truth list of {shot, layers}) of clip `name`
+    from the sample colour frames `frames` (list of (480, 640, 3) uint8 RGB)."""
+    other = other_face() if other is None else other
+    seeds = BACKGROUNDS[name]
+    bgs = {s: background(seed) for s, seed in enumerate(seeds)}
+    video, truth = [], []
+    for shot, layers in clip_layers(name, len(frames)):
+        video.append(composite(bgs[shot], layers, frames, other))
+        truth.append({"shot": shot, "layers": layers})
+    return video, truth
+
+
+def sample_colour_frames(recording=None, frames=None):
+    """The colour frames of a recording (default: the cached sample) as RGB uint8 arrays."""
+    from o3dface.capture import open_source
+    from o3dface.sample.recording import ensure_sample_recording
+
+    out = []
+    for f in open_source(str(recording or ensure_sample_recording())):
+        out.append(f.color)
+        if frames and len(out) >= frames:
+            break
+    return out
+
+
+def write_video(path, frames, fps=30.0):
+    """Write RGB frames as an MJPG .avi (OpenCV)."""
+    import cv2
+
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, (frames[0].shape[1], frames[0].shape[0]))
+    if not vw.isOpened():
+        raise RuntimeError(f"{path}: OpenCV cannot write MJPG video here")
+    for f in frames:
+        vw.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    vw.release()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="folder for the clips and truth.json")
+    ap.add_argument("--frames", type=int, help="use only the first N sample frames")
+    ap.add_argument("--recording", help="a recording folder (default: the cached sample)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    frames = sample_colour_frames(args.recording, args.frames)
+    other = other_face()
+    truth = {}
+    for name in CLIPS:
+        video, t = make_clip(name, frames, other)
+        write_video(out / f"{name}.avi", video)
+        truth[name] = t
+        print(f"{out / name}.avi: {len(video)} frames {W}x{H}")
+    (out / "truth.json").write_text(json.dumps(truth))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
