@@ -63,7 +63,20 @@ class TargetState:
     note: str | None = None
     rig: object = None
     rig_error: str | None = None
+    forward: np.ndarray | None = None     # where the face looks and which way is up (mesh
+    up: np.ndarray | None = None          # coordinates), from a fit or the asset; None = guess
     _rig_for: object = field(default=None, repr=False)
+    _axes: tuple | None = field(default=None, repr=False)
+
+    def view_axes(self):
+        """(right, up, forward) unit (3,) axes of the face for the initial view
+        (apps.framing.face_axes: the known forward/up, else principal axes + symmetry)."""
+        key = (None if self.forward is None else tuple(self.forward), None if self.up is None else tuple(self.up))
+        if self._axes is None or self._axes[0] != key:
+            from .framing import face_axes
+
+            self._axes = (key, face_axes(self.V, self.F, forward=self.forward, up=self.up))
+        return self._axes[1]
 
     def deform(self, displacement):
         """(468, 3) source displacement -> (n, 3) deformed vertices (rest while no rig)."""

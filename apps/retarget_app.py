@@ -51,9 +51,15 @@ def _parser():
     p.add_argument("--measure", type=float, default=0.0, metavar="SECONDS",
                    help="play for SECONDS, print the frame rate and where the time goes, then quit")
     p.add_argument("--paused", action="store_true", help="start paused")
+    p.add_argument("--renderer", default="auto", choices=("auto", "scene", "cpu"),
+                   help="scene: Open3D's renderer (SceneWidgets, meshes updated in place; the GPU on a "
+                        "desktop); cpu: ray-cast on the CPU into image widgets; auto (default): scene "
+                        "where this Open3D can update meshes in place, else cpu")
+    p.add_argument("--report-memory", action="store_true",
+                   help="with --measure: sample the process's memory (RSS) every 5 s and report it")
     p.add_argument("--render-scale", default="auto",
-                   help="rendered pixels per screen pixel (below 1 is faster on a CPU), or 'auto' (default): "
-                        "start at 1 and lower it while drawing the views takes over 50 ms a frame")
+                   help="--renderer cpu only: rendered pixels per screen pixel (below 1 is faster), or "
+                        "'auto' (default): start at 1 and lower it while drawing takes over 50 ms a frame")
     return p
 
 
@@ -61,6 +67,7 @@ def main(argv=None):
     from o3dface.cli import UserError
 
     args = _parser().parse_args(argv)
+    xvfb = _ensure_screen(args, UserError)
     from .model import METHODS, AppModel
 
     if args.method not in METHODS:
@@ -85,13 +92,88 @@ def main(argv=None):
         if not 0.1 <= args.render_scale <= 2.0:
             raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
-                      paused=args.paused, render_scale=args.render_scale)
+                      paused=args.paused, render_scale=args.render_scale, renderer=resolve_renderer(args.renderer),
+                      report_memory=args.report_memory, on_exit=lambda: _stop_xvfb(xvfb))
     code = app.run()
-    # Open3D 0.20 can crash in its destructors when a process that ran the GUI exits; all
-    # files are written (atomically) by now, so leave without running them
+    _leave(code, xvfb)
+
+
+def _leave(code, xvfb=None):
+    """Exit now with `code`. Open3D 0.20 crashes (SIGSEGV) while tearing its renderer down,
+    after `run()` returns or on `quit()`; every file is written (atomically) before this, so
+    the process leaves without running those destructors."""
+    _stop_xvfb(xvfb)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
+
+
+def resolve_renderer(name):
+    """'scene' or 'cpu' for a --renderer choice ('auto': scene where Open3D can update a
+    tensor mesh in place, i.e. has t.geometry and Scene.UPDATE_POINTS_FLAG / COLORS_FLAG)."""
+    if name in ("scene", "cpu"):
+        return name
+    try:
+        import open3d as o3d
+        import open3d.visualization.rendering as rendering
+
+        ok = hasattr(o3d, "t") and hasattr(rendering.Scene, "UPDATE_POINTS_FLAG") and \
+            hasattr(rendering.Scene, "UPDATE_COLORS_FLAG") and hasattr(o3d.visualization.gui, "SceneWidget")
+    except ImportError:
+        ok = False
+    return "scene" if ok else "cpu"
+
+
+def _has_screen():
+    return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _ensure_screen(args, UserError):
+    """No screen: with --measure, start Xvfb (when installed) and say so; else one line saying
+    what to do (exit 2). Returns the Xvfb process we started, or None."""
+    import shutil
+
+    if _has_screen():
+        return None
+    if not args.measure or shutil.which("Xvfb") is None:
+        raise UserError("no screen to open a window on (DISPLAY is not set): run it on a desktop, or on a "
+                        "virtual screen with `xvfb-run -a -s '-screen 0 1280x800x24' o3dface app`")
+    proc, display = start_xvfb()
+    if proc is None:
+        raise UserError("no screen (DISPLAY is not set) and Xvfb did not start: try `xvfb-run -a o3dface app`")
+    os.environ["DISPLAY"] = display
+    print(f"o3dface app: no screen: started a virtual one (Xvfb {display}) for --measure", file=sys.stderr)
+    return proc
+
+
+def start_xvfb(screen="1920x1200x24", timeout=20.0):
+    """Start Xvfb on a free display: (process, ':N'), or (None, None) if it did not start."""
+    import subprocess
+
+    r, w = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", screen, "-nolisten", "tcp"],
+                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(w)
+    num, deadline = b"", time.time() + timeout
+    while not num.endswith(b"\n") and time.time() < deadline:
+        chunk = os.read(r, 16)
+        if not chunk:
+            break
+        num += chunk
+    os.close(r)
+    if not num.strip():
+        proc.kill()
+        return None, None
+    return proc, f":{num.decode().strip()}"
+
+
+def _stop_xvfb(proc):
+    if proc is not None and proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except Exception:  # noqa: BLE001 - leaving anyway
+            proc.kill()
 
 
 def _open_player(args, UserError):
@@ -118,11 +200,36 @@ def _open_player(args, UserError):
     return rec.start(), f"{Path(path).name} (tracked live)"
 
 
+def rss_mb():
+    """This process's resident memory in MB (Linux /proc; 0 where unavailable)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except (OSError, ValueError):
+        return 0.0
+
+
+def memory_report(samples, warmup_s=60.0):
+    """{'samples': [(s, MB)...], 'warmup_s', 'after_warmup_mb', 'end_mb', 'growth_mb',
+    'growth_mb_per_min'} from (seconds, RSS MB) samples; growth counts from the first sample at
+    or after warmup_s (or the middle sample of a shorter run)."""
+    if not samples:
+        return {"samples": []}
+    t = np.array([s[0] for s in samples], float)
+    m = np.array([s[1] for s in samples], float)
+    k = int(np.searchsorted(t, warmup_s)) if t[-1] > warmup_s else len(t) // 2
+    k = min(k, len(t) - 1)
+    span = t[-1] - t[k]
+    return {"samples": [list(s) for s in samples], "warmup_s": float(t[k]), "after_warmup_mb": float(m[k]),
+            "end_mb": float(m[-1]), "growth_mb": round(float(m[-1] - m[k]), 1),
+            "growth_mb_per_min": round(float((m[-1] - m[k]) / span * 60), 1) if span > 0 else None}
+
+
 class RetargetApp:
     """The window. model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
     def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
-                 render_scale=1.0):
+                 render_scale=1.0, renderer="scene", report_memory=False, on_exit=None):
         self.model = model
         self.player = player
         self.source_title = source_title
@@ -130,8 +237,13 @@ class RetargetApp:
         self.size = size
         self.measure = float(measure)
         self.start_paused = paused
-        self.auto_scale = render_scale == "auto"
-        self.render_scale = 1.0 if self.auto_scale else float(render_scale)
+        self.renderer = renderer
+        self.report_memory = bool(report_memory)
+        self.memory = []              # (seconds since start, RSS MB), every MEMORY_EVERY_S
+        self.on_exit = on_exit
+        self._last_inset = None
+        self.auto_scale = render_scale == "auto" and renderer == "cpu"
+        self.render_scale = 1.0 if render_scale == "auto" else float(render_scale)
         self.state_path = os.environ.get("O3DFACE_APP_STATE")
         self.n_frames = max(len(player), 1) if not hasattr(player, "expected") else (player.expected or 1)
         self.stats = {"interval": [], "apply": [], "deform": [], "render": [], "track": []}
@@ -164,8 +276,15 @@ class RetargetApp:
         self.em = em
         Vs, Fs = self.model.source
         kw = dict(on_pick=self.later(self._on_pick), on_camera=self._on_camera, scale=self.render_scale)
-        self.source_view = FaceView("source", Vs, Fs, color=(0.62, 0.74, 0.86), **kw)
-        self.target_views = [FaceView(t.name, t.V, t.F, **kw) for t in self.model.targets]
+        if self.renderer == "scene":
+            from .scene_views import SceneFaceView
+
+            def View(name, V, F, **k):
+                return SceneFaceView(name, V, F, win, **k)
+        else:
+            View = FaceView
+        self.source_view = View("source", Vs, Fs, color=(0.62, 0.74, 0.86), **kw)
+        self.target_views = [View(t.name, t.V, t.F, axes=t.view_axes(), **kw) for t in self.model.targets]
         self.views = [self.source_view, *self.target_views]
         for v in self.views:
             win.add_child(v.widget)
@@ -184,7 +303,7 @@ class RetargetApp:
         self.w["method"].selected_text = self.model.method
         if getattr(self.player, "neutral", None) is not None and not hasattr(self.player, "tracker"):
             self.model.neutral = np.asarray(self.player.neutral, np.float64)
-        self.worker = RetargetWorker(self.model, self._deliver).start()
+        self.worker = RetargetWorker(self.model, self._deliver, draw=self.renderer).start()
         notes = [t.note for t in self.model.targets if t.note]
         self._message = "; ".join(notes)
         self._refresh_picking()
@@ -193,10 +312,15 @@ class RetargetApp:
         self._t_start = time.perf_counter()
         win.set_on_tick_event(self._on_tick_event)
         app.run()
+        self._shutdown()
+        return 0
+
+    def _shutdown(self):
         self.worker.stop()
         if hasattr(self.player, "stop"):
             self.player.stop()
-        return 0
+        if self.on_exit is not None:
+            self.on_exit()
 
     def later(self, fn):
         """Wrap a widget callback so it runs at the start of the next loop pass (main thread).
@@ -228,6 +352,9 @@ class RetargetApp:
             self._framed = True
             for v in self.views:
                 v.reset_camera()
+        elif self.renderer == "scene":
+            for v in self.views:
+                v._apply_camera()                    # the aspect follows the widget
 
     def _on_key(self, event):
         """Space play/pause, Left/Right step, Ctrl+Z undo, Ctrl+Y redo, Ctrl+S save."""
@@ -249,7 +376,10 @@ class RetargetApp:
         return True
 
     def _on_close(self):
-        self.worker.stop()
+        """Window closed: everything is autosaved already; leave with code 0 (not Open3D's
+        teardown crash)."""
+        self._shutdown()
+        _leave(0)
         return True
 
     # ---- frames --------------------------------------------------------------------------
@@ -284,10 +414,13 @@ class RetargetApp:
             if key != self._requested:
                 self._requested = key
                 self.worker.request(p.frame(i), [v.snapshot() for v in self.views])
-        if self.measure and time.perf_counter() - self._t_start > self.measure:
+        now = time.perf_counter() - self._t_start
+        if self.report_memory and (not self.memory or now - self.memory[-1][0] >= self.MEMORY_EVERY_S):
+            self.memory.append((round(now, 1), round(rss_mb(), 1)))
+        if self.measure and now > self.measure:
             self._report_measure()
-            self.measure = 0.0
-            self.gui.Application.instance.quit()
+            self._shutdown()
+            _leave(0)
         if self._want_redraw:          # returning True is what reliably redraws the window here
             self._want_redraw = False
             return True
@@ -299,13 +432,18 @@ class RetargetApp:
         try:
             self._current = res
             fd = res.frame
+            shapes = [res.source if res.source is not None else self.source_view.V, *res.targets]
             if res.images is not None:
-                shapes = [res.source if res.source is not None else self.source_view.V, *res.targets]
                 for v, V, img in zip(self.views, shapes, res.images):
                     v.show(V, img)
-            if getattr(fd, "color", None) is not None:
+            elif res.colors is not None:
+                cloud = getattr(fd, "cloud", None)
+                for k, (v, V, C) in enumerate(zip(self.views, shapes, res.colors)):
+                    v.show(V, C, cloud if k == 0 else None)
+            if getattr(fd, "color", None) is not None and fd.index != self._last_inset:
                 import open3d as o3d
 
+                self._last_inset = fd.index            # a new texture only for a new frame
                 self.inset.update_image(o3d.geometry.Image(np.ascontiguousarray(fd.color)))
                 self.inset.visible = True
             now = time.perf_counter()
@@ -327,6 +465,7 @@ class RetargetApp:
         if self.state_path and time.perf_counter() - self._last_state > 0.25:
             self._write_state()
 
+    MEMORY_EVERY_S = 5.0
     RENDER_BUDGET_MS = 50.0     # drawing all views; the rest of a frame is the window's own redraw
     MIN_AUTO_SCALE = 0.5        # below this, labels and markers get hard to read
 
@@ -613,7 +752,12 @@ class RetargetApp:
 
         from o3dface import atomic
 
-        imgs = [v.last_image for v in self.views if v.last_image is not None]
+        if self.renderer == "scene":      # the same cameras, drawn by the CPU ray caster
+            from .views import render_snapshot
+
+            imgs = [render_snapshot(v.snapshot()) for v in self.views]
+        else:
+            imgs = [v.last_image for v in self.views if v.last_image is not None]
         if not imgs:
             return
         h = min(i.shape[0] for i in imgs)
@@ -634,7 +778,8 @@ class RetargetApp:
                 "median_render_ms_all_views": med(st["render"]), "render_scale": self.render_scale,
                 "median_tracking_ms": med(st["track"]), "recording_fps": self.player.fps,
                 "targets": [f"{t.name} ({len(t.V)} vertices)" for t in self.model.targets],
-                "method": self.model.method, "window": list(self.size)}
+                "method": self.model.method, "window": list(self.size), "renderer": self.renderer,
+                **({"memory": memory_report(self.memory)} if self.report_memory else {})}
 
     def _report_measure(self):
         print(json.dumps(self.summary()))          # one line: Open3D logs to stdout too

@@ -36,7 +36,9 @@ SELECTED = (255, 242, 26)
 class OrbitCamera:
     """A pinhole camera orbiting `center` (3,) at `distance`, angles in radians, fov in degrees.
 
-    yaw 0, pitch 0 looks along -z (at the face's front, +z towards the viewer), +y up.
+    axes : (right, up, forward) unit vectors (3 tuples) of the face in world coordinates, or
+    None for the default (+x right, +y up, the face looking along +z). yaw 0, pitch 0 looks at
+    the face from the front (the eye on its forward side), its up pointing up on screen.
     """
 
     center: tuple
@@ -44,27 +46,42 @@ class OrbitCamera:
     yaw: float = 0.0
     pitch: float = 0.0
     fov: float = 30.0
+    axes: tuple | None = None
+
+    def basis(self):
+        """(3, 3) matrix whose columns are the face's right, up and forward axes (world)."""
+        return np.eye(3) if self.axes is None else np.asarray(self.axes, np.float64).T
 
     @classmethod
-    def framing(cls, V, aspect, fov=30.0):
-        """A front camera that fits mesh V (n, 3) in a view of width / height = aspect."""
-        lo, hi = np.min(V, axis=0), np.max(V, axis=0)
+    def framing(cls, V, aspect, fov=30.0, axes=None):
+        """A front camera that fits mesh V (n, 3) in a view of width / height = aspect.
+
+        axes : (right, up, forward) of the face (see the class), None = +x, +y, +z.
+        """
+        B = np.eye(3) if axes is None else np.asarray(axes, np.float64).T
+        L = np.asarray(V, np.float64) @ B            # face-local coordinates
+        lo, hi = np.min(L, axis=0), np.max(L, axis=0)
         w, h, d = hi - lo
         t = np.tan(np.radians(fov / 2))
         dist = 1.1 * max(h / 2 / t, w / 2 / (t * max(aspect, 1e-3))) + d / 2
-        return cls(tuple(float(x) for x in (lo + hi) / 2), float(dist), 0.0, 0.0, fov)
+        center = B @ ((lo + hi) / 2)
+        ax = None if axes is None else tuple(tuple(float(x) for x in a) for a in axes)
+        return cls(tuple(float(x) for x in center), float(dist), 0.0, 0.0, fov, ax)
+
+    def up(self):
+        return self.basis()[:, 1]
 
     def eye(self):
         cp = np.cos(self.pitch)
-        return np.asarray(self.center) + self.distance * np.array(
-            [cp * np.sin(self.yaw), np.sin(self.pitch), cp * np.cos(self.yaw)])
+        local = np.array([cp * np.sin(self.yaw), np.sin(self.pitch), cp * np.cos(self.yaw)])
+        return np.asarray(self.center) + self.distance * (self.basis() @ local)
 
     def extrinsic(self):
         """(4, 4) world -> camera (x right, y down, z forward)."""
         eye = self.eye()
         fwd = np.asarray(self.center) - eye
         fwd /= np.linalg.norm(fwd)
-        right = np.cross(fwd, [0.0, 1.0, 0.0])
+        right = np.cross(fwd, self.up())
         right /= np.linalg.norm(right)
         down = np.cross(fwd, right)
         E = np.eye(4)
@@ -257,7 +274,7 @@ class FaceView:
     scale : rendered pixels per widget pixel (1 = full resolution).
     """
 
-    def __init__(self, name, V, F, color=(0.82, 0.72, 0.64), on_pick=None, on_camera=None, scale=1.0):
+    def __init__(self, name, V, F, color=(0.82, 0.72, 0.64), on_pick=None, on_camera=None, scale=1.0, axes=None):
         import open3d as o3d
         import open3d.visualization.gui as gui
 
@@ -274,9 +291,12 @@ class FaceView:
         self.base_distance = None
         self.last_image = None
         self.markers = (None, None, None, None)
-        self.cam = OrbitCamera.framing(self.V, 0.5)
+        self.axes = axes
+        self.cam = OrbitCamera.framing(self.V, 0.5, axes=axes)
         self.edges = _edges(self.F)
-        self.marker_radius = 0.015 * float(np.ptp(self.V, axis=0).max())
+        from .framing import marker_radius
+
+        self.marker_radius = marker_radius(self.V)
         self._press = None
         self._last = None
         self.version = 0        # bumped on every change that needs a new picture
@@ -297,13 +317,18 @@ class FaceView:
 
     def reset_camera(self):
         f = self.widget.frame
-        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5)
+        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5, axes=self.axes)
         self.base_distance = self.cam.distance
         self._changed()
 
     def set_camera(self, cam):
         self.cam = cam
         self._changed()
+
+    def set_axes(self, axes):
+        """New (right, up, forward) for the face (e.g. from a fit); the camera is reframed."""
+        self.axes = axes
+        self.reset_camera()
 
     def set_markers(self, ids, colors, selected=None, labels=None):
         """ids : (k,) int (-1 = none).  colors : (k, 3) in [0, 1].  selected : index or None.

@@ -24,7 +24,9 @@ __all__ = ["FrameResult", "RetargetWorker"]
 class FrameResult:
     """frame : FrameData shown.  source : (468, 3) source vertices or None.
     targets : list of (n, 3) float64 per target.  images : list of (h, w, 3) uint8 per view
-    (source first) or None.  deform_ms / render_ms : time spent on all targets / all views."""
+    (source first) or None (the CPU path).  colors : list of (n, 3) float32 Gouraud vertex
+    colours per view (the SceneWidget path) or None.  deform_ms / render_ms : time spent on all
+    targets / drawing or shading all views."""
 
     frame: object
     source: np.ndarray | None
@@ -32,13 +34,17 @@ class FrameResult:
     deform_ms: float
     images: list | None = None
     render_ms: float = 0.0
+    colors: list | None = None
     stamp: float = field(default_factory=time.perf_counter)
 
 
 class RetargetWorker:
     """model : apps.model.AppModel.  deliver : callable(FrameResult), called in the worker."""
 
-    def __init__(self, model, deliver):
+    def __init__(self, model, deliver, draw="cpu"):
+        if draw not in ("cpu", "scene"):
+            raise ValueError(f"unknown draw mode {draw!r}; known: cpu, scene")
+        self.draw = draw
         self.model = model
         self.deliver = deliver
         self._cv = threading.Condition()
@@ -119,9 +125,15 @@ class RetargetWorker:
         t0 = time.perf_counter()
         out = [t.deform(disp) for t in m.targets]
         t1 = time.perf_counter()
-        images = None
+        images = colors = None
         if snapshots is not None:
             shapes = [head if head is not None else snapshots[0].V, *out]
-            cloud = getattr(fd, "cloud", None)
-            images = [render_snapshot(s, V, cloud if k == 0 else None) for k, (s, V) in enumerate(zip(snapshots, shapes))]
-        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3)
+            if self.draw == "scene":
+                from .scene_views import shade
+
+                colors = [shade(V, s.F, s.cam, s.color) for s, V in zip(snapshots, shapes)]
+            else:
+                cloud = getattr(fd, "cloud", None)
+                images = [render_snapshot(s, V, cloud if k == 0 else None)
+                          for k, (s, V) in enumerate(zip(snapshots, shapes))]
+        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors)

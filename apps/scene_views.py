@@ -1,0 +1,333 @@
+"""One view of a face on Open3D's renderer: a SceneWidget whose mesh is updated in place.
+
+The mesh is added once as a tensor TriangleMesh (unlit material, vertex colours) and every
+frame gets new positions and colours through
+
+    scene.scene.update_geometry(name, t.geometry.PointCloud(positions, colors),
+                                UPDATE_POINTS_FLAG | UPDATE_COLORS_FLAG)
+
+(measured here: re-adding a legacy mesh stalls the window; `UPDATE_NORMALS_FLAG` raises
+IndexError in 0.20, so shading is done on the CPU: `shade(V, F, cam, color)` gives Gouraud
+vertex colours with the same lights as the CPU ray caster). The arrays handed to Filament stay
+alive in a ring of the last RING updates (freed too early, frames show stray triangles). The
+view's post-processing, antialiasing, shadows and ambient occlusion are off: on software
+Vulkan they cost most of the frame. Markers are 3D geometry: one mesh of small spheres (a
+radius from the head's size, the selected one twice as big and yellow), updated in place like
+the face; the selected point's name is a 3D label.
+
+The camera is the same `OrbitCamera` as the CPU path, copied into Filament's camera, so a
+click is cast as a ray exactly as before (`RaycastingScene` on the shown vertices).
+
+Thread role: everything here runs on the main thread except `shade` (a pure function that
+the deformation worker calls).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from o3dface.mesh import vertex_normals
+
+from .framing import face_axes, marker_radius
+from .views import BACKGROUND, SELECTED, OrbitCamera, Snapshot, _edges, pick_vertex
+
+__all__ = ["shade", "SceneFaceView", "RING", "sphere"]
+
+RING = 64                 # updates kept alive until Filament has read them
+CLOUD_POINTS = 4096       # the point-cloud overlay keeps one size (update in place)
+
+
+def shade(V, F, cam, color, N=None):
+    """(n, 3) float32 Gouraud vertex colours in [0, 1] of mesh V (n, 3), F (m, 3) seen by cam.
+
+    Two-sided (normals turned to the camera), a key light from the upper left front and a
+    soft fill, both fixed to the camera (as `views.render`). color : RGB in [0, 1].
+    """
+    V = np.asarray(V, np.float64)
+    N = vertex_normals(V, F) if N is None else N
+    flip = np.einsum("ij,ij->i", N, cam.eye() - V) < 0
+    N = np.where(flip[:, None], -N, N)
+    Rc = cam.extrinsic()[:3, :3]
+    key = Rc.T @ np.array([-0.35, -0.55, -0.75])
+    key /= np.linalg.norm(key)
+    fill = Rc.T @ np.array([0.5, 0.1, -0.85])
+    fill /= np.linalg.norm(fill)
+    s = 0.22 + 0.68 * np.clip(N @ key, 0, 1) + 0.18 * np.clip(N @ fill, 0, 1)
+    return np.clip(np.outer(s, color), 0.0, 1.0).astype(np.float32)
+
+
+def sphere(subdivisions=1):
+    """A unit icosphere: (V (k, 3) float64, F (j, 3) int64)."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_sphere(1.0, resolution=6)
+    return np.asarray(m.vertices, np.float64), np.asarray(m.triangles, np.int64)
+
+
+class SceneFaceView:
+    """One face in a SceneWidget; the same interface as views.FaceView (the CPU path).
+
+    V : (n, 3) float rest vertices.  F : (m, 3) int.  color : RGB in [0, 1].
+    axes : (right, up, forward) of the face, or None to guess them (apps.framing.face_axes).
+    on_pick : callable(view, vertex).  on_camera : callable(view) after the user turned or zoomed.
+    """
+
+    def __init__(self, name, V, F, window, color=(0.82, 0.72, 0.64), on_pick=None, on_camera=None,
+                 scale=1.0, axes=None, n_markers=38):
+        import open3d.visualization.gui as gui
+        import open3d.visualization.rendering as rendering
+
+        self.name = name
+        self.F = np.asarray(F, np.int64)
+        self.V = np.asarray(V, np.float64)
+        self.rest = self.V
+        self.color = tuple(color)
+        self.on_pick = on_pick
+        self.on_camera = on_camera
+        self.scale = 1.0                  # Filament draws at the window's resolution
+        self.wireframe = False
+        self.show_cloud = False
+        self.last_image = None
+        self.base_distance = None
+        self.axes = axes if axes is not None else face_axes(self.V, self.F)
+        self.cam = OrbitCamera.framing(self.V, 0.5, axes=self.axes)
+        self.edges = _edges(self.F)
+        self.marker_radius = marker_radius(self.V)
+        self.markers = (None, None, None, None)
+        self.version = 0
+        self._press = self._last = None
+        self._ring = deque(maxlen=RING)
+        self._label = None
+        self._applied = None
+        self._flags = rendering.Scene.UPDATE_POINTS_FLAG | rendering.Scene.UPDATE_COLORS_FLAG
+        self.widget = w = gui.SceneWidget()
+        w.scene = rendering.Open3DScene(window.renderer)
+        w.scene.set_background([c / 255 for c in BACKGROUND] + [1.0])
+        v = w.scene.view
+        v.set_post_processing(False)
+        v.set_antialiasing(False)
+        v.set_shadowing(False)
+        v.set_ambient_occlusion(False)
+        self._mat = rendering.MaterialRecord()
+        self._mat.shader = "defaultUnlit"
+        self._add("face", self.V, self.F, shade(self.V, self.F, self.cam, self.color))
+        self._sV, self._sF = sphere()
+        k = len(self._sV)
+        self._n_markers = int(n_markers)
+        MF = (self._sF[None] + k * np.arange(self._n_markers)[:, None, None]).reshape(-1, 3)
+        self._marker_F = MF
+        self._add("markers", np.zeros((k * self._n_markers, 3)), MF, np.zeros((k * self._n_markers, 3)))
+        self._cloud_on = False
+        w.set_on_mouse(self._on_mouse)
+
+    # ---- geometry ------------------------------------------------------------------------
+    def _tensor_mesh(self, V, F, C):
+        import open3d as o3d
+
+        m = o3d.t.geometry.TriangleMesh()
+        m.vertex.positions = o3d.core.Tensor(np.ascontiguousarray(V, np.float32))
+        m.triangle.indices = o3d.core.Tensor(np.ascontiguousarray(F, np.int32))
+        m.vertex.colors = o3d.core.Tensor(np.ascontiguousarray(C, np.float32))
+        return m
+
+    def _add(self, name, V, F, C):
+        m = self._tensor_mesh(V, F, C)
+        self._ring.append(m)
+        self.widget.scene.add_geometry(name, m, self._mat)
+
+    def _update(self, name, P, C):
+        """Positions P (k, 3) and colours C (k, 3) of geometry `name`, in place."""
+        import open3d as o3d
+
+        P = np.ascontiguousarray(P, np.float32)
+        C = np.ascontiguousarray(C, np.float32)
+        pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(P))
+        pc.point.colors = o3d.core.Tensor(C)
+        self._ring.append((P, C, pc))
+        self.widget.scene.scene.update_geometry(name, pc, self._flags)
+
+    # ---- the interface the app uses (as views.FaceView) -------------------------------------
+    def image_size(self):
+        f = self.widget.frame
+        return max(int(f.width), 8), max(int(f.height), 8)
+
+    def snapshot(self):
+        return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
+                        self.markers, self.show_cloud, self.marker_radius, 1.0)
+
+    def _changed(self):
+        self.version += 1
+
+    def reset_camera(self):
+        f = self.widget.frame
+        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5, axes=self.axes)
+        self.base_distance = self.cam.distance
+        self._apply_camera()
+        self._changed()
+
+    def set_camera(self, cam):
+        self.cam = cam
+        self._apply_camera()
+        self._changed()
+
+    def set_axes(self, axes):
+        """New (right, up, forward) for the face (e.g. from a fit); the camera is reframed."""
+        self.axes = tuple(np.asarray(a, np.float64) for a in axes)
+        self.reset_camera()
+
+    def _apply_camera(self):
+        import open3d.visualization.rendering as rendering
+
+        f = self.widget.frame
+        aspect = f.width / f.height if f.height else 1.0
+        c = np.asarray(self.cam.center, np.float32)
+        size = float(np.linalg.norm(np.ptp(self.rest, axis=0)))
+        near = max(self.cam.distance - 2 * size, self.cam.distance * 0.02)
+        cam = self.widget.scene.camera
+        cam.set_projection(self.cam.fov, aspect, near, self.cam.distance + 2 * size, rendering.Camera.FovType.Vertical)
+        cam.look_at(c, self.cam.eye().astype(np.float32), self.cam.up().astype(np.float32))
+
+    def set_markers(self, ids, colors, selected=None, labels=None):
+        """ids : (k,) int (-1 = none).  colors : (k, 3) in [0, 1].  selected : index or None.
+        labels : {index: text} (the selected one's name)."""
+        self.markers = (np.asarray(ids, np.int64).copy(), (np.asarray(colors) * 255).astype(np.uint8),
+                        selected, dict(labels or {}))
+        self._draw_markers()
+        self._changed()
+
+    def set_wireframe(self, on):
+        self.wireframe = bool(on)
+        self._changed()
+
+    def set_show_cloud(self, on):
+        self.show_cloud = bool(on)
+        self._changed()
+
+    def follow(self, other):
+        """Linked cameras: take another view's angles and relative zoom."""
+        if self.base_distance is None or other.base_distance is None:
+            return
+        k = other.cam.distance / other.base_distance
+        from dataclasses import replace
+
+        self.set_camera(replace(self.cam, yaw=other.cam.yaw, pitch=other.cam.pitch, distance=self.base_distance * k))
+
+    def show(self, V, colors=None, cloud=None):
+        """Main thread: new vertices (n, 3) and their colours (n, 3) in [0, 1] (None: shade here)."""
+        self.V = np.asarray(V, np.float64)
+        C = shade(self.V, self.F, self.cam, self.color) if colors is None else colors
+        if self.wireframe:
+            C = _wire_colors(C)
+        self._update("face", self.V, C)
+        self._draw_markers()
+        self._show_cloud(cloud)
+
+    def _show_cloud(self, cloud):
+        want = self.show_cloud and cloud is not None and len(cloud) > 0
+        if not want:
+            if self._cloud_on:
+                self.widget.scene.show_geometry("cloud", False)
+                self._cloud_on = False
+            return
+        import open3d as o3d
+
+        P = np.asarray(cloud, np.float32)
+        P = P[np.linspace(0, len(P) - 1, CLOUD_POINTS).astype(np.int64)]   # one size: update in place
+        C = np.tile(np.array([120, 170, 215], np.float32) / 255, (CLOUD_POINTS, 1))
+        if not self.widget.scene.has_geometry("cloud"):
+            import open3d.visualization.rendering as rendering
+
+            pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(P))
+            pc.point.colors = o3d.core.Tensor(C)
+            mat = rendering.MaterialRecord()
+            mat.shader = "defaultUnlit"
+            mat.point_size = 2.0
+            self._ring.append((P, C, pc))
+            self.widget.scene.add_geometry("cloud", pc, mat)
+        else:
+            self._update("cloud", P, C)
+        if not self._cloud_on:
+            self.widget.scene.show_geometry("cloud", True)
+            self._cloud_on = True
+
+    def _draw_markers(self):
+        ids, colors, selected, labels = self.markers
+        k = len(self._sV)
+        n = self._n_markers
+        P = np.zeros((n, k, 3))
+        C = np.zeros((n, k, 3), np.float32)
+        label = None
+        if ids is not None:
+            V = self.V
+            for i in range(min(len(ids), n)):
+                if ids[i] < 0:
+                    continue
+                r = self.marker_radius * (1.7 if i == selected else 1.0)
+                P[i] = V[ids[i]] + r * self._sV
+                C[i] = (np.array(SELECTED) if i == selected else colors[i]) / 255.0
+                if labels and i in labels:
+                    label = (V[ids[i]] + 2.2 * r * self.axes[1], labels[i])
+            P[[i for i in range(n) if i >= len(ids) or ids[i] < 0]] = V[0] if len(V) else 0.0
+        self._update("markers", P.reshape(-1, 3), C.reshape(-1, 3))
+        self._set_label(label)
+
+    def _set_label(self, label):
+        """label : (position (3,), text) or None; moved in place while its text stays."""
+        import open3d.visualization.gui as gui
+
+        text = None if label is None else label[1]
+        if text != self._applied and self._label is not None:
+            self.widget.remove_3d_label(self._label)
+            self._label = None
+        if label is not None:
+            pos = np.asarray(label[0], np.float32)
+            if self._label is None:
+                self._label = self.widget.add_3d_label(pos, text)
+                self._label.color = gui.Color(1.0, 1.0, 0.67)
+            else:
+                self._label.position = pos
+        self._applied = text
+
+    def matrices(self):
+        """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
+        f = self.widget.frame
+        return self.cam.intrinsic(f.width, f.height), self.cam.extrinsic()
+
+    # ---- mouse ---------------------------------------------------------------------------
+    def pick(self, x, y):
+        """Vertex under window pixel (x, y), or None."""
+        f = self.widget.frame
+        o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
+        return pick_vertex(self.V, self.F, o, d)
+
+    def _on_mouse(self, event):
+        import open3d.visualization.gui as gui
+
+        T = gui.MouseEvent.Type
+        if event.type == T.BUTTON_DOWN:
+            self._press = self._last = (event.x, event.y)
+        elif event.type == T.DRAG and self._last is not None:
+            dx, dy = event.x - self._last[0], event.y - self._last[1]
+            self._last = (event.x, event.y)
+            self.set_camera(self.cam.orbit(-0.01 * dx, 0.01 * dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.WHEEL:
+            self.set_camera(self.cam.zoom(1.1 ** event.wheel_dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.BUTTON_UP and self._press is not None:
+            px, py = self._press
+            self._press = self._last = None
+            if abs(event.x - px) <= 3 and abs(event.y - py) <= 3 and self.on_pick is not None:
+                v = self.pick(event.x, event.y)
+                if v is not None:
+                    self.on_pick(self, v)
+        return gui.Widget.EventCallbackResult.CONSUMED
+
+
+def _wire_colors(C):
+    """The wireframe look on the scene path: flat, brighter colours (edges are not drawn)."""
+    return np.clip(np.asarray(C) * 0.6 + 0.25, 0, 1).astype(np.float32)
