@@ -141,7 +141,7 @@ def test_tracked_source_is_skipped_with_a_message_when_every_held_frame_is_lost(
     t, geo = geo_a
     lost = lambda rec, log=None: (np.full((len(rec), 468, 3), np.nan), np.full((468, 3), np.nan),  # noqa: E731
                                   np.zeros(len(rec), bool))
-    monkeypatch.setattr(q, "track_recording", lost)
+    monkeypatch.setattr(q.cases, "track_recording", lost)
     said = []
     cases = q.recording_cases(str(short_recording), {"target-a": t}, {"target-a": geo.controls},
                               ["true-source", "tracked"], said.append)
