@@ -46,7 +46,7 @@ def test_load_mesh_errors_and_round_trip(tmp_path):
     with pytest.raises(MeshError, match="not a mesh file"):
         load_mesh(tmp_path / "a.txt")
     (tmp_path / "broken.ply").write_bytes(b"ply\nformat garbage\n")
-    with pytest.raises(MeshError, match="no triangles could be read"):
+    with pytest.raises(MeshError, match="broken.ply: not a PLY file"):
         load_mesh(tmp_path / "broken.ply")
     t = load_target("target-a")
     p = save_mesh(tmp_path / "t.ply", t.V, t.F)

@@ -1,10 +1,10 @@
-"""Triangle meshes as plain arrays: load, validate, identify.
+"""Triangle meshes as plain arrays: validate, identify, save.
 
     V : (n, 3) float64 vertex positions
     F : (m, 3) int64 triangle vertex ids
 
-Everything that takes a mesh from a user goes through `check_mesh` (or `load_mesh`), which
-raises one `MeshError` (a `ValueError`) with a message that says what is wrong.
+Everything that takes a mesh from a user goes through `check_mesh` (the readers in this package
+call it), which raises one `MeshError` (a `ValueError`) with a message that says what is wrong.
 """
 
 from __future__ import annotations
@@ -14,9 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshError", "check_mesh", "load_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals", "MESH_ENDINGS"]
-
-MESH_ENDINGS = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb", ".npz")
+__all__ = ["MeshError", "check_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals"]
 
 
 class MeshError(ValueError):
@@ -46,64 +44,11 @@ def check_mesh(V, F, name="mesh"):
     return V, F
 
 
-def load_mesh(path, name=None):
-    """Read a triangle mesh file into (V, F), or raise MeshError saying why not.
-
-    Reads what Open3D reads (.ply .obj .off .stl .gltf .glb) and o3dface's own .npz
-    (arrays `vertices` and `triangles`).
-    """
-    path = Path(path)
-    name = name or str(path)
-    if not path.is_file():
-        raise MeshError(f"{name}: no such file")
-    if path.suffix.lower() not in MESH_ENDINGS:
-        raise MeshError(f"{name}: not a mesh file (expected one of {', '.join(MESH_ENDINGS)})")
-    if path.suffix.lower() == ".obj":
-        return check_mesh(*_read_obj(path, name), name)
-    if path.suffix.lower() == ".npz":
-        try:
-            with np.load(path) as d:
-                V, F = d["vertices"], d["triangles"]
-        except Exception as exc:  # zipfile, KeyError, pickle: all mean "not our npz"
-            raise MeshError(f"{name}: not an o3dface mesh .npz ({type(exc).__name__}: {exc})") from None
-        return check_mesh(V, F, name)
-    import open3d as o3d
-
-    mesh = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False, print_progress=False)
-    V, F = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
-    if len(V) == 0 or len(F) == 0:
-        raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
-    return check_mesh(V, F, name)
-
-
-def _read_obj(path, name):
-    """(V, F) of a Wavefront OBJ in file order (polygons fan-split into triangles).
-
-    Open3D's OBJ reader re-orders vertices (it splits them by texture/normal index), which
-    would break vertex ids picked in Blender or MeshLab; this reader keeps the file's `v` order.
-    """
-    V, F = [], []
-    try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
-            for lineno, line in enumerate(fh, 1):
-                if line.startswith("v "):
-                    V.append([float(x) for x in line.split()[1:4]])
-                elif line.startswith("f "):
-                    ids = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                    ids = [i - 1 if i > 0 else len(V) + i for i in ids]
-                    F.extend([ids[0], ids[j], ids[j + 1]] for j in range(1, len(ids) - 1))
-    except (ValueError, IndexError):
-        raise MeshError(f"{name}: malformed OBJ at line {lineno}") from None
-    if not V or not F:
-        raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
-    return np.array(V, np.float64), np.array(F, np.int64)
-
-
 def save_mesh(path, V, F, vertex_normals=True):
     """Write (V, F) to .ply/.obj/.off/.stl atomically (Open3D's writers)."""
     import open3d as o3d
 
-    from .atomic import atomic_path
+    from ..atomic import atomic_path
 
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(V, np.float64)),
                                      o3d.utility.Vector3iVector(np.asarray(F, np.int32)))
