@@ -94,7 +94,7 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
         (["--recording", str(rec), "--target", "target-a", "--correspondences", corr_b],
          "correspondences .*sample-correspondences-target-b.json: made for another target mesh"),
         (["--recording", str(rec), "--target", str(tmp_path / "notamesh.ply"), "--correspondences", corr_b],
-         "target .*notamesh.ply: no triangles could be read"),
+         "target .*notamesh.ply: not a PLY file"),
         (["--recording", str(tmp_path / "garbage.npz"), "--target", "target-a"],
          "garbage.npz: not a landmark NPZ"),
         (["--recording", str(tmp_path / "none"), "--target", "target-a"], "no such file or folder"),
