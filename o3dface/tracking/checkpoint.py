@@ -144,6 +144,8 @@ def from_fields(fields, prefix="state"):
                 return tuple(dec(x) for x in v["__tuple__"])
             if isinstance(v, dict) and "__dict__" in v:
                 return {k: dec(x) for k, x in v["__dict__"].items()}
+            if isinstance(v, dict):
+                raise ValueError(f"an entry of unknown kind {sorted(v)[:3]}")
             return v
 
         return dec(doc)

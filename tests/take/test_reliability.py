@@ -187,3 +187,24 @@ def test_resume_after_sigkill_at_random_points_is_identical_to_an_uninterrupted_
     last = _retarget(args(b) + ["--resume"])
     assert last.wait(120) == 0, last.stderr.read()
     assert _comparable(b) == want
+
+
+def test_resume_of_an_rgbd_recording_restores_the_face_roi_and_filter(short_recording, tmp_path, monkeypatch):
+    """The DNN path: the tracker's face ROI (_prev_px) and filter are in the checkpoint."""
+    monkeypatch.setattr(runner, "CHUNK", 8)
+    spec = take_spec.TakeSpec(str(short_recording), [take_spec.TargetSpec("target-a")], str(tmp_path / "a"),
+                             formats=("npz",))
+    runner.run_take(spec)
+
+    def stop_at_19(done, total, seconds, what):
+        if done == 19:
+            raise KeyboardInterrupt
+
+    spec_b = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_take(spec_b, report=stop_at_19)
+    s = runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))
+    assert s["resumed_from_frame"] == 19
+    A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
+    B = load_animation(tmp_path / "b" / "target-a" / "target-a.npz")
+    assert np.array_equal(A["frame_index"], B["frame_index"]) and np.array_equal(A["frames"], B["frames"])

@@ -121,7 +121,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     rec, _ = make_stream(tmp_path / "take.npz", T=40)
     monkeypatch.setattr(runner, "CHUNK", 8)
     spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "a"),
-                             formats=("obj", "npz", "glb", "csv"), filter=False)
+                             formats=("obj", "npz", "glb", "csv"))
     full = runner.run_take(spec)
 
     def stop_at_21(done, total, seconds, what):
@@ -137,7 +137,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     assert [c.name for c in chunks] == ["track-0000000.npz", "track-0000008.npz", "track-0000016.npz"]
     assert not [p for p in b.rglob("*") if ".tmp" in p.name]
     rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--formats", "obj,npz,glb,csv",
-                             "--out", str(b), "--no-filter", "--resume", "--quiet"], capsys)
+                             "--out", str(b), "--resume", "--quiet"], capsys)
     assert rc == 0, err
     assert "resumed after 21 saved frames" in text
     s = json.loads((b / "run.json").read_text())
@@ -145,7 +145,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
     B = load_animation(b / "target-a" / "target-a.npz")
     assert np.array_equal(A["frame_index"], B["frame_index"])
-    assert np.abs(A["frames"] - B["frames"]).max() < 1e-3
+    assert np.array_equal(A["frames"], B["frames"])      # the tracker's filter state was restored
     assert (tmp_path / "a" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
     # a finished run resumed again does nothing; other settings refuse to resume
     assert runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
