@@ -171,11 +171,13 @@ def from_dict(doc, where="correspondences"):
         for key in ("name", "region", "source_vertex"):
             if key not in p:
                 _fail(where, f"point {i} has no '{key}'")
+        if not isinstance(p["name"], str):
+            _fail(where, f"point {i}: 'name' must be a string, got {p['name']!r}")
         if p["region"] not in controls.REGIONS:
             _fail(where, f"point {i} ({p['name']}): region must be one of {', '.join(controls.REGIONS)}, got {p['region']!r}")
         t = p.get("target_vertex")
         for key, v in (("source_vertex", p["source_vertex"]), ("target_vertex", t)):
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
+            if (v is not None or key == "source_vertex") and (isinstance(v, bool) or not isinstance(v, int) or v < 0):
                 _fail(where, f"point {i} ({p['name']}): '{key}' must be a vertex index >= 0, got {v!r}")
         names.append(str(p["name"]))
         regions.append(p["region"])

@@ -202,7 +202,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                     if frame.index > log.last_index - warmup:
                         tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
                     continue
-                r = tracker.process(frame)
+                r = _track(tracker, frame)
                 state = tracker.checkpoint()
                 if tracker.neutral is not None and log.neutral is None:
                     log.neutral = tracker.neutral.copy()
@@ -273,6 +273,18 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)
     return summary
+
+
+def _track(tracker, frame):
+    """tracker.process(frame); a frame the tracker cannot handle (a degenerate fit on hostile
+    input) is a failed frame with the reason, counted like the others, not the end of the take."""
+    from ..tracking import TrackResult
+
+    try:
+        return tracker.process(frame)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return TrackResult(ok=False, reason=f"tracking error ({type(exc).__name__}: {str(exc)[:60]})",
+                           index=int(frame.index), timestamp=float(frame.timestamp))
 
 
 def _start_over(out, targets):

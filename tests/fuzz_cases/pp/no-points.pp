@@ -1,0 +1,4 @@
+<!DOCTYPE PickedPoints>
+<PickedPoints>
+
+</PickedPoints>

@@ -1,0 +1,1 @@
+<PickedPoints><point x="0"

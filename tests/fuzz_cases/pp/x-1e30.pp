@@ -1,0 +1,4 @@
+<!DOCTYPE PickedPoints>
+<PickedPoints>
+<point x="1e30" y="0" z="0" active="1" name="nose_tip"/>
+</PickedPoints>
