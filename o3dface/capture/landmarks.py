@@ -23,8 +23,8 @@ repeat); its point numbers are 0..N-1, each once, in any row order.
 Per frame, never aborting the stream: a frame with a missing or repeated point number, a
 point count other than the stream's usual N, or a non-finite coordinate is skipped and
 counted by reason ("malformed points", "wrong point count", "non-finite points", "points
-beyond 1 km" (|coordinate| > MAX_COORD_MM), "points all coincide" (spread < MIN_SPREAD_MM)). A timestamp
-that is absent or not a finite number is replaced by index / fps.
+beyond 1 km" (|coordinate| > MAX_COORD_MM)). A timestamp that is absent or not a finite
+number is replaced by index / fps.
 
 Hostile files: regular files only, at most MAX_STREAM_BYTES; JSON through o3dface.safeio
 (bounded depth, no NaN / Infinity / huge integers); an NPZ's array headers are read first and
@@ -51,7 +51,6 @@ FORMAT = "o3dface-landmark-stream"
 
 MAX_INDEX = 2**31 - 1
 MAX_COORD_MM = 1e6             # a point farther than 1 km from the camera is not a face
-MIN_SPREAD_MM = 1e-3           # a frame whose points all sit within a micrometre is not a face
 MAX_STREAM_BYTES = 2**30       # a landmark file over 1 GB is refused before it is read
 NPZ_MAX_RATIO = 1100           # deflate cannot expand more than ~1032x
 
@@ -253,8 +252,6 @@ class LandmarkSource(Source):
                 self._skip(index, "non-finite points")
             elif np.abs(P).max() * self.scale > MAX_COORD_MM:
                 self._skip(index, "points beyond 1 km")
-            elif np.ptp(P, axis=0).max() * self.scale < MIN_SPREAD_MM:
-                self._skip(index, "points all coincide")
             else:
                 yield Frame(landmarks=P * self.scale, timestamp=index / self.fps if np.isnan(t) else t,
                             index=index)

@@ -13,6 +13,7 @@ from hypothesis import given, strategies as st
 from fuzzing import FUZZ, mutated_bytes, mutated_json, only, regression_cases
 from o3dface.capture import SourceError, open_source
 from o3dface.capture.landmarks import write_landmark_stream
+from o3dface.take.runner import _track
 from o3dface.tracking import FaceTracker, canonical_mesh
 
 CAM = np.diag([1.0, -1.0, -1.0])
@@ -36,7 +37,7 @@ def _open_and_track(path):
         src = open_source(path)
         tr = FaceTracker(neutral_frames=2)
         for frame in src:           # never raises: bad frames are skipped and counted
-            tr.process(frame)
+            _track(tr, frame)       # as the take runner tracks: a frame the tracker cannot fit fails alone
     return only(SourceError, run, path.read_bytes(), "landmarks")
 
 
