@@ -50,3 +50,20 @@ def test_only_regular_files_are_read_and_sizes_are_bounded(tmp_path):
     big.write_text("[" + "0," * 600 + "0]")
     with pytest.raises(MyError, match=r"big.json: 1203 bytes, over the 1000 bytes limit for a manifest"):
         safeio.load_json(big, MyError, max_bytes=1000, what="manifest")
+
+
+from hypothesis import given, strategies as st  # noqa: E402
+
+from fuzzing import FUZZ, HOSTILE_TOKENS, json_values, only  # noqa: E402
+
+
+@FUZZ
+@given(parts=st.lists(st.sampled_from(HOSTILE_TOKENS + [b"[", b"]", b"{", b"}", b",", b":", b'"a"', b"1"]), max_size=40),
+       value=json_values)
+def test_bounded_json_raises_only_its_error(parts, value):
+    import json
+
+    only(MyError, lambda: safeio.loads_json(b"".join(parts), "f.json", MyError))
+    text = json.dumps(value)                       # NaN / Infinity / 2^70 included
+    if only(MyError, lambda: safeio.loads_json(text, "f.json", MyError)):
+        assert "NaN" not in text and "Infinity" not in text
