@@ -111,6 +111,9 @@ def open_source(path, **options):
         from o3dface.capture.folder import FolderSource
 
         return FolderSource(p, **options)
+    from o3dface.safeio import check_regular
+
+    check_regular(p, SourceError)     # a named pipe or a device would block a reader forever
     ending = p.suffix.lower()
     if ending == ".bag":
         from o3dface.capture.sensors import BagSource

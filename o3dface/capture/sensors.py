@@ -38,7 +38,7 @@ def _rgbd_arrays(rgbd):
     if hasattr(c, "as_tensor"):
         c, d = c.as_tensor().numpy(), d.as_tensor().numpy()
     c, d = np.asarray(c), np.asarray(d)
-    if d.ndim == 3:
+    if d.ndim == 3 and d.shape[2] == 1:     # tensor images are (H, W, 1)
         d = d[..., 0]
     if c.ndim == 3 and c.shape[2] == 4:
         c = c[..., :3]
@@ -48,6 +48,10 @@ def _rgbd_arrays(rgbd):
 def _make_frame(source, i, rgbd, depth_scale, K, timestamp):
     """The Frame of an RGBDImage (K (3, 3) or None), or None after counting why it is unusable."""
     color, raw = _rgbd_arrays(rgbd)
+    if raw.size and (raw.ndim != 2 or raw.dtype != np.uint16):
+        source._skip(i, f"depth image is {raw.dtype}{'' if raw.ndim == 2 else f', {raw.shape[-1]} channels'}; "
+                        "needs 16-bit single-channel")
+        return None
     depth = depth_to_mm(raw, depth_scale) if raw.size else None
     reason = check_frame_images(color if color.size else None, depth)
     if reason:

@@ -112,3 +112,36 @@ def test_open3d_rgbd_images_become_frames_in_mm():
     with pytest.warns(UserWarning, match="bag: skipped frame 4: all-zero depth"):
         assert _make_frame(src, 4, empty, 1000.0, K, 0.0) is None
     assert src.skipped == {"all-zero depth": 1}
+
+
+@pytest.mark.parametrize("name", ["take.mp4", "take.bag", "take.mkv", "take.npz", "take.csv"])
+def test_a_named_pipe_as_a_recording_is_refused_without_opening_it(tmp_path, name):
+    import os
+
+    os.mkfifo(tmp_path / name)
+    with pytest.raises(SourceError, match=f"{name}: is a named pipe, not a regular file$"):
+        open_source(tmp_path / name)
+
+
+def test_recording_depth_that_is_not_16_bit_single_channel_is_skipped_with_the_reason():
+    from o3dface.capture.sensors import _make_frame
+
+    class Img:
+        def __init__(self, a):
+            self.a = a
+
+        def __array__(self, dtype=None, copy=None):
+            return self.a
+
+    class RGBD:
+        def __init__(self, depth):
+            self.color, self.depth = Img(np.zeros((40, 40, 3), np.uint8)), Img(depth)
+
+    from o3dface.capture import Source
+
+    src = Source()
+    assert _make_frame(src, 0, RGBD(np.full((40, 40), 0.8, np.float32)), 1000.0, None, 0.0) is None
+    assert _make_frame(src, 1, RGBD(np.full((40, 40, 3), 800, np.uint16)), 1000.0, None, 0.0) is None
+    assert _make_frame(src, 2, RGBD(np.full((40, 40), 800, np.uint16)), 1000.0, None, 0.0) is not None
+    assert src.skipped == {"depth image is float32; needs 16-bit single-channel": 1,
+                           "depth image is uint16, 3 channels; needs 16-bit single-channel": 1}
