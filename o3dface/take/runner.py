@@ -194,6 +194,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     except TypeError:                  # live sources and some streams have no length
         total = None
     t0 = time.perf_counter()
+    state = tracker.checkpoint()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # skipped frames are counted and summarised
@@ -202,7 +203,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                     if frame.index > log.last_index - warmup:
                         tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
                     continue
-                r = _track(tracker, frame)
+                r = _track(tracker, frame, state)
                 state = tracker.checkpoint()
                 if tracker.neutral is not None and log.neutral is None:
                     log.neutral = tracker.neutral.copy()
@@ -275,14 +276,17 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     return summary
 
 
-def _track(tracker, frame):
+def _track(tracker, frame, before):
     """tracker.process(frame); a frame the tracker cannot handle (a degenerate fit on hostile
-    input) is a failed frame with the reason, counted like the others, not the end of the take."""
+    input) is a failed frame with the reason, counted like the others, not the end of the take:
+    the tracker is put back to `before` (its checkpoint before the frame), so the frame leaves
+    no half-updated state behind."""
     from ..tracking import TrackResult
 
     try:
         return tracker.process(frame)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        tracker.restore(before)
         return TrackResult(ok=False, reason=f"tracking error ({type(exc).__name__}: {str(exc)[:60]})",
                            index=int(frame.index), timestamp=float(frame.timestamp))
 

@@ -37,7 +37,7 @@ def _open_and_track(path):
         src = open_source(path)
         tr = FaceTracker(neutral_frames=2)
         for frame in src:           # never raises: bad frames are skipped and counted
-            _track(tr, frame)       # as the take runner tracks: a frame the tracker cannot fit fails alone
+            _track(tr, frame, tr.checkpoint())  # as the take runner tracks: a frame the tracker cannot fit fails alone
     return only(SourceError, run, path.read_bytes(), "landmarks")
 
 

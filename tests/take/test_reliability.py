@@ -208,3 +208,45 @@ def test_resume_of_an_rgbd_recording_restores_the_face_roi_and_filter(short_reco
     A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
     B = load_animation(tmp_path / "b" / "target-a" / "target-a.npz")
     assert np.array_equal(A["frame_index"], B["frame_index"]) and np.array_equal(A["frames"], B["frames"])
+
+
+def test_bad_frames_anywhere_are_counted_and_a_pipe_does_not_hang_retarget(short_recording, tmp_path):
+    import shutil
+
+    import cv2
+
+    rec = tmp_path / "rec"
+    shutil.copytree(short_recording, rec, ignore=shutil.ignore_patterns("ground_truth*"))
+    colors = sorted((rec / "color").iterdir())
+    depths = sorted((rec / "depth").iterdir())
+    colors[0].write_bytes(b"\xff\xd8 not a jpeg")                  # the first frame
+    colors[5].unlink()
+    os.mkfifo(colors[5])                                          # the middle: would block an open() forever
+    cv2.imwrite(str(depths[7]), np.full((480, 640), 80, np.uint8))  # 8-bit depth
+    colors[-1].write_bytes(colors[-1].read_bytes()[:100])         # after the last good one
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "o3dface", "retarget", "--recording", str(rec), "--target", "target-a",
+                           "--formats", "npz", "--out", str(out), "--quiet"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "run.json").read_text())
+    assert s["frames"] == len(colors)
+    assert s["skipped"] == {"unreadable color image": 2, "color image is a named pipe, not a regular file": 1,
+                            "depth image is 8-bit; needs 16-bit single-channel": 1}
+    assert s["tracked"] == len(colors) - 4
+    assert "skipped: unreadable color image 2, color image is a named pipe, not a regular file 1, " in proc.stdout
+
+
+def test_a_frame_the_tracker_cannot_fit_fails_alone(tmp_path, capsys):
+    from o3dface.capture.landmarks import write_landmark_stream
+    from o3dface.tracking import canonical_mesh
+
+    V, _ = canonical_mesh()
+    P = np.stack([V @ np.diag([1.0, -1.0, -1.0]) + [0, 0, 600.0 + i] for i in range(14)])
+    P[0] = 0.0                                   # every point at the camera: the similarity fit raises
+    rec = write_landmark_stream(tmp_path / "s.npz", P)
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0, err
+    s = json.loads((out / "run.json").read_text())
+    assert s["tracked"] == 13 and list(s["skipped"]) == ["tracking error (ValueError: similarity_fit: the source points all coincide)"]
