@@ -21,9 +21,9 @@ CSV the rows of one frame are contiguous (a frame number seen again after anothe
 repeat); its point numbers are 0..N-1, each once, in any row order.
 
 Per frame, never aborting the stream: a frame with a missing or repeated point number, a
-point count other than the stream's usual N, or a non-finite coordinate is skipped and
-counted by reason ("malformed points", "wrong point count", "non-finite points", "points
-beyond 1 km" (|coordinate| > MAX_COORD_MM)). A timestamp that is absent or not a finite
+point count other than the stream's usual N, a non-finite coordinate or one beyond 1 km
+(MAX_COORD_MM) is skipped and counted by reason ("malformed points", "wrong point count",
+"non-finite points", "points beyond 1 km"). A timestamp that is absent or not a finite
 number is replaced by index / fps.
 
 Hostile files: regular files only, at most MAX_STREAM_BYTES; JSON through o3dface.safeio

@@ -19,10 +19,15 @@ Output of a take (DIR, or DIR/<take> for many):
     run.json                    the summary, written last: its presence means "complete"
     .o3dface-partial/           tracking state in chunks while running (removed at the end)
 
-Every file is written atomically. A run killed half-way leaves complete chunks and complete
-frame files only; `--resume` keeps them and goes on from the last saved frame (the neutral is
-kept; the tracker re-tracks the last WARMUP saved frames, dropping their results, so its
-filter and face ROI are warm again; later frames match an uninterrupted run up to tracker noise).
+    .o3dface.lock               the PID of the run writing the folder (removed at the end)
+
+Every file is written atomically. A run killed half-way (even by SIGKILL) leaves complete
+chunks and complete frame files only; each chunk carries the tracker's checkpoint
+(FaceTracker.checkpoint: filter, face ROI, neutral, calibration), so `--resume` restores the
+tracker exactly where the last chunk ended and its outputs are identical to an uninterrupted
+run's. A second run into a folder another live run holds is refused naming that run's PID; a
+lock left by a dead process is taken over. A run in which no frame could be tracked leaves
+nothing in the output folder. In a batch, each take fails alone (one line each; exit code 2).
 
 Retargeting: displacements are measured from the performer's neutral (the tracker's median
 of its first frames) in head space and mapped onto each target by the similarity s * R

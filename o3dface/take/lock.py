@@ -42,6 +42,15 @@ def _holder(path):
         return None
 
 
+def _age(path):
+    import time
+
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return float("inf")
+
+
 def _try_create(path):
     try:
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
@@ -62,6 +71,8 @@ def folder_lock(out):
         if _try_create(path):
             break
         held = _holder(path)
+        if held is None and _age(path) < 10.0:       # just created, its PID not written yet
+            _fail(f"{out}: is being written by another run (just starting); try again in a moment")
         if held is not None and (held[1] != socket.gethostname() or _alive(held[0])):
             where = "" if held[1] == socket.gethostname() else f" on {held[1]}"
             _fail(f"{out}: is being written by another run (process {held[0]}{where}); wait for it to "
