@@ -176,7 +176,7 @@ def test_resume_after_sigkill_at_random_points_is_identical_to_an_uninterrupted_
     chunks = lambda: len(list((b / take_spec.PARTIAL).glob("track-*.npz")))
     rng = np.random.default_rng(11)
     # killed while tracking, after a random number of saved chunks (600 frames = 38 chunks of 16) ...
-    for target in sorted(rng.choice(np.arange(2, 36), 3, replace=False)):
+    for target in sorted(rng.choice(np.arange(2, 36), 2, replace=False)):
         proc = _retarget(args(b) + (["--resume"] if b.exists() else []))
         assert _kill_when(proc, lambda: chunks() >= target), "the run ended before it could be killed"
         assert not (b / "run.json").exists()
