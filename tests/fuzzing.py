@@ -16,8 +16,11 @@ from hypothesis import strategies as st
 
 CASES = Path(__file__).parent / "fuzz_cases"
 
-# derandomized: the same examples on every run and machine (CI never flakes); no database files
-FUZZ = settings(max_examples=60, deadline=None, derandomize=True, database=None,
+# derandomized: the same examples on every run and machine (CI never flakes); no database files.
+# O3DFACE_FUZZ_EXAMPLES=N (and O3DFACE_FUZZ_SEED to vary them) runs a longer campaign by hand.
+_N = int(os.environ.get("O3DFACE_FUZZ_EXAMPLES", "60"))
+_SEED = os.environ.get("O3DFACE_FUZZ_SEED")
+FUZZ = settings(max_examples=_N, deadline=None, derandomize=_SEED is None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 HOSTILE_TOKENS = [b"NaN", b"Infinity", b"-Infinity", b"1e400", b"-1e400", b"9223372036854775808",

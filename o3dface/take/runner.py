@@ -172,7 +172,11 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         log = TrackLog.load(partial)
         resumed_from = len(log)
     elif spec.resume and (out / "run.json").is_file():
-        summary = json.loads((out / "run.json").read_text())
+        from ..safeio import load_json
+
+        summary = load_json(out / "run.json", PipelineError, what="run summary")
+        if not isinstance(summary, dict):
+            _fail(f"{out / 'run.json'}: not a run summary; run without --resume to start over")
         summary["resumed"] = "already complete"
         return summary
     else:

@@ -250,3 +250,31 @@ def test_a_frame_the_tracker_cannot_fit_fails_alone(tmp_path, capsys):
     assert rc == 0, err
     s = json.loads((out / "run.json").read_text())
     assert s["tracked"] == 13 and list(s["skipped"]) == ["tracking error (ValueError: similarity_fit: the source points all coincide)"]
+
+
+def test_resume_with_damaged_saved_state_is_one_message(tmp_path, monkeypatch, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=20)
+    monkeypatch.setattr(runner, "CHUNK", 8)
+    out = tmp_path / "out"
+    argv = ["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"]
+
+    def stop_at_17(done, total, seconds, what):
+        if done == 17:
+            raise KeyboardInterrupt
+
+    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(out))
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_take(spec, report=stop_at_17)
+    chunk = out / take_spec.PARTIAL / "track-0000008.npz"
+    chunk.write_bytes(chunk.read_bytes()[:200])
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and err.count("\n") == 1
+    assert "the interrupted run's saved state is damaged" in err and "run without --resume to start over" in err
+    (out / take_spec.PARTIAL / "track-0000000.npz").unlink()         # a missing chunk is damage too
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and "chunk track-0000008.npz does not follow frame 0" in err
+    rc, text, err = run_cli(argv, capsys)                             # starting over works
+    assert rc == 0, err
+    (out / "run.json").write_text("{not json")
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and "run.json: not valid JSON" in err
