@@ -172,7 +172,11 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         log = TrackLog.load(partial)
         resumed_from = len(log)
     elif spec.resume and (out / "run.json").is_file():
-        summary = json.loads((out / "run.json").read_text())
+        from ..safeio import load_json
+
+        summary = load_json(out / "run.json", PipelineError, what="run summary")
+        if not isinstance(summary, dict):
+            _fail(f"{out / 'run.json'}: not a run summary; run without --resume to start over")
         summary["resumed"] = "already complete"
         return summary
     else:
@@ -194,6 +198,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     except TypeError:                  # live sources and some streams have no length
         total = None
     t0 = time.perf_counter()
+    state = tracker.checkpoint()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # skipped frames are counted and summarised
@@ -202,7 +207,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                     if frame.index > log.last_index - warmup:
                         tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
                     continue
-                r = tracker.process(frame)
+                r = _track(tracker, frame, state)
                 state = tracker.checkpoint()
                 if tracker.neutral is not None and log.neutral is None:
                     log.neutral = tracker.neutral.copy()
@@ -273,6 +278,21 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)
     return summary
+
+
+def _track(tracker, frame, before):
+    """tracker.process(frame); a frame the tracker cannot handle (a degenerate fit on hostile
+    input) is a failed frame with the reason, counted like the others, not the end of the take:
+    the tracker is put back to `before` (its checkpoint before the frame), so the frame leaves
+    no half-updated state behind."""
+    from ..tracking import TrackResult
+
+    try:
+        return tracker.process(frame)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        tracker.restore(before)
+        return TrackResult(ok=False, reason=f"tracking error ({type(exc).__name__}: {str(exc)[:60]})",
+                           index=int(frame.index), timestamp=float(frame.timestamp))
 
 
 def _start_over(out, targets):

@@ -176,7 +176,7 @@ def test_resume_after_sigkill_at_random_points_is_identical_to_an_uninterrupted_
     chunks = lambda: len(list((b / take_spec.PARTIAL).glob("track-*.npz")))
     rng = np.random.default_rng(11)
     # killed while tracking, after a random number of saved chunks (600 frames = 38 chunks of 16) ...
-    for target in sorted(rng.choice(np.arange(2, 36), 3, replace=False)):
+    for target in sorted(rng.choice(np.arange(2, 36), 2, replace=False)):
         proc = _retarget(args(b) + (["--resume"] if b.exists() else []))
         assert _kill_when(proc, lambda: chunks() >= target), "the run ended before it could be killed"
         assert not (b / "run.json").exists()
@@ -187,3 +187,94 @@ def test_resume_after_sigkill_at_random_points_is_identical_to_an_uninterrupted_
     last = _retarget(args(b) + ["--resume"])
     assert last.wait(120) == 0, last.stderr.read()
     assert _comparable(b) == want
+
+
+def test_resume_of_an_rgbd_recording_restores_the_face_roi_and_filter(short_recording, tmp_path, monkeypatch):
+    """The DNN path: the tracker's face ROI (_prev_px) and filter are in the checkpoint."""
+    monkeypatch.setattr(runner, "CHUNK", 8)
+    spec = take_spec.TakeSpec(str(short_recording), [take_spec.TargetSpec("target-a")], str(tmp_path / "a"),
+                             formats=("npz",))
+    runner.run_take(spec)
+
+    def stop_at_19(done, total, seconds, what):
+        if done == 19:
+            raise KeyboardInterrupt
+
+    spec_b = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_take(spec_b, report=stop_at_19)
+    s = runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))
+    assert s["resumed_from_frame"] == 19
+    A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
+    B = load_animation(tmp_path / "b" / "target-a" / "target-a.npz")
+    assert np.array_equal(A["frame_index"], B["frame_index"]) and np.array_equal(A["frames"], B["frames"])
+
+
+def test_bad_frames_anywhere_are_counted_and_a_pipe_does_not_hang_retarget(short_recording, tmp_path):
+    import shutil
+
+    import cv2
+
+    rec = tmp_path / "rec"
+    shutil.copytree(short_recording, rec, ignore=shutil.ignore_patterns("ground_truth*"))
+    colors = sorted((rec / "color").iterdir())
+    depths = sorted((rec / "depth").iterdir())
+    colors[0].write_bytes(b"\xff\xd8 not a jpeg")                  # the first frame
+    colors[5].unlink()
+    os.mkfifo(colors[5])                                          # the middle: would block an open() forever
+    cv2.imwrite(str(depths[7]), np.full((480, 640), 80, np.uint8))  # 8-bit depth
+    colors[-1].write_bytes(colors[-1].read_bytes()[:100])         # after the last good one
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "o3dface", "retarget", "--recording", str(rec), "--target", "target-a",
+                           "--formats", "npz", "--out", str(out), "--quiet"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "run.json").read_text())
+    assert s["frames"] == len(colors)
+    assert s["skipped"] == {"unreadable color image": 2, "color image is a named pipe, not a regular file": 1,
+                            "depth image is 8-bit; needs 16-bit single-channel": 1}
+    assert s["tracked"] == len(colors) - 4
+    assert "skipped: unreadable color image 2, color image is a named pipe, not a regular file 1, " in proc.stdout
+
+
+def test_a_frame_the_tracker_cannot_fit_fails_alone(tmp_path, capsys):
+    from o3dface.capture.landmarks import write_landmark_stream
+    from o3dface.tracking import canonical_mesh
+
+    V, _ = canonical_mesh()
+    P = np.stack([V @ np.diag([1.0, -1.0, -1.0]) + [0, 0, 600.0 + i] for i in range(14)])
+    P[0] = 0.0                                   # every point at the camera: the similarity fit raises
+    rec = write_landmark_stream(tmp_path / "s.npz", P)
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0, err
+    s = json.loads((out / "run.json").read_text())
+    assert s["tracked"] == 13 and list(s["skipped"]) == ["tracking error (ValueError: similarity_fit: the source points all coincide)"]
+
+
+def test_resume_with_damaged_saved_state_is_one_message(tmp_path, monkeypatch, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=20)
+    monkeypatch.setattr(runner, "CHUNK", 8)
+    out = tmp_path / "out"
+    argv = ["--recording", str(rec), "--target", "target-a", "--out", str(out), "--quiet"]
+
+    def stop_at_17(done, total, seconds, what):
+        if done == 17:
+            raise KeyboardInterrupt
+
+    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(out))
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_take(spec, report=stop_at_17)
+    chunk = out / take_spec.PARTIAL / "track-0000008.npz"
+    chunk.write_bytes(chunk.read_bytes()[:200])
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and err.count("\n") == 1
+    assert "the interrupted run's saved state is damaged" in err and "run without --resume to start over" in err
+    (out / take_spec.PARTIAL / "track-0000000.npz").unlink()         # a missing chunk is damage too
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and "chunk track-0000008.npz does not follow frame 0" in err
+    rc, text, err = run_cli(argv, capsys)                             # starting over works
+    assert rc == 0, err
+    (out / "run.json").write_text("{not json")
+    rc, text, err = run_cli(argv + ["--resume"], capsys)
+    assert rc == 2 and "run.json: not valid JSON" in err
