@@ -18,6 +18,7 @@ COMMANDS = {
     ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
     ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),
     ("evaluate", "tracking"): ("o3dface.evaluate.tracking", "main", "tracking accuracy on a recording with ground truth"),
+    ("evaluate", "fit"): ("o3dface.evaluate.fit", "main", "zero-click fit accuracy and dense vs 38-point driving against ground truth"),
     ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
 }
 

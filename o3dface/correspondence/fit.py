@@ -6,8 +6,9 @@ target mesh with no clicks, by running the face tracker's models on renders of i
 
 How (every step measured in `o3dface evaluate fit`):
 1. Search. The mesh's axes are unknown: it is rendered (CPU ray casting, skin albedo, a key
-   light: colour makes the detector far more robust than grey) from the 6 axis directions, each
-   picture also turned by 0/90/180/270 degrees: 24 orientations, 6 renders. BlazeFace + the
+   light: colour makes the detector far more robust than grey) from the 6 axis directions
+   (+-z, then +-y, then +-x; it stops after a direction that scores over 0.6), each picture
+   also turned by 0/90/180/270 degrees: 24 orientations from at most 6 renders. BlazeFace + the
    468-point landmark model run on each; a candidate scores its landmark presence times how
    well the model's relative depth of the landmarks agrees with the rendered depth under them
    (a face seen from inside an open mask is mirrored and has its nose furthest away) times
@@ -15,8 +16,10 @@ How (every step measured in `o3dface evaluate fit`):
    a face, the mesh's principal axes are tried as well (a head turned off its axes).
 2. Pose. The canonical face (MediaPipe's, +z forward, +y up) is fitted (similarity) to the
    landmarks cast back onto the surface: forward, up, face size and centre.
-3. Refine. Three renders framed on the face (frontal, and turned 30 degrees left and right),
-   landmarks again (ROI from the previous estimate), cast onto the surface. Each point's
+3. Refine. Seven renders framed on the face (frontal; turned 20 and 40 degrees left and right;
+   15 degrees up and down), landmarks again (ROI from the previous estimate), cast onto the
+   surface (7 views instead of 3: 3.1 / 3.9 mm instead of 3.7 / 4.5 mm median from the hand
+   picks on target-a / target-b). Each point's
    position is the mean of its hits weighted by presence and the square of the view cosine
    (a landmark seen at a slant slides along the surface), moved to the closest surface point.
 4. Symmetry. Each left/right pair is made mirror-consistent about the face's mid-plane where
@@ -42,8 +45,9 @@ __all__ = ["FitError", "FitResult", "fit_correspondences", "MIN_CONFIDENCE"]
 MIN_CONFIDENCE = 0.2      # points below this stay unpicked
 SEARCH_SIZE = 256         # pixels, the search renders
 REFINE_SIZE = 384         # pixels, the renders framed on the face
-REFINE_YAWS = (0.0, -30.0, 30.0)
+REFINE_VIEWS = ((0.0, 0.0), (-20.0, 0.0), (20.0, 0.0), (-40.0, 0.0), (40.0, 0.0), (0.0, -15.0), (0.0, 15.0))  # (yaw, pitch) deg
 MIN_SCORE = 0.35          # the best candidate's score below this: no face
+GOOD_SCORE = 0.6          # a direction scoring this ends the search
 _HELP = "pick 4 spread points (eyes, nose tip, mouth corners) on the target, then Auto-suggest"
 
 
@@ -182,7 +186,8 @@ def _cast_landmarks(scene, view, lm):
 def _frames(V):
     from .views import axis_frames
 
-    yield from axis_frames()
+    frames = axis_frames()
+    yield from (frames[i] for i in (4, 5, 3, 2, 0, 1))      # +z, -z, -y, +y, +x, -x
     X = V - V.mean(0)
     _, _, W = np.linalg.svd(X[:: max(1, len(X) // 20000)], full_matrices=False)
     for k in range(3):
@@ -199,7 +204,7 @@ def _search(models, scene, V, progress):
     S = SEARCH_SIZE
     best = (0.0, None, None, None)
     for i, (f, u) in enumerate(_frames(V)):
-        if i == 6 and best[0] >= MIN_SCORE:
+        if best[0] >= GOOD_SCORE or (i == 6 and best[0] >= MIN_SCORE):
             break
         view = View.looking(centre, f, u, 1.6 * size, 1.2 * S, S)
         img = scene.render(view)
@@ -212,7 +217,7 @@ def _search(models, scene, V, progress):
             if sc > best[0]:
                 best = (sc, view, lm, P)
         if progress:
-            progress(i + 1, 12 if i >= 6 else 6 + len(REFINE_YAWS), "searching for a face")
+            progress(i + 1, 12 if i >= 6 else 6 + len(REFINE_VIEWS), "searching for a face")
     return best
 
 
@@ -241,9 +246,9 @@ def _refine(models, scene, P0, progress, done):
     dist = face_w * focal / (0.6 * S)
     est = P0.copy()
     hits, weights, pres = [], [], []
-    for j, yaw in enumerate(REFINE_YAWS):
-        a = np.radians(yaw)
-        f = R @ np.array([np.sin(a), 0.0, np.cos(a)])
+    for j, (yaw, pitch) in enumerate(REFINE_VIEWS):
+        a, b = np.radians(yaw), np.radians(pitch)
+        f = R @ np.array([np.sin(a) * np.cos(b), np.sin(b), np.cos(a) * np.cos(b)])
         view = View.looking(centre, f, R[:, 1], dist, focal, S)
         img = scene.render(view)
         guess = apply(s, R, t, C) if j else est
@@ -260,7 +265,7 @@ def _refine(models, scene, P0, progress, done):
         weights.append(np.where(hit, p * cos ** 2, 0.0))
         pres.append(p)
         if progress:
-            progress(done + j + 1, done + len(REFINE_YAWS), "refining on the face")
+            progress(done + j + 1, done + len(REFINE_VIEWS), "refining on the face")
     H, W = np.stack(hits), np.stack(weights)
     wsum = W.sum(0)
     ok = wsum > 1e-9
