@@ -120,7 +120,7 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
                     ("dense", ds, dt, rt, None)]
         variants += [(f"dense soft={s:g}", ds, dt, rt, smoothing_matrix(Fs, 468, s)) for s in soft]
         variants += [(f"shipped 38 soft={s:g}", sv, shipped[name].target_vertices, rt, smoothing_matrix(Fs, 468, s))
-                     for s in soft[:1]]
+                     for s in soft]
         all_ids = [v[2] for v in variants]
         for label, src_ids, tgt_ids, r, S in variants:
             D = D_all if S is None else np.einsum("ij,tjc->tic", S, D_all)

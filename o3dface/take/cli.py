@@ -41,6 +41,9 @@ def _parser():
     ap.add_argument("--controls", choices=("38", "dense"), default="38",
                     help="drive each target with the 38 named points (default) or with every source point "
                          "that has a correspondence (dense; fitted when the file has no dense list)")
+    ap.add_argument("--soft", type=float, default=0.0, metavar="S",
+                    help="smooth the tracked displacements over the tracking mesh first, (I + S L)^-1 "
+                         "(0 = off, default; 1-3 averages tracker noise: `o3dface evaluate fit`)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
                     help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")
@@ -118,7 +121,7 @@ def main(argv=None):
             spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
                             filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
-                            controls=args.controls)
+                            controls=args.controls, soft=args.soft)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:

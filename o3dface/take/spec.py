@@ -45,6 +45,7 @@ class TakeSpec:
     resume: bool = False
     glb_basis: str = "frames"
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
+    soft: float = 0.0               # smooth source displacements first (TargetRig.soft)
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -152,6 +153,8 @@ def prepare(spec):
         _fail("no target given (--target)")
     if spec.controls not in ("38", "dense"):
         _fail(f"unknown controls {spec.controls!r}; known: 38, dense")
+    if isinstance(spec.soft, bool) or not isinstance(spec.soft, (int, float)) or not spec.soft >= 0:
+        _fail(f"soft must be a number >= 0 (--soft), got {spec.soft!r}")
     targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
@@ -161,7 +164,7 @@ def prepare(spec):
     from ..tracking import canonical_mesh
 
     Vs, _ = canonical_mesh()
-    rigs = [_rig(t, Vs, spec.method, spec.options, spec.controls) for t in targets]
+    rigs = [_rig(t, Vs, spec.method, spec.options, spec.controls, spec.soft) for t in targets]
     src = open_recording(spec.recording)
     from ..correspondence import save_correspondences
 
@@ -171,11 +174,11 @@ def prepare(spec):
     return formats, targets, rigs, src
 
 
-def _rig(t, source_neutral, method, options, controls="38"):
+def _rig(t, source_neutral, method, options, controls="38", soft=0.0):
     from ..retarget import TargetRig
 
     try:
         return TargetRig(t.name, t.V, t.F, t.correspondences, np.asarray(source_neutral, np.float64),
-                         method=method, options=dict(options), regions=t.regions, controls=controls)
+                         method=method, options=dict(options), regions=t.regions, controls=controls, soft=soft)
     except (TypeError, ValueError) as exc:
         _fail(f"method {method!r} on {t.name}: {exc}")

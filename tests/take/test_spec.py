@@ -82,3 +82,17 @@ def test_dense_controls_on_a_sample_target(tmp_path, capsys):
         _run(["--recording", str(rec), "--target", "target-a", "--controls", "many", "--out",
               str(tmp_path / "o2"), "--quiet"], capsys)
     assert exc.value.code == 2 and "invalid choice: 'many'" in capsys.readouterr().err
+
+
+def test_soft_is_checked_and_reaches_the_rig(tmp_path, capsys):
+    from o3dface.take import spec as take_spec
+
+    rec, _ = make_stream(tmp_path / "take.npz", T=4)
+    rc, _, err = _run(["--recording", str(rec), "--target", "target-a", "--soft", "-1", "--out",
+                       str(tmp_path / "o"), "--quiet"], capsys)
+    assert rc == 2 and err.strip() == "o3dface retarget: error: soft must be a number >= 0 (--soft), got -1.0"
+    assert not (tmp_path / "o").exists()
+    s = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "o"), soft=2.0)
+    _, _, rigs, src = take_spec.prepare(s)
+    src.close()
+    assert rigs[0].soft == 2.0 and rigs[0]._smooth.shape == (468, 468)

@@ -1,0 +1,40 @@
+"""`o3dface evaluate fit`: fit accuracy rows and 38 vs dense driving with perfect controls."""
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+
+from o3dface.evaluate import fit as ef
+from o3dface.evaluate.quality import sample_correspondences
+from o3dface.sample import load_target
+
+
+def test_fit_accuracy_of_the_shipped_picks_themselves_is_zero_and_a_shift_shows():
+    t = load_target("target-a")
+    c = sample_correspondences("target-a", t.V, t.F)
+    same = SimpleNamespace(correspondences=c, ms={"total": 1000.0})
+    rows = ef.fit_accuracy("target-a", same, c)
+    assert [r["region"] for r in rows] == ["all", "top", "middle", "bottom", "anchored"]
+    assert all(r["median_mm"] == 0.0 and r["max_mm"] == 0.0 for r in rows)
+    assert rows[0]["points"] == 38 and rows[-1]["points"] == 14 and rows[0]["fit_s"] == 1.0
+    i = c.index("nose_tip")
+    moved = c.with_target(i, int(np.argsort(np.linalg.norm(t.V - t.V[c.target_vertices[i]], axis=1))[1]))
+    rows = ef.fit_accuracy("target-a", SimpleNamespace(correspondences=moved.with_target(0, -1), ms={"total": 0}), c)
+    mid = next(r for r in rows if r["region"] == "middle")
+    assert rows[0]["points"] == 37 and 0 < mid["max_mm"] < 10
+
+
+def test_dense_driving_beats_38_with_perfect_controls():
+    t = load_target("target-a")
+    c = sample_correspondences("target-a", t.V, t.F)
+    rng = np.random.default_rng(5)
+    face = np.flatnonzero(t.V[:, 2] > np.percentile(t.V[:, 2], 40))        # the front of the head
+    extra = [v for v in rng.permutation(face) if v not in set(c.target_vertices.tolist())][:300]
+    free = [i for i in range(468) if i not in set(c.source_vertices.tolist())]
+    dense = tuple((free[k], int(v)) for k, v in enumerate(extra))           # source ids do not matter here
+    rows = ef.driving_rows("target-a", c, replace(c, dense=dense), methods=("rbf",))
+    by = {(r["method"], r["controls"]): r for r in rows}
+    assert by[("rbf", "dense")]["k"] == 338 and by[("rbf", "38")]["k"] == 38
+    assert by[("rbf", "dense")]["held_out_mm"] < 0.8 * by[("rbf", "38")]["held_out_mm"]
+    assert by[("rest", "dense")]["mean_mm"] == by[("rest", "38")]["mean_mm"] > by[("rbf", "38")]["mean_mm"]
