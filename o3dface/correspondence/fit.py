@@ -156,7 +156,8 @@ def _cast_landmarks(scene, view, lm):
     bool: hit where the model's depth says, cos (468,)). The model's relative z, fitted to the
     rendered depth, predicts each landmark's depth; a ray that misses or passes through a hole
     (an open eye, a mouth) to a far surface takes the surface point closest to the predicted
-    point on the ray instead (direct = False)."""
+    point on the ray instead (direct = False), or NaN when no surface is near it (a part of
+    the face the mesh does not have)."""
     P, hit, _, cos = scene.cast(view, lm[:, :2])
     if hit.sum() < 20:
         return P, hit, cos
@@ -177,9 +178,11 @@ def _cast_landmarks(scene, view, lm):
         c = (view.size - 1) / 2.0
         d = np.column_stack([(lm[bad, 0] - c) / view.focal, (lm[bad, 1] - c) / view.focal,
                              np.ones(bad.sum())]) @ view.R
-        q, _ = scene.closest(view.eye + d * pred[bad, None])
-        P[bad] = q
-        cos[bad] = 0.3                 # weighs like a slanted view
+        want = view.eye + d * pred[bad, None]
+        q, _ = scene.closest(want)
+        near = np.linalg.norm(q - want, axis=1) < 0.05 * width     # else: no surface there
+        P[bad] = np.where(near[:, None], q, np.nan)
+        cos[bad] = np.where(near, 0.3, 0.0)                        # weighs like a slanted view
     return P, direct, cos
 
 

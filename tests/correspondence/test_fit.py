@@ -115,3 +115,21 @@ def test_no_face_says_what_to_do():
     with pytest.raises(FitError, match=r"^no face found on the target mesh \(best detection score 0\.\d\d of 0\.35 "
                                        r"needed\): pick 4 spread points .* then Auto-suggest$"):
         fit_correspondences(np.asarray(s.vertices), np.asarray(s.triangles))
+
+
+def test_points_on_a_part_the_mesh_lacks_stay_unpicked_and_the_file_says_so(head, tmp_path):
+    from o3dface.correspondence import save_correspondences
+
+    V, F, _ = head
+    keep = (V[:, 1] > -45.0)[F].all(1)            # no chin: cut below the lower lip
+    used = np.unique(F[keep])
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    W, G = V[used], remap[F[keep]]
+    r = fit_correspondences(W, G)
+    c = r.correspondences
+    assert {"chin_bottom", "chin_boss"} <= set(c.meta["unplaced"])
+    assert all(c.target_vertices[c.index(n)] == -1 and r.confidence[c.index(n)] == 0 for n in c.meta["unplaced"])
+    assert c.n_picked == 38 - len(c.meta["unplaced"]) >= 30
+    back = load_correspondences(save_correspondences(tmp_path / "c.json", c, target=(W, G)), target=(W, G))
+    assert back.meta["unplaced"] == c.meta["unplaced"] and not back.complete
