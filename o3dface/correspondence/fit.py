@@ -12,7 +12,8 @@ How (every step measured in `o3dface evaluate fit`):
    468-point landmark model run on each; a candidate scores its landmark presence times how
    well the model's relative depth of the landmarks agrees with the rendered depth under them
    (a face seen from inside an open mask is mirrored and has its nose furthest away) times
-   how well the canonical face fits the landmarks cast onto the mesh. When no axis view finds
+   how well the canonical face fits the landmarks cast onto the mesh (an affine fit that
+   keeps handedness: stylised proportions are fine, a mirror image is not). When no axis view finds
    a face, the mesh's principal axes are tried as well (a head turned off its axes).
 2. Pose. The canonical face (MediaPipe's, +z forward, +y up) is fitted (similarity) to the
    landmarks cast back onto the surface: forward, up, face size and centre.
@@ -137,16 +138,20 @@ def _unrotate(px, k, size):
 def _score(models, scene, view, lm, presence, C):
     """Score of a candidate: presence x depth agreement x canonical fit (see the module doc),
     and the cast points (468, 3) (NaN where missed)."""
-    from ..transform import apply, similarity_fit
-
     P, hit, _, cos = scene.cast(view, lm[:, :2])
     if hit.sum() < 100:
         return 0.0, P
     depth = (P[hit] - view.eye) @ view.R[2]
     corr = np.corrcoef(lm[hit, 2], depth)[0, 1]
-    s, R, t = similarity_fit(C[hit], P[hit])
-    res = np.linalg.norm(apply(s, R, t, C[hit]) - P[hit], axis=1)
-    fit = float(np.exp(-(np.median(res) / (s * 10.0)) ** 2))   # ~4 mm on a face, ~30 mirrored
+    # an affine fit (a stylised head may be wider or longer than a human one) that keeps
+    # handedness: a mirrored arrangement (seen from inside a mask) has det < 0
+    X = np.column_stack([C[hit], np.ones(hit.sum())])
+    M = np.linalg.lstsq(X, P[hit], rcond=None)[0]
+    det = float(np.linalg.det(M[:3]))
+    if det <= 0:
+        return 0.0, P
+    res = np.linalg.norm(X @ M - P[hit], axis=1)
+    fit = float(np.exp(-(np.median(res) / (np.cbrt(det) * 10.0)) ** 2))   # ~3 mm on a face
     P, _, _ = _cast_landmarks(scene, view, lm)
     return float(presence * max(corr, 0.0) * fit * hit.mean()), P
 

@@ -70,13 +70,24 @@ def _loop(V, F):
     return np.asarray(m.vertices), np.asarray(m.triangles)
 
 
+def _bust(V, F):
+    import open3d as o3d
+
+    box = o3d.geometry.TriangleMesh.create_box(600.0, 450.0, 200.0)          # shoulders, 3x the head
+    B = np.asarray(box.vertices) - [300.0, 600.0, 100.0]
+    return np.vstack([V, B]), np.vstack([F, np.asarray(box.triangles) + len(V)])
+
+
 _R = _rot(1, 35) @ _rot(0, -20) @ _rot(2, 25)
+_WIDE = np.array([1.3, 0.8, 1.0])
 VARIANTS = {
     # name: (make (V, F) -> (V', F'), back: V' points -> the original frame in mm)
     "metres, Z-up": (lambda V, F: (V @ _rot(0, 90).T / 1000.0, F), lambda P: P @ _rot(0, 90) * 1000.0),
     "centimetres, facing -Z": (lambda V, F: (V @ _rot(1, 180).T / 10.0, F), lambda P: P @ _rot(1, 180) * 10.0),
     "turned off its axes, moved": (lambda V, F: (V @ _R.T + [500.0, -20.0, 3.0], F), lambda P: (P - [500.0, -20.0, 3.0]) @ _R),
     "Loop-subdivided (4x the vertices)": (_loop, lambda P: P),
+    "on a bust 3x its size": (_bust, lambda P: P),
+    "stylised: 1.3x wide, 0.8x tall": (lambda V, F: (V * _WIDE, F), lambda P: P / _WIDE),
 }
 
 
@@ -90,7 +101,7 @@ def test_varied_heads_are_fitted(head, variant):
     assert c.n_picked >= 36
     ok = c.picked
     d = np.linalg.norm(back(W[c.target_vertices[ok]]) - picks[ok], axis=1)
-    assert np.median(d) < 5.0
+    assert np.median(d) < (6.0 if "stylised" in variant else 5.0)
     fwd = back(np.array([r.forward])) - back(np.zeros((1, 3)))
     assert (fwd / np.linalg.norm(fwd))[0] @ [0, 0, 1] > 0.95
 
