@@ -70,13 +70,24 @@ def _loop(V, F):
     return np.asarray(m.vertices), np.asarray(m.triangles)
 
 
+def _bust(V, F):
+    import open3d as o3d
+
+    box = o3d.geometry.TriangleMesh.create_box(600.0, 450.0, 200.0)          # shoulders, 3x the head
+    B = np.asarray(box.vertices) - [300.0, 600.0, 100.0]
+    return np.vstack([V, B]), np.vstack([F, np.asarray(box.triangles) + len(V)])
+
+
 _R = _rot(1, 35) @ _rot(0, -20) @ _rot(2, 25)
+_WIDE = np.array([1.3, 0.8, 1.0])
 VARIANTS = {
     # name: (make (V, F) -> (V', F'), back: V' points -> the original frame in mm)
     "metres, Z-up": (lambda V, F: (V @ _rot(0, 90).T / 1000.0, F), lambda P: P @ _rot(0, 90) * 1000.0),
     "centimetres, facing -Z": (lambda V, F: (V @ _rot(1, 180).T / 10.0, F), lambda P: P @ _rot(1, 180) * 10.0),
     "turned off its axes, moved": (lambda V, F: (V @ _R.T + [500.0, -20.0, 3.0], F), lambda P: (P - [500.0, -20.0, 3.0]) @ _R),
     "Loop-subdivided (4x the vertices)": (_loop, lambda P: P),
+    "on a bust 3x its size": (_bust, lambda P: P),
+    "stylised: 1.3x wide, 0.8x tall": (lambda V, F: (V * _WIDE, F), lambda P: P / _WIDE),
 }
 
 
@@ -90,7 +101,7 @@ def test_varied_heads_are_fitted(head, variant):
     assert c.n_picked >= 36
     ok = c.picked
     d = np.linalg.norm(back(W[c.target_vertices[ok]]) - picks[ok], axis=1)
-    assert np.median(d) < 5.0
+    assert np.median(d) < (6.0 if "stylised" in variant else 5.0)
     fwd = back(np.array([r.forward])) - back(np.zeros((1, 3)))
     assert (fwd / np.linalg.norm(fwd))[0] @ [0, 0, 1] > 0.95
 
@@ -115,3 +126,21 @@ def test_no_face_says_what_to_do():
     with pytest.raises(FitError, match=r"^no face found on the target mesh \(best detection score 0\.\d\d of 0\.35 "
                                        r"needed\): pick 4 spread points .* then Auto-suggest$"):
         fit_correspondences(np.asarray(s.vertices), np.asarray(s.triangles))
+
+
+def test_points_on_a_part_the_mesh_lacks_stay_unpicked_and_the_file_says_so(head, tmp_path):
+    from o3dface.correspondence import save_correspondences
+
+    V, F, _ = head
+    keep = (V[:, 1] > -45.0)[F].all(1)            # no chin: cut below the lower lip
+    used = np.unique(F[keep])
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    W, G = V[used], remap[F[keep]]
+    r = fit_correspondences(W, G)
+    c = r.correspondences
+    assert {"chin_bottom", "chin_boss"} <= set(c.meta["unplaced"])
+    assert all(c.target_vertices[c.index(n)] == -1 and r.confidence[c.index(n)] == 0 for n in c.meta["unplaced"])
+    assert c.n_picked == 38 - len(c.meta["unplaced"]) >= 30
+    back = load_correspondences(save_correspondences(tmp_path / "c.json", c, target=(W, G)), target=(W, G))
+    assert back.meta["unplaced"] == c.meta["unplaced"] and not back.complete
