@@ -3,12 +3,12 @@
     python scripts/make_test_videos.py --out videos/ [--frames N] [--recording R]
 
 Writes four short 640x360 MJPG .avi clips and truth.json beside them:
-  small.avi        the sample performer composited small (face about 48 px) on a busy scene,
-                   drifting slowly across it;
-  two.avi          two copies of the performer side by side: the larger (face ~90 px) on the
-                   left, a smaller one (~50 px) on the right playing the recording backwards;
-  cut.avi          shot 1 the performer at ~130 px; cut to shot 2, another person (scikit-image's
-                   astronaut photograph) alone; cut to shot 3, the performer small (~50 px) in
+  small.avi        the sample performer composited small (face about 48 px: the larger side
+                   of its landmark box) on a busy scene, drifting slowly across it;
+  two.avi          two copies of the performer side by side: the larger (face ~110 px) on the
+                   left, a smaller one (~63 px) on the right playing the recording backwards;
+  cut.avi          shot 1 the performer at ~160 px; cut to shot 2, another person (scikit-image's
+                   astronaut photograph) alone; cut to shot 3, the performer small (~63 px) in
                    another place on another background (a zoom and position jump);
   other_first.avi  the other person alone first, then the performer joins beside them, larger.
 truth.json holds, per clip and frame, the shot number and where each face was pasted
@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 W, H = 640, 360
-# the sample's face (landmark box ~150 px wide) -> these scales give the sizes above
-SMALL, LARGE, MEDIUM, SHOT = 0.32, 0.6, 0.34, 0.85
+# the sample's face (landmark box ~186 px, its larger side) -> faces of ~48, 112, 63, 158 px
+SMALL, LARGE, MEDIUM, SHOT = 0.26, 0.6, 0.34, 0.85
 OTHER_BOX = (120, 10, 340, 250)   # x0, y0, x1, y1 of the astronaut's head in her 512x512 photo
 
 
@@ -126,6 +126,20 @@ def clip_layers(name, T):
         else:
             raise ValueError(f"unknown test clip '{name}' (known: {', '.join(CLIPS)})")
     return out
+
+
+def layer_centre(layer):
+    """(x, y) pixels: where the pasted face's centre lies in the clip."""
+    s = layer["scale"]
+    if layer["who"] == "performer":
+        return layer["x"] + 322 * s, layer["y"] + 220 * s
+    return layer["x"] + 105 * s, layer["y"] + 110 * s
+
+
+def who_is_at(truth_frame, xy):
+    """Index of the layer of a truth frame whose face centre is nearest `xy`."""
+    d = [np.hypot(*(np.array(layer_centre(L)) - xy)) for L in truth_frame["layers"]]
+    return int(np.argmin(d))
 
 
 CLIPS = ("small", "two", "cut", "other_first")

@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
+__all__ = ["find_performer", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
            "frame_signature", "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
@@ -136,9 +136,9 @@ class Identity:
     """Who the performer is: shape ((468, 3) landmarks of a reference frame), colour ((15, 3)
     appearance), size (face px), centre ((2,) px), seen (last frame index), n (frames folded in).
 
-    distance(landmarks, colour) = shape_distance / 0.03 + appearance distance / 0.05: about 1
-    for the same face in another expression, pose or shot; a threshold of `MATCH` separates
-    the sample performer from the astronaut photograph (tests/tracking/test_faces.py).
+    distance(landmarks, colour) = shape_distance / 0.03 + appearance distance / 0.05: 1-4 for
+    the sample performer in another expression, size or shot, 8 and more for the astronaut
+    photograph (the test clips of scripts/make_test_videos.py); `MATCH` = 5 is the threshold.
     """
 
     shape: np.ndarray
@@ -148,7 +148,7 @@ class Identity:
     seen: int = 0
     n: int = 1
 
-    MATCH = 2.5
+    MATCH = 5.0
 
     @classmethod
     def of(cls, rgb, landmarks_px, index=0):
@@ -182,3 +182,26 @@ def frame_signature(rgb):
 def cut_distance(a, b):
     """Bhattacharyya distance in [0, 1] between two frame signatures (0 = the same colours)."""
     return float(np.sqrt(max(0.0, 1.0 - np.sqrt(np.asarray(a, np.float64) * np.asarray(b, np.float64)).sum())))
+
+
+def find_performer(tracker, frames, every=5):
+    """The performer of a video: the person whose face is seen largest for longest.
+
+    tracker : a FaceTracker (its models find the faces).  frames : iterable of (H, W, 3) uint8
+    RGB (a video's frames; every `every`-th is looked at). Faces are grouped by Identity
+    distance; each group scores the sum of its faces' sizes (px) over the frames seen, so a
+    person who appears first, briefly or small does not become the performer. Returns the
+    best group's Identity (for tracker.select_face(identity=...)), or None (no face at all).
+    """
+    groups = []  # [Identity, score]
+    for i, rgb in enumerate(frames):
+        if i % every:
+            continue
+        for _, lm in tracker._candidates(rgb, tiles=True):
+            a = appearance(rgb, lm)
+            d = [g[0].distance(lm, a) for g in groups]
+            if d and min(d) < Identity.MATCH:
+                groups[int(np.argmin(d))][1] += face_px(lm)
+            else:
+                groups.append([Identity.of(rgb, lm, i), face_px(lm)])
+    return max(groups, key=lambda g: g[1])[0] if groups else None

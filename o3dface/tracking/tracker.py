@@ -6,6 +6,7 @@ thread); it holds the ROI, filter and neutral state of one performer.
 
 from __future__ import annotations
 
+import copy
 import re
 import time
 from dataclasses import dataclass, field
@@ -227,7 +228,7 @@ class FaceTracker:
             self._neutral_normals = None
             self._scale = None
             self._calib = []
-            self.performer = self.performer if self._choice[0] == "identity" else None
+            self.performer = copy.deepcopy(self._choice[1]) if self._choice[0] == "identity" else None
 
     def detect(self, rgb):
         """(468, 3) float64 landmarks of the most confident face in `rgb` ((H, W, 3) uint8 RGB):
@@ -268,7 +269,7 @@ class FaceTracker:
             self._choice = ("index", int(face))
         else:
             raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
-        self.performer = identity
+        self.performer = copy.deepcopy(identity)
         self._prev_px = None
         if hasattr(self, "neutral") and not keep_neutral:
             self.reset()

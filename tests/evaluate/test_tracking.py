@@ -91,3 +91,25 @@ def test_neutral_frames_below_one_is_one_line(short_recording, capsys):
     assert capsys.readouterr().err.strip().splitlines() == [
         "o3dface evaluate tracking: error: neutral_frames must be at least 1: displacements are measured "
         "from the neutral made of the first frames"]
+
+
+def test_color_only_figures_on_a_short_sample(figures, short_recording, tmp_path, capsys):
+    out = tmp_path / "both.json"
+    assert cli(["evaluate", "tracking", "--recording", str(short_recording), "--color-only", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "(RGB-D)" in text and "(colour only)" in text and "colour only vs RGB-D: control error" in text
+    doc = json.loads(out.read_text())
+    rgbd, color = doc["rgbd"], doc["color_only"]
+    assert rgbd["control_error_mm"]["median"] == pytest.approx(figures["control_error_mm"]["median"])
+    assert color["mode"] == "colour only" and color["tracked"] == color["frames"]
+    assert color["pose_error_deg"]["median"] < 3.0
+    # colour alone, depth from the PnP head pose: the control motion is followed within 1.5x of RGB-D
+    assert color["control_error_mm"]["median"] < 1.5 * rgbd["control_error_mm"]["median"]
+    old = evaluate(short_recording, color_only=True, color_depth="spread")
+    assert color["control_error_mm"]["median"] < old["control_error_mm"]["median"]
+
+
+def test_guess_intrinsics_needs_color_only(short_recording, capsys):
+    assert cli(["evaluate", "tracking", "--recording", str(short_recording), "--guess-intrinsics"]) == 2
+    assert capsys.readouterr().err.strip() == ("o3dface evaluate tracking: error: --guess-intrinsics needs "
+                                               "--color-only (RGB-D frames have their intrinsics)")

@@ -107,3 +107,43 @@ def test_shrink_along_rays_keeps_the_image_plane_and_shrinks_the_ray_by_the_map_
     np.testing.assert_allclose(a_s, a * 9.0 / (9.0 + 1.44 * tan2), atol=1e-12)
     assert np.isclose(a_s[0], a[0]) and abs(a_s[-1]) < 0.01 * abs(a[-1])         # facing kept, grazing gone
     np.testing.assert_allclose(shrink_along_rays(D, rays, cos, 0.0, 3.0), D)      # no landmark error: no shrink
+
+
+def test_weighted_pnp_recovers_a_pose_and_ignores_moved_points():
+    from o3dface.tracking import canonical_mesh, pose_weights
+    from o3dface.tracking.geometry import _rodrigues, default_intrinsics, fit_pose_pnp
+
+    V, _ = canonical_mesh()
+    K = default_intrinsics(640, 480)
+    R = _rodrigues(np.array([np.pi + 0.2, 0.3, 0.1]))
+    t = np.array([20.0, -10.0, 600.0])
+    Y = V @ R.T + t
+    uv = Y[:, :2] / Y[:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    w = pose_weights()
+    R1, t1 = fit_pose_pnp(V, uv, K, w)
+    np.testing.assert_allclose(R1, R, atol=1e-9)
+    np.testing.assert_allclose(t1, t, atol=1e-6)
+    moved = uv.copy()
+    ids = np.nonzero(w > 0)[0][:6]
+    moved[ids] += 15.0                                       # six weighted points moved (an expression)
+    R2, t2 = fit_pose_pnp(V, moved, K, w, guess=(np.diag([1.0, -1, -1]), np.array([0, 0, 500.0])), robust_px=1.0)
+    R3, t3 = fit_pose_pnp(V, moved, K, w, guess=(np.diag([1.0, -1, -1]), np.array([0, 0, 500.0])))
+    assert np.abs(t2 - t).max() < 0.5 * np.abs(t3 - t).max()  # the robust fit is pulled less
+
+
+def test_lift_by_pose_puts_the_reference_at_its_distance():
+    from o3dface.tracking import canonical_mesh, pose_weights
+    from o3dface.tracking.geometry import default_intrinsics, lift_by_pose
+
+    V, _ = canonical_mesh()
+    K = default_intrinsics(640, 480)
+    Y = V * [1, -1, -1] + [10, 0, 700]                      # facing the camera, 0.7 m away
+    px = np.column_stack([Y[:, :2] / Y[:, 2:] * K[0, 0] + K[:2, 2], (Y[:, 2] - 700) * K[0, 0] / 700])
+    for model_z in (False, True):
+        P, R, t = lift_by_pose(px, K, V, pose_weights(), model_z=model_z)
+        np.testing.assert_allclose(P, Y, atol=1e-6)
+        np.testing.assert_allclose(t, [10, 0, 700], atol=1e-6)
+    open_mouth = px.copy()
+    open_mouth[V[:, 1] < V[2, 1] - 25, 1] += 12                 # the jaw drops 12 px: the spread grows
+    P, _, t = lift_by_pose(open_mouth, K, V, pose_weights())
+    assert abs(t[2] - 700) < 5                                  # the distance hardly moves

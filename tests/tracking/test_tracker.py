@@ -192,3 +192,81 @@ def test_set_neutral_checks_its_input():
         FaceTracker(landmark_sigma_px=-1)
     with pytest.raises(ValueError, match=r"depth_radius must be >= 0 \(pixels around each landmark\)"):
         FaceTracker(depth_radius=-1)  # an empty window: every frame would silently lose its depth
+
+
+# -- video: small and several faces, cuts (the clips of scripts/make_test_videos.py) -------------
+
+def _track_clip(clip, videos, **options):
+    """Track a test clip colour-only: (tracker, results, who each tracked face is: 'layer i' or None)."""
+    frames, truth = clip
+    tr = FaceTracker(neutral_frames=10, **options)
+    res = [tr.process(Frame(color=f, index=i, timestamp=i / 30)) for i, f in enumerate(frames)]
+    who = [videos.who_is_at(t, r.landmarks_px[:, :2].mean(0)) if r.ok else None for r, t in zip(res, truth)]
+    return tr, res, who
+
+
+def test_a_small_face_is_tracked_in_every_frame_with_its_size(clips, videos, short_recording):
+    from o3dface.tracking.faces import face_px
+
+    tr, res, who = _track_clip(clips["small"], videos)
+    assert all(r.ok for r in res) and all(w == 0 for w in who) and tr.neutral is not None
+    full_size = face_px(FaceTracker().detect(videos.sample_colour_frames(short_recording, 1)[0]))
+    want = full_size * clips["small"][1][0]["layers"][0]["scale"]                # ~47 px
+    size = np.array([r.face_px for r in res])
+    assert 40 < want < 56 and np.all(np.abs(size - want) < 0.15 * want)
+    assert all("small face" in r.flags for r in res)
+
+
+def test_of_two_faces_the_largest_is_kept_or_the_one_asked_for(clips, videos):
+    _, res, who = _track_clip(clips["two"], videos)
+    assert all(r.ok for r in res) and set(who) == {0}              # the larger, left, every frame
+    assert "others 1" in res[0].flags
+    _, res2, who2 = _track_clip(clips["two"], videos, face=2)       # the second from the left
+    assert all(r.ok for r in res2) and set(who2) == {1}
+    assert np.median([r.face_px for r in res2]) < 0.7 * np.median([r.face_px for r in res])
+    tr, res3, who3 = _track_clip(clips["two"], videos, face=3)
+    assert not any(r.ok for r in res3) and res3[0].reason == "face 3 asked for; 2 found"
+
+
+def test_select_face_by_a_point_and_its_errors(clips, videos):
+    frames, truth = clips["two"]
+    tr = FaceTracker()
+    tr.select_face(point=videos.layer_centre(truth[0]["layers"][1]))
+    r = tr.process(Frame(color=frames[0]))
+    assert r.ok and videos.who_is_at(truth[0], r.landmarks_px[:, :2].mean(0)) == 1
+    for bad in (0, -1, "biggest", 1.5, True):
+        with pytest.raises(ValueError, match=r"face must be 'largest' or a number >= 1 \(the N-th face from the left\)"):
+            tr.select_face(bad)
+    with pytest.raises(ValueError, match="identity must be a faces.Identity"):
+        tr.select_face(identity="me")
+
+
+def test_a_cut_to_another_person_is_not_followed_and_the_performer_is_found_after_the_next(clips, videos):
+    frames, truth = clips["cut"]
+    shots = [t["shot"] for t in truth]
+    tr, res, who = _track_clip(clips["cut"], videos)
+    assert [r.shot for r in res] == shots
+    assert [i for i, r in enumerate(res) if "cut" in r.flags] == [i for i in range(1, len(shots)) if shots[i] != shots[i - 1]]
+    other = [r for r, s in zip(res, shots) if s == 1]
+    assert all(not r.ok and r.reason == "performer not in view (1 other face)" for r in other)
+    after = [(r, w) for r, s, w in zip(res, shots, who) if s == 2]
+    assert all(r.ok and w == 0 for r, w in after) and "found" in after[0][0].flags
+    neutral_frames = [r.head for r in res[:10]]
+    np.testing.assert_allclose(tr.neutral, np.median(np.stack(neutral_frames), axis=0))  # the performer's, shot 1
+    assert np.median([r.face_px for r, _ in after]) < 0.5 * np.median([r.face_px for r in res[:10]])
+
+
+def test_the_neutral_is_the_performers_when_someone_else_comes_first(clips, videos):
+    from o3dface.tracking.faces import find_performer
+
+    frames, truth = clips["other_first"]
+    _, res, who = _track_clip(clips["other_first"], videos)              # 'the largest' of the first frame
+    assert truth[0]["layers"][who[0]]["who"] == "other"                  # is the other person: a one-pass tracker cannot know
+    tr = FaceTracker(neutral_frames=10)
+    tr.select_face(identity=find_performer(tr, frames, every=3))
+    res = [tr.process(Frame(color=f, index=i, timestamp=i / 30)) for i, f in enumerate(frames)]
+    joins = next(i for i, t in enumerate(truth) if len(t["layers"]) == 2)
+    assert not any(r.ok for r in res[:joins]) and all(r.ok for r in res[joins:])
+    assert all(truth[i]["layers"][videos.who_is_at(truth[i], r.landmarks_px[:, :2].mean(0))]["who"] == "performer"
+               for i, r in enumerate(res) if r.ok)
+    np.testing.assert_allclose(tr.neutral, np.median(np.stack([r.head for r in res[joins:joins + 10]]), axis=0))
