@@ -21,6 +21,7 @@ class TrackLog:
         self.folder = Path(folder)
         self.index, self.timestamp, self.ok, self.reason = [], [], [], []
         self.head, self.pose, self.ms = [], [], []
+        self.video = []   # per frame {face_px, shot, flags} (issue 13: small faces, several, cuts)
         self.neutral = None
         self.source_skipped = {}
         self._saved = 0
@@ -34,6 +35,8 @@ class TrackLog:
                          else np.full((468, 3), np.nan, np.float32))
         self.pose.append(np.asarray(r.pose, np.float64) if r.pose is not None else np.full((4, 4), np.nan))
         self.ms.append({k: float(v) for k, v in (r.ms or {}).items()})
+        self.video.append({"face_px": round(float(getattr(r, "face_px", 0.0)), 1), "shot": int(getattr(r, "shot", 0)),
+                           "flags": " ".join(getattr(r, "flags", None) or ())})
 
     def __len__(self):
         return len(self.index)
@@ -54,6 +57,7 @@ class TrackLog:
                         timestamp=np.array(self.timestamp[a:b]), ok=np.array(self.ok[a:b]),
                         reason=np.array(self.reason[a:b], dtype=str), head=np.stack(self.head[a:b]),
                         pose=np.stack(self.pose[a:b]), ms=np.array(json.dumps(self.ms[a:b])),
+                        video=np.array(json.dumps(self.video[a:b])),
                         neutral=np.asarray(self.neutral if self.neutral is not None else np.zeros((0, 3))),
                         source_skipped=np.array(json.dumps(self.source_skipped)))
         self._saved = b
@@ -71,6 +75,7 @@ class TrackLog:
                 log.head += list(d["head"])
                 log.pose += list(d["pose"])
                 log.ms += json.loads(str(d["ms"]))
+                log.video += json.loads(str(d["video"])) if "video" in d else [{} for _ in d["index"]]
                 if d["neutral"].size:
                     log.neutral = d["neutral"].astype(np.float64)
                 log.source_skipped = json.loads(str(d["source_skipped"]))
@@ -218,6 +223,7 @@ def run_take(spec, report=None):
         "resumed_from_frame": resumed_from, "seconds": round(time.perf_counter() - t_start, 3),
         "targets": {t.name: {"source": t.source, "vertices": len(t.V), "outputs": outputs[t.name]} for t in targets},
         "retarget_scale": scales,
+        "video": _video_summary(log),
     }
     atomic.write_json(out / "run.json", summary)
     shutil.rmtree(partial, ignore_errors=True)
@@ -255,12 +261,23 @@ def _skipped(log):
     return out
 
 
+def _video_summary(log):
+    """Shots, cuts, face sizes and frames without the performer, for run.json (issue 13)."""
+    v = log.video
+    sizes = [e.get("face_px", 0) for e, ok in zip(v, log.ok) if ok and e.get("face_px")]
+    return {"shots": 1 + max([e.get("shot", 0) for e in v] or [0]),
+            "cuts_at_frames": [k for k, e in zip(log.index, v) if "cut" in e.get("flags", "").split()],
+            "face_px_median": round(float(np.median(sizes)), 1) if sizes else None,
+            "performer_not_in_view": sum(r.startswith("performer not in view") for r in log.reason)}
+
+
 def _reasons(log, src):
     sk = _skipped(log)
     return ", ".join(f"{k}: {v}" for k, v in sk.items()) or "no frames"
 
 
-CSV_COLUMNS = ["frame", "timestamp", "ok", "reason", "tx_mm", "ty_mm", "tz_mm", "qw", "qx", "qy", "qz"]
+CSV_COLUMNS = ["frame", "timestamp", "ok", "reason", "face_px", "shot", "flags", "tx_mm", "ty_mm", "tz_mm",
+               "qw", "qx", "qy", "qz"]
 
 
 def _quat(R):
@@ -280,6 +297,7 @@ def _write_frames_csv(path, log, deform_ms):
         # the frame rate after 1000 s, and all of it for a stream's clock-time stamps)
         r = {"frame": log.index[i], "timestamp": repr(round(float(log.timestamp[i]), 6)), "ok": log.ok[i],
              "reason": log.reason[i]}
+        r.update(log.video[i])
         P = log.pose[i]
         if log.ok[i] and np.all(np.isfinite(P)):
             r.update(zip(("tx_mm", "ty_mm", "tz_mm"), P[:3, 3].tolist()))

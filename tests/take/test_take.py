@@ -347,3 +347,25 @@ def test_frames_csv_keeps_clock_time_stamps_to_the_microsecond(tmp_path, capsys)
 
     got = [float(r["timestamp"]) for r in csv.DictReader((out / "frames.csv").read_text().splitlines())]
     np.testing.assert_allclose(got, stamps, rtol=0, atol=1e-6)
+
+
+def test_a_colour_video_with_cuts_says_so_in_frames_csv_and_run_json(tmp_path, capsys, clips, videos):
+    import csv
+
+    frames, truth = clips["cut"]
+    video = tmp_path / "cut.avi"
+    videos.write_video(video, frames)
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(video), "--target", "target-a", "--formats", "csv",
+                             "--out", str(out), "--quiet"], capsys)
+    assert rc == 0, err
+    rows = list(csv.DictReader((out / "frames.csv").read_text().splitlines()))
+    assert len(rows) == len(frames) and {"face_px", "shot", "flags"} <= set(rows[0])
+    shots = [t["shot"] for t in truth]
+    assert [int(r["shot"]) for r in rows] == shots
+    other = [r for r, s in zip(rows, shots) if s == 1]
+    assert all(r["ok"] == "0" and r["reason"] == "performer not in view (1 other face)" for r in other)
+    assert all(float(r["face_px"]) > 100 for r, s in zip(rows, shots) if s == 0)
+    v = json.loads((out / "run.json").read_text())["video"]
+    assert v["shots"] == 3 and v["performer_not_in_view"] == len(other)
+    assert v["cuts_at_frames"] == [i for i in range(1, len(shots)) if shots[i] != shots[i - 1]]
