@@ -238,7 +238,7 @@ def main(argv=None):
                     help="also track the colour frames alone (depth dropped) and print both sets of figures")
     ap.add_argument("--guess-intrinsics", action="store_true",
                     help="with --color-only: guess the intrinsics from the image size (a webcam)")
-    ap.add_argument("--color-depth", choices=("pose", "model-z", "spread"), default="pose",
+    ap.add_argument("--color-depth", choices=("pose", "model-z", "spread", "pose+z"), default="pose",
                     help="colour-only depth: from the PnP head pose (default), the model's z mapped by "
                          "that pose, or the old landmark-spread guess")
     ap.add_argument("--json", help="also write the figures to this JSON file")

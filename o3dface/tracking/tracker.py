@@ -171,12 +171,30 @@ class FaceTracker:
         landmark_sigma_px (default 1.5) the landmark error in the image (geometry.shrink_along_rays).
         A landmark facing the camera keeps its motion; one on the silhouette keeps its motion in
         the image plane only.
+
+    Colour only (a video, a webcam: no depth), with the frame's intrinsics or, without them, a
+    guess from the image size (geometry.default_intrinsics), color_depth chooses the landmarks'
+    depth: 'pose+z' (default) the neutral (or canonical face) posed by a weighted PnP fit
+    (geometry.lift_by_pose), the model's relative z mapped to mm by that fit, the head pose
+    fitted to those points, then each landmark's depth taken from the reference at that pose;
+    'pose' the PnP pose and the reference's depths; 'model-z' the model's z as mapped; 'spread'
+    the old guess (distance from the landmarks' spread, which an open mouth changes). Without
+    depth the face's size is unknown: the canonical face's is used (mm are canonical mm; a
+    retarget's scale fit absorbs it).
+
+    Several faces and cuts (o3dface.tracking.faces): face ('largest' default, or N >= 1, the
+    N-th from the left) chooses the performer at the first detection, `select_face` later (a
+    click, a faces.Identity from faces.find_performer); tile_px (256; 0 = off) is the tile of
+    the second, small-face detection pass; cut_threshold (0.3; None = off) the colour-histogram
+    distance between frames that counts as a shot cut. The performer is kept by its Identity:
+    a frame without it is not tracked ('performer not in view (N other faces)'), never another
+    person's face. See TrackResult.face_px / shot / flags.
     """
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
                  view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5, face=None,
-                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose"):
+                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z"):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -197,8 +215,8 @@ class FaceTracker:
         self.view_weights = bool(view_weights)
         self.motion_sigma = None if motion_sigma_mm is None else float(motion_sigma_mm)
         self.landmark_sigma_px = float(landmark_sigma_px)
-        if color_depth not in ("pose", "model-z", "spread"):
-            raise ValueError(f"color_depth must be 'pose', 'model-z' or 'spread', not {color_depth!r}")
+        if color_depth not in ("pose", "model-z", "spread", "pose+z"):
+            raise ValueError(f"color_depth must be 'pose+z', 'pose', 'model-z' or 'spread', not {color_depth!r}")
         self.color_depth = color_depth
         self.tile_px = int(tile_px or 0)
         self.cut_threshold = None if cut_threshold is None else float(cut_threshold)
@@ -433,7 +451,7 @@ class FaceTracker:
                     res.points = geometry.lift_without_depth(lm, K, ref)
                 else:
                     res.points, R, tt = geometry.lift_by_pose(lm, K, ref, self.pose_weights, self._pnp,
-                                                              model_z=self.color_depth == "model-z")
+                                                              model_z=self.color_depth in ("model-z", "pose+z"))
                     self._pnp = (R, tt)
                 res.measured = np.zeros(NUM_LANDMARKS, bool)
                 res.depth_source = "model"
@@ -443,6 +461,12 @@ class FaceTracker:
         res.pose, head, res.view_cos = self._pose(res.points, from_depth)
         if from_depth and self.neutral is not None and self.motion_sigma is not None:
             head = self._shrink(res.points, head, res.pose[:3, :3], res.view_cos, K)
+        if res.depth_source == "model" and self.color_depth == "pose+z":
+            # the pose from the model-z points; each landmark's depth from the reference at that pose
+            R, tt = res.pose[:3, :3], res.pose[:3, 3]
+            ref = self.neutral if self.neutral is not None else _canonical()[0] * (self._scale or 1.0)
+            res.points = geometry._backproject(res.landmarks_px, ref @ R[2] + tt[2], K)
+            head = (res.points - tt) @ R
         ms["pose"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         res.head = self.filter(head, res.timestamp) if self.filter_on else head

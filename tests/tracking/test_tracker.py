@@ -190,6 +190,8 @@ def test_set_neutral_checks_its_input():
         FaceTracker(motion_sigma_mm=0)
     with pytest.raises(ValueError, match="landmark_sigma_px must be >= 0"):
         FaceTracker(landmark_sigma_px=-1)
+    with pytest.raises(ValueError, match="color_depth must be 'pose\\+z', 'pose', 'model-z' or 'spread', not 'z'"):
+        FaceTracker(color_depth="z")
     with pytest.raises(ValueError, match=r"depth_radius must be >= 0 \(pixels around each landmark\)"):
         FaceTracker(depth_radius=-1)  # an empty window: every frame would silently lose its depth
 
