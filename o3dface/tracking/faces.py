@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
+__all__ = ["find_performer", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
            "frame_signature", "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
@@ -166,6 +166,51 @@ class Identity:
         if self.n < learn:
             self.n += 1
             self.colour = self.colour + (appearance(rgb, lm) - self.colour) / self.n
+
+
+def continues(prev, lm):
+    """Whether landmarks lm ((468, 3) px) tracked from the ROI of `prev` (or None) are the same
+    face, not a jump: the centre moved under half a face, the size changed under 1.5x."""
+    if prev is None:
+        return True
+    size0, size1 = face_px(prev), face_px(lm)
+    jump = np.linalg.norm(lm[:, :2].mean(0) - prev[:, :2].mean(0))
+    return jump < 0.5 * size0 and 0.67 < size1 / max(size0, 1e-9) < 1.5
+
+
+def same_place(a, b):
+    """Whether two landmark sets are one face found twice (centres within 0.3 of b's size,
+    sizes within 2x)."""
+    return (face_px(a) >= 0.5 * face_px(b) and
+            np.linalg.norm(a[:, :2].mean(0) - b[:, :2].mean(0)) <= 0.3 * face_px(b))
+
+
+def choose_face(rgb, landmarks, choice, performer=None):
+    """Index into `landmarks` (list of (468, 3) px) of the performer, or None.
+
+    performer : an Identity: the face nearest it, if under Identity.MATCH (never another).
+    Without one, choice (the tracker's): ('largest',), ('index', N) the N-th from the left
+    (None if fewer), ('point', x, y) the face whose landmark box holds the point, else the
+    nearest; ('identity', Identity) as performer.
+    """
+    if not landmarks:
+        return None
+    if performer is None and choice[0] == "identity":
+        performer = choice[1]
+    if performer is not None:
+        d = [performer.distance(lm, appearance(rgb, lm)) for lm in landmarks]
+        best = int(np.argmin(d))
+        return best if d[best] < Identity.MATCH else None
+    size = [face_px(lm) for lm in landmarks]
+    centre = [lm[:, :2].mean(0) for lm in landmarks]
+    if choice[0] == "largest":
+        return int(np.argmax(size))
+    if choice[0] == "index":
+        order = np.argsort([c[0] for c in centre])
+        return int(order[choice[1] - 1]) if choice[1] <= len(order) else None
+    q = np.array(choice[1:], np.float64)
+    inside = [i for i, lm in enumerate(landmarks) if np.all(lm[:, :2].min(0) <= q) and np.all(q <= lm[:, :2].max(0))]
+    return min(inside or range(len(landmarks)), key=lambda i: np.linalg.norm(centre[i] - q))
 
 
 def frame_signature(rgb):

@@ -292,14 +292,6 @@ class FaceTracker:
         if hasattr(self, "neutral") and not keep_neutral:
             self.reset()
 
-    def _continues(self, lm):
-        """Whether landmarks tracked from the last ROI are the same face, not a jump."""
-        if self._prev_px is None:
-            return True
-        size0, size1 = faces.face_px(self._prev_px), faces.face_px(lm)
-        jump = np.linalg.norm(lm[:, :2].mean(0) - self._prev_px[:, :2].mean(0))
-        return jump < 0.5 * size0 and 0.67 < size1 / max(size0, 1e-9) < 1.5
-
     def _candidates(self, rgb, tiles, full=True):
         """(presence, landmarks) of each face the detector finds (refined once on its ROI)."""
         det, lmk = self._models()
@@ -310,33 +302,9 @@ class FaceTracker:
                 p2, lm2 = lmk(rgb, lmk.roi(lm))
                 if p2 >= self.min_presence:
                     presence, lm = p2, lm2
-                if all(faces.face_px(lm) < 0.5 * faces.face_px(o) or
-                       np.linalg.norm(lm[:, :2].mean(0) - o[:, :2].mean(0)) > 0.3 * faces.face_px(o)
-                       for _, o in out):   # two detections of one face: keep the first
+                if not any(faces.same_place(lm, o) for _, o in out):   # two detections of one face
                     out.append((presence, lm))
         return out
-
-    def _choose(self, rgb, cands, index):
-        """Index into cands of the performer (None: not among them)."""
-        if not cands:
-            return None
-        if self.performer is not None:
-            d = [self.performer.distance(lm, faces.appearance(rgb, lm)) for _, lm in cands]
-            best = int(np.argmin(d))
-            return best if d[best] < faces.Identity.MATCH else None
-        kind = self._choice[0]
-        size = [faces.face_px(lm) for _, lm in cands]
-        centre = [lm[:, :2].mean(0) for _, lm in cands]
-        if kind == "largest":
-            return int(np.argmax(size))
-        if kind == "index":
-            order = np.argsort([c[0] for c in centre])
-            n = self._choice[1]
-            return int(order[n - 1]) if n <= len(order) else None
-        q = np.array(self._choice[1:], np.float64)  # a point: the face under it, else the nearest
-        inside = [i for i, (_, lm) in enumerate(cands) if np.all(lm[:, :2].min(0) <= q) and np.all(q <= lm[:, :2].max(0))]
-        pool = inside or range(len(cands))
-        return min(pool, key=lambda i: np.linalg.norm(centre[i] - q))
 
     def _landmarks(self, rgb, ms, res=None):
         """Track from the previous ROI; detect when there is none, the face was lost or it
@@ -347,7 +315,7 @@ class FaceTracker:
             t = time.perf_counter()
             presence, lm = lmk(rgb, lmk.roi(self._prev_px))
             ms["landmarks"] = (time.perf_counter() - t) * 1e3
-            if presence >= self.min_presence and self._continues(lm):
+            if presence >= self.min_presence and faces.continues(self._prev_px, lm):
                 if self.performer is not None:
                     self.performer.update(rgb, lm, res.index)
                 return presence, lm, False
@@ -358,13 +326,11 @@ class FaceTracker:
         # a known performer or 'the largest' can be found in one full-frame pass; the tiles
         # (small faces) only when that fails, or to see every face for 'N-th' / a click
         cands = self._candidates(rgb, tiles=self._choice[0] in ("index", "point") and not known)
-        pick = self._choose(rgb, cands, res.index)
+        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
         if (pick is None or (not known and self._choice[0] == "largest")) and self.tile_px:
             more = self._candidates(rgb, tiles=True, full=False)
-            seen = [lm for _, lm in cands]
-            cands += [c for c in more if all(np.linalg.norm(c[1][:, :2].mean(0) - o[:, :2].mean(0))
-                                             > 0.3 * faces.face_px(o) for o in seen)]
-            pick = self._choose(rgb, cands, res.index)
+            cands += [c for c in more if not any(faces.same_place(c[1], o) for _, o in cands)]
+            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
         ms["detect"] = (time.perf_counter() - t) * 1e3
         others = len(cands) - (pick is not None)
         if others:
