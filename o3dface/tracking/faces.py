@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
+__all__ = ["find_performer", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
            "frame_signature", "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
@@ -136,9 +136,9 @@ class Identity:
     """Who the performer is: shape ((468, 3) landmarks of a reference frame), colour ((15, 3)
     appearance), size (face px), centre ((2,) px), seen (last frame index), n (frames folded in).
 
-    distance(landmarks, colour) = shape_distance / 0.03 + appearance distance / 0.05: about 1
-    for the same face in another expression, pose or shot; a threshold of `MATCH` separates
-    the sample performer from the astronaut photograph (tests/tracking/test_faces.py).
+    distance(landmarks, colour) = shape_distance / 0.03 + appearance distance / 0.05: 1-4 for
+    the sample performer in another expression, size or shot, 8 and more for the astronaut
+    photograph (the test clips of scripts/make_test_videos.py); `MATCH` = 5 is the threshold.
     """
 
     shape: np.ndarray
@@ -148,7 +148,7 @@ class Identity:
     seen: int = 0
     n: int = 1
 
-    MATCH = 2.5
+    MATCH = 5.0
 
     @classmethod
     def of(cls, rgb, landmarks_px, index=0):
@@ -168,6 +168,51 @@ class Identity:
             self.colour = self.colour + (appearance(rgb, lm) - self.colour) / self.n
 
 
+def continues(prev, lm):
+    """Whether landmarks lm ((468, 3) px) tracked from the ROI of `prev` (or None) are the same
+    face, not a jump: the centre moved under half a face, the size changed under 1.5x."""
+    if prev is None:
+        return True
+    size0, size1 = face_px(prev), face_px(lm)
+    jump = np.linalg.norm(lm[:, :2].mean(0) - prev[:, :2].mean(0))
+    return jump < 0.5 * size0 and 0.67 < size1 / max(size0, 1e-9) < 1.5
+
+
+def same_place(a, b):
+    """Whether two landmark sets are one face found twice (centres within 0.3 of b's size,
+    sizes within 2x)."""
+    return (face_px(a) >= 0.5 * face_px(b) and
+            np.linalg.norm(a[:, :2].mean(0) - b[:, :2].mean(0)) <= 0.3 * face_px(b))
+
+
+def choose_face(rgb, landmarks, choice, performer=None):
+    """Index into `landmarks` (list of (468, 3) px) of the performer, or None.
+
+    performer : an Identity: the face nearest it, if under Identity.MATCH (never another).
+    Without one, choice (the tracker's): ('largest',), ('index', N) the N-th from the left
+    (None if fewer), ('point', x, y) the face whose landmark box holds the point, else the
+    nearest; ('identity', Identity) as performer.
+    """
+    if not landmarks:
+        return None
+    if performer is None and choice[0] == "identity":
+        performer = choice[1]
+    if performer is not None:
+        d = [performer.distance(lm, appearance(rgb, lm)) for lm in landmarks]
+        best = int(np.argmin(d))
+        return best if d[best] < Identity.MATCH else None
+    size = [face_px(lm) for lm in landmarks]
+    centre = [lm[:, :2].mean(0) for lm in landmarks]
+    if choice[0] == "largest":
+        return int(np.argmax(size))
+    if choice[0] == "index":
+        order = np.argsort([c[0] for c in centre])
+        return int(order[choice[1] - 1]) if choice[1] <= len(order) else None
+    q = np.array(choice[1:], np.float64)
+    inside = [i for i, lm in enumerate(landmarks) if np.all(lm[:, :2].min(0) <= q) and np.all(q <= lm[:, :2].max(0))]
+    return min(inside or range(len(landmarks)), key=lambda i: np.linalg.norm(centre[i] - q))
+
+
 def frame_signature(rgb):
     """(16 * 8,) float32 normalised hue-saturation histogram of a 64-px-wide thumbnail."""
     import cv2
@@ -182,3 +227,26 @@ def frame_signature(rgb):
 def cut_distance(a, b):
     """Bhattacharyya distance in [0, 1] between two frame signatures (0 = the same colours)."""
     return float(np.sqrt(max(0.0, 1.0 - np.sqrt(np.asarray(a, np.float64) * np.asarray(b, np.float64)).sum())))
+
+
+def find_performer(tracker, frames, every=5):
+    """The performer of a video: the person whose face is seen largest for longest.
+
+    tracker : a FaceTracker (its models find the faces).  frames : iterable of (H, W, 3) uint8
+    RGB (a video's frames; every `every`-th is looked at). Faces are grouped by Identity
+    distance; each group scores the sum of its faces' sizes (px) over the frames seen, so a
+    person who appears first, briefly or small does not become the performer. Returns the
+    best group's Identity (for tracker.select_face(identity=...)), or None (no face at all).
+    """
+    groups = []  # [Identity, score]
+    for i, rgb in enumerate(frames):
+        if i % every:
+            continue
+        for _, lm in tracker._candidates(rgb, tiles=True):
+            a = appearance(rgb, lm)
+            d = [g[0].distance(lm, a) for g in groups]
+            if d and min(d) < Identity.MATCH:
+                groups[int(np.argmin(d))][1] += face_px(lm)
+            else:
+                groups.append([Identity.of(rgb, lm, i), face_px(lm)])
+    return max(groups, key=lambda g: g[1])[0] if groups else None

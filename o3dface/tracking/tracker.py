@@ -6,6 +6,7 @@ thread); it holds the ROI, filter and neutral state of one performer.
 
 from __future__ import annotations
 
+import copy
 import re
 import time
 from dataclasses import dataclass, field
@@ -170,12 +171,30 @@ class FaceTracker:
         landmark_sigma_px (default 1.5) the landmark error in the image (geometry.shrink_along_rays).
         A landmark facing the camera keeps its motion; one on the silhouette keeps its motion in
         the image plane only.
+
+    Colour only (a video, a webcam: no depth), with the frame's intrinsics or, without them, a
+    guess from the image size (geometry.default_intrinsics), color_depth chooses the landmarks'
+    depth: 'pose+z' (default) the neutral (or canonical face) posed by a weighted PnP fit
+    (geometry.lift_by_pose), the model's relative z mapped to mm by that fit, the head pose
+    fitted to those points, then each landmark's depth taken from the reference at that pose;
+    'pose' the PnP pose and the reference's depths; 'model-z' the model's z as mapped; 'spread'
+    the old guess (distance from the landmarks' spread, which an open mouth changes). Without
+    depth the face's size is unknown: the canonical face's is used (mm are canonical mm; a
+    retarget's scale fit absorbs it).
+
+    Several faces and cuts (o3dface.tracking.faces): face ('largest' default, or N >= 1, the
+    N-th from the left) chooses the performer at the first detection, `select_face` later (a
+    click, a faces.Identity from faces.find_performer); tile_px (256; 0 = off) is the tile of
+    the second, small-face detection pass; cut_threshold (0.3; None = off) the colour-histogram
+    distance between frames that counts as a shot cut. The performer is kept by its Identity:
+    a frame without it is not tracked ('performer not in view (N other faces)'), never another
+    person's face. See TrackResult.face_px / shot / flags.
     """
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
                  view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5, face=None,
-                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose"):
+                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z"):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -196,8 +215,8 @@ class FaceTracker:
         self.view_weights = bool(view_weights)
         self.motion_sigma = None if motion_sigma_mm is None else float(motion_sigma_mm)
         self.landmark_sigma_px = float(landmark_sigma_px)
-        if color_depth not in ("pose", "model-z", "spread"):
-            raise ValueError(f"color_depth must be 'pose', 'model-z' or 'spread', not {color_depth!r}")
+        if color_depth not in ("pose", "model-z", "spread", "pose+z"):
+            raise ValueError(f"color_depth must be 'pose+z', 'pose', 'model-z' or 'spread', not {color_depth!r}")
         self.color_depth = color_depth
         self.tile_px = int(tile_px or 0)
         self.cut_threshold = None if cut_threshold is None else float(cut_threshold)
@@ -227,7 +246,7 @@ class FaceTracker:
             self._neutral_normals = None
             self._scale = None
             self._calib = []
-            self.performer = self.performer if self._choice[0] == "identity" else None
+            self.performer = copy.deepcopy(self._choice[1]) if self._choice[0] == "identity" else None
 
     def detect(self, rgb):
         """(468, 3) float64 landmarks of the most confident face in `rgb` ((H, W, 3) uint8 RGB):
@@ -268,18 +287,10 @@ class FaceTracker:
             self._choice = ("index", int(face))
         else:
             raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
-        self.performer = identity
+        self.performer = copy.deepcopy(identity)
         self._prev_px = None
         if hasattr(self, "neutral") and not keep_neutral:
             self.reset()
-
-    def _continues(self, lm):
-        """Whether landmarks tracked from the last ROI are the same face, not a jump."""
-        if self._prev_px is None:
-            return True
-        size0, size1 = faces.face_px(self._prev_px), faces.face_px(lm)
-        jump = np.linalg.norm(lm[:, :2].mean(0) - self._prev_px[:, :2].mean(0))
-        return jump < 0.5 * size0 and 0.67 < size1 / max(size0, 1e-9) < 1.5
 
     def _candidates(self, rgb, tiles, full=True):
         """(presence, landmarks) of each face the detector finds (refined once on its ROI)."""
@@ -291,33 +302,9 @@ class FaceTracker:
                 p2, lm2 = lmk(rgb, lmk.roi(lm))
                 if p2 >= self.min_presence:
                     presence, lm = p2, lm2
-                if all(faces.face_px(lm) < 0.5 * faces.face_px(o) or
-                       np.linalg.norm(lm[:, :2].mean(0) - o[:, :2].mean(0)) > 0.3 * faces.face_px(o)
-                       for _, o in out):   # two detections of one face: keep the first
+                if not any(faces.same_place(lm, o) for _, o in out):   # two detections of one face
                     out.append((presence, lm))
         return out
-
-    def _choose(self, rgb, cands, index):
-        """Index into cands of the performer (None: not among them)."""
-        if not cands:
-            return None
-        if self.performer is not None:
-            d = [self.performer.distance(lm, faces.appearance(rgb, lm)) for _, lm in cands]
-            best = int(np.argmin(d))
-            return best if d[best] < faces.Identity.MATCH else None
-        kind = self._choice[0]
-        size = [faces.face_px(lm) for _, lm in cands]
-        centre = [lm[:, :2].mean(0) for _, lm in cands]
-        if kind == "largest":
-            return int(np.argmax(size))
-        if kind == "index":
-            order = np.argsort([c[0] for c in centre])
-            n = self._choice[1]
-            return int(order[n - 1]) if n <= len(order) else None
-        q = np.array(self._choice[1:], np.float64)  # a point: the face under it, else the nearest
-        inside = [i for i, (_, lm) in enumerate(cands) if np.all(lm[:, :2].min(0) <= q) and np.all(q <= lm[:, :2].max(0))]
-        pool = inside or range(len(cands))
-        return min(pool, key=lambda i: np.linalg.norm(centre[i] - q))
 
     def _landmarks(self, rgb, ms, res=None):
         """Track from the previous ROI; detect when there is none, the face was lost or it
@@ -328,7 +315,7 @@ class FaceTracker:
             t = time.perf_counter()
             presence, lm = lmk(rgb, lmk.roi(self._prev_px))
             ms["landmarks"] = (time.perf_counter() - t) * 1e3
-            if presence >= self.min_presence and self._continues(lm):
+            if presence >= self.min_presence and faces.continues(self._prev_px, lm):
                 if self.performer is not None:
                     self.performer.update(rgb, lm, res.index)
                 return presence, lm, False
@@ -339,13 +326,11 @@ class FaceTracker:
         # a known performer or 'the largest' can be found in one full-frame pass; the tiles
         # (small faces) only when that fails, or to see every face for 'N-th' / a click
         cands = self._candidates(rgb, tiles=self._choice[0] in ("index", "point") and not known)
-        pick = self._choose(rgb, cands, res.index)
+        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
         if (pick is None or (not known and self._choice[0] == "largest")) and self.tile_px:
             more = self._candidates(rgb, tiles=True, full=False)
-            seen = [lm for _, lm in cands]
-            cands += [c for c in more if all(np.linalg.norm(c[1][:, :2].mean(0) - o[:, :2].mean(0))
-                                             > 0.3 * faces.face_px(o) for o in seen)]
-            pick = self._choose(rgb, cands, res.index)
+            cands += [c for c in more if not any(faces.same_place(c[1], o) for _, o in cands)]
+            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
         ms["detect"] = (time.perf_counter() - t) * 1e3
         others = len(cands) - (pick is not None)
         if others:
@@ -432,7 +417,7 @@ class FaceTracker:
                     res.points = geometry.lift_without_depth(lm, K, ref)
                 else:
                     res.points, R, tt = geometry.lift_by_pose(lm, K, ref, self.pose_weights, self._pnp,
-                                                              model_z=self.color_depth == "model-z")
+                                                              model_z=self.color_depth in ("model-z", "pose+z"))
                     self._pnp = (R, tt)
                 res.measured = np.zeros(NUM_LANDMARKS, bool)
                 res.depth_source = "model"
@@ -442,6 +427,12 @@ class FaceTracker:
         res.pose, head, res.view_cos = self._pose(res.points, from_depth)
         if from_depth and self.neutral is not None and self.motion_sigma is not None:
             head = self._shrink(res.points, head, res.pose[:3, :3], res.view_cos, K)
+        if res.depth_source == "model" and self.color_depth == "pose+z":
+            # the pose from the model-z points; each landmark's depth from the reference at that pose
+            R, tt = res.pose[:3, :3], res.pose[:3, 3]
+            ref = self.neutral if self.neutral is not None else _canonical()[0] * (self._scale or 1.0)
+            res.points = geometry._backproject(res.landmarks_px, ref @ R[2] + tt[2], K)
+            head = (res.points - tt) @ R
         ms["pose"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         res.head = self.filter(head, res.timestamp) if self.filter_on else head
