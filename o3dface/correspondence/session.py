@@ -94,6 +94,7 @@ class PickingSession:
 
     # ---- editing -------------------------------------------------------------------------
     def _push(self, c, suggested=None):
+        """Make one undoable step; a step that changes nothing is not recorded (returns False)."""
         suggested = self.suggested if suggested is None else frozenset(suggested)
         if c == self.c and suggested == self.suggested:
             return False
@@ -103,6 +104,22 @@ class PickingSession:
         self.c, self.suggested = c, suggested
         self._changed()
         return True
+
+    def _step(self, frm, to):
+        """Move from one stack to the other, selecting the first point the step changes
+        (so each undo / redo shows its change on the selected marker)."""
+        before = (self.c, self.suggested)
+        self.c, self.suggested = frm.pop()
+        to.append(before)
+        changed = _changed_points(before, (self.c, self.suggested))
+        if changed:
+            self.selected = changed[0]
+        self._changed()
+        return True
+
+    def changed_by_undo(self):
+        """Indices of the points the next undo would change ([] when there is nothing to undo)."""
+        return _changed_points((self.c, self.suggested), self._undo[-1]) if self._undo else []
 
     def _changed(self):
         self.dirty = True
@@ -167,6 +184,35 @@ class PickingSession:
         self._push(new, proposed)
         return len(proposed)
 
+    def apply_fit(self, fitted):
+        """Take an automatic fit's target vertices as suggestions for every point that is not
+        picked by hand (points the fit could not place, target -1, stay as they are); one
+        undoable step. fitted : Correspondences for this target. Returns how many were suggested.
+        """
+        if fitted.names != self.c.names:
+            raise corr.CorrespondenceError(f"the fit has other control points ({len(fitted)}) than this session "
+                                           f"({len(self.c)})")
+        tv = self.c.target_vertices.copy()
+        hand = {i for i in range(len(tv)) if tv[i] >= 0 and i not in self.suggested}
+        new = set()
+        for i in range(len(tv)):
+            v = int(fitted.target_vertices[i])
+            if i in hand or v < 0 or not 0 <= v < len(self.target[0]):
+                continue
+            tv[i] = v
+            new.add(i)
+        used = {}
+        for i in sorted(range(len(tv)), key=lambda i: i not in hand):   # a vertex once: hand picks win
+            if tv[i] < 0:
+                continue
+            if tv[i] in used:
+                tv[i] = -1
+                new.discard(i)
+            else:
+                used[tv[i]] = i
+        self._push(_with_targets(self.c, tv), (self.suggested - hand) | new)
+        return len(new)
+
     def accept(self, i=None):
         i = self.selected if i is None else self._index(i)
         return self._push(self.c, self.suggested - {i})
@@ -175,20 +221,12 @@ class PickingSession:
         return self._push(self.c, ())
 
     def undo(self):
-        if not self._undo:
-            return False
-        self._redo.append((self.c, self.suggested))
-        self.c, self.suggested = self._undo.pop()
-        self._changed()
-        return True
+        """Undo the last step (selecting the point it changed); False if there is none."""
+        return self._step(self._undo, self._redo) if self._undo else False
 
     def redo(self):
-        if not self._redo:
-            return False
-        self._undo.append((self.c, self.suggested))
-        self.c, self.suggested = self._redo.pop()
-        self._changed()
-        return True
+        """Redo the last undone step (selecting the point it changes); False if there is none."""
+        return self._step(self._redo, self._undo) if self._redo else False
 
     @property
     def can_undo(self):
@@ -274,6 +312,14 @@ def _with_meta(c, meta):
     from dataclasses import replace
 
     return replace(c, meta=meta)
+
+
+def _changed_points(a, b):
+    """Indices whose target, source or suggested status differ between two (c, suggested) states."""
+    (ca, sa), (cb, sb) = a, b
+    diff = (np.asarray(ca.target_vertices) != np.asarray(cb.target_vertices)) | \
+        (np.asarray(ca.source_vertices) != np.asarray(cb.source_vertices))
+    return sorted(set(np.flatnonzero(diff).tolist()) | set(sa ^ sb))
 
 
 def suggested_from_meta(c):

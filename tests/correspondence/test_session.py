@@ -63,6 +63,45 @@ def test_undo_redo_and_a_new_edit_drops_the_redo(session):
     assert session.c.n_picked == 0 and not session.can_undo
 
 
+def test_each_undo_and_redo_selects_the_point_it_changes(session):
+    session.pick_target(10, i=3)
+    session.pick_target(11, i=7)
+    session.select(20)                       # the user has moved on
+    assert session.changed_by_undo() == [7]
+    assert session.undo() and session.selected == 7 and session.status(7) == "unpicked"
+    session.select(0)
+    assert session.undo() and session.selected == 3 and session.status(3) == "unpicked"
+    assert session.redo() and session.selected == 3 and session.c.target_vertices[3] == 10
+    assert session.changed_by_undo() == [3]
+
+
+def test_a_step_that_changes_nothing_is_not_an_undo_step(session):
+    session.pick_target(10, i=0)
+    assert not session.pick_target(10, i=0)  # the same vertex again
+    assert not session.accept(0)             # not a suggestion
+    assert session.undo() and not session.can_undo
+
+
+def test_apply_fit_suggests_the_unpicked_and_keeps_hand_picks(session, truth):
+    session.pick_target(int(truth.target_vertices[5]) + 1, i=5)   # a hand pick the fit disagrees with
+    fitted = truth.with_target(9, -1)                                # the fit could not place point 9
+    n = session.apply_fit(fitted)
+    assert n == 36
+    assert session.c.target_vertices[5] == truth.target_vertices[5] + 1 and session.status(5) == "picked"
+    assert session.status(9) == "unpicked"
+    assert all(session.status(i) == "suggested" for i in range(38) if i not in (5, 9))
+    assert len(set(session.c.target_vertices[session.c.target_vertices >= 0].tolist())) == 37   # no vertex twice
+    assert session.undo() and session.n_picked == 1 and not session.suggested   # one step
+
+
+def test_apply_fit_refuses_another_preset(session, truth):
+    from dataclasses import replace
+
+    other = replace(truth, names=tuple(truth.names[:-1]) + ("x",))
+    with pytest.raises(corr.CorrespondenceError, match="other control points"):
+        session.apply_fit(other)
+
+
 def test_pick_source_and_out_of_range(session):
     session.pick_source(5, i=3)
     assert session.c.source_vertices[3] == 5
