@@ -65,6 +65,8 @@ class TargetState:
     rig_error: str | None = None
     forward: np.ndarray | None = None     # where the face looks and which way is up (mesh
     up: np.ndarray | None = None          # coordinates), from a fit or the asset; None = guess
+    dense: list | None = None             # (source_vertex, target_vertex) pairs from a dense fit
+    controls: str = "38"                  # "38" | "dense": what drives the rig (issue 9)
     _rig_for: object = field(default=None, repr=False)
     _axes: tuple | None = field(default=None, repr=False)
 
@@ -103,11 +105,30 @@ class TargetState:
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.rig_error = f"{self.name}: {exc}"
             return False
-        self.rig, self.rig_error, self._rig_for = rig, None, (c, method, tuple(sorted(options.items())))
+        note = set_rig_controls(rig, self.controls, self.name)
+        self.rig, self.rig_error, self._rig_for = rig, note, (c, method, tuple(sorted(options.items())), self.controls)
         return True
 
     def needs_rebuild(self, method, options):
-        return self._rig_for != (self.session.c, method, tuple(sorted(options.items())))
+        return self._rig_for != (self.session.c, method, tuple(sorted(options.items())), self.controls)
+
+
+CONTROLS = {"38 named points": "38", "every tracked point (dense)": "dense"}
+
+
+def set_rig_controls(rig, controls, name="target"):
+    """Drive `rig` with "38" or "dense" controls (issue 9's `TargetRig.set_controls`); returns
+    None, or a line saying why not (a build without dense driving)."""
+    if controls == "38" and not hasattr(rig, "set_controls"):
+        return None
+    if not hasattr(rig, "set_controls"):
+        return f"{name}: dense controls need a TargetRig with " \
+               "set_controls (not in this build); driving with the 38 points"
+    try:
+        rig.set_controls(controls)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 class AppModel:

@@ -86,6 +86,13 @@ def _method(gui, app, em, w):
     w["sigma"].decimal_precision = 0
     w["sigma"].set_on_value_changed(app.later(app._on_sigma))
     s.add_child(_row(gui, em, gui.Label("RBF sigma (mm)"), w["sigma"]))
+    from .model import CONTROLS
+
+    w["controls"] = gui.Combobox()
+    for label in CONTROLS:
+        w["controls"].add_item(label)
+    w["controls"].set_on_selection_changed(app.later(app._on_controls))
+    s.add_child(_row(gui, em, gui.Label("Controls"), w["controls"]))
     return s
 
 
@@ -114,7 +121,8 @@ def _picking(gui, app, em, w):
                      _button(gui, "Redo", app.later(app._on_redo), w, "redo"),
                      _button(gui, "Clear", app.later(app._on_clear), w, "clear"),
                      _button(gui, "Clear all", app.later(app._on_clear_all), w, "clear_all")))
-    s.add_child(_row(gui, em, _button(gui, "Auto-suggest", app.later(app._on_suggest), w, "suggest"),
+    s.add_child(_row(gui, em, _button(gui, "Auto-fit", app.later(app._on_autofit), w, "autofit"),
+                     _button(gui, "Auto-suggest", app.later(app._on_suggest), w, "suggest"),
                      _button(gui, "Accept", app.later(app._on_accept), w, "accept"),
                      _button(gui, "Accept all", app.later(app._on_accept_all), w, "accept_all")))
     w["pick_hint"] = gui.Label("click the source or the target")

@@ -28,6 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .actions import button_states, import_pp, memory_report, rss_mb, wrap_status
+from .launch import ensure_screen, leave, resolve_renderer, stop_xvfb
+
 __all__ = ["main", "RetargetApp"]
 
 TITLE = "o3dface"
@@ -67,7 +70,7 @@ def main(argv=None):
     from o3dface.cli import UserError
 
     args = _parser().parse_args(argv)
-    xvfb = _ensure_screen(args, UserError)
+    xvfb = ensure_screen(args, UserError)
     from .model import METHODS, AppModel
 
     if args.method not in METHODS:
@@ -93,87 +96,9 @@ def main(argv=None):
             raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
                       paused=args.paused, render_scale=args.render_scale, renderer=resolve_renderer(args.renderer),
-                      report_memory=args.report_memory, on_exit=lambda: _stop_xvfb(xvfb))
+                      report_memory=args.report_memory, on_exit=lambda: stop_xvfb(xvfb))
     code = app.run()
-    _leave(code, xvfb)
-
-
-def _leave(code, xvfb=None):
-    """Exit now with `code`. Open3D 0.20 crashes (SIGSEGV) while tearing its renderer down,
-    after `run()` returns or on `quit()`; every file is written (atomically) before this, so
-    the process leaves without running those destructors."""
-    _stop_xvfb(xvfb)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
-
-
-def resolve_renderer(name):
-    """'scene' or 'cpu' for a --renderer choice ('auto': scene where Open3D can update a
-    tensor mesh in place, i.e. has t.geometry and Scene.UPDATE_POINTS_FLAG / COLORS_FLAG)."""
-    if name in ("scene", "cpu"):
-        return name
-    try:
-        import open3d as o3d
-        import open3d.visualization.rendering as rendering
-
-        ok = hasattr(o3d, "t") and hasattr(rendering.Scene, "UPDATE_POINTS_FLAG") and \
-            hasattr(rendering.Scene, "UPDATE_COLORS_FLAG") and hasattr(o3d.visualization.gui, "SceneWidget")
-    except ImportError:
-        ok = False
-    return "scene" if ok else "cpu"
-
-
-def _has_screen():
-    return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def _ensure_screen(args, UserError):
-    """No screen: with --measure, start Xvfb (when installed) and say so; else one line saying
-    what to do (exit 2). Returns the Xvfb process we started, or None."""
-    import shutil
-
-    if _has_screen():
-        return None
-    if not args.measure or shutil.which("Xvfb") is None:
-        raise UserError("no screen to open a window on (DISPLAY is not set): run it on a desktop, or on a "
-                        "virtual screen with `xvfb-run -a -s '-screen 0 1280x800x24' o3dface app`")
-    proc, display = start_xvfb()
-    if proc is None:
-        raise UserError("no screen (DISPLAY is not set) and Xvfb did not start: try `xvfb-run -a o3dface app`")
-    os.environ["DISPLAY"] = display
-    print(f"o3dface app: no screen: started a virtual one (Xvfb {display}) for --measure", file=sys.stderr)
-    return proc
-
-
-def start_xvfb(screen="1920x1200x24", timeout=20.0):
-    """Start Xvfb on a free display: (process, ':N'), or (None, None) if it did not start."""
-    import subprocess
-
-    r, w = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", screen, "-nolisten", "tcp"],
-                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(w)
-    num, deadline = b"", time.time() + timeout
-    while not num.endswith(b"\n") and time.time() < deadline:
-        chunk = os.read(r, 16)
-        if not chunk:
-            break
-        num += chunk
-    os.close(r)
-    if not num.strip():
-        proc.kill()
-        return None, None
-    return proc, f":{num.decode().strip()}"
-
-
-def _stop_xvfb(proc):
-    if proc is not None and proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except Exception:  # noqa: BLE001 - leaving anyway
-            proc.kill()
+    leave(code, xvfb)
 
 
 def _open_player(args, UserError):
@@ -198,31 +123,6 @@ def _open_player(args, UserError):
     except ValueError as exc:
         raise UserError(str(exc)) from None
     return rec.start(), f"{Path(path).name} (tracked live)"
-
-
-def rss_mb():
-    """This process's resident memory in MB (Linux /proc; 0 where unavailable)."""
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
-    except (OSError, ValueError):
-        return 0.0
-
-
-def memory_report(samples, warmup_s=60.0):
-    """{'samples': [(s, MB)...], 'warmup_s', 'after_warmup_mb', 'end_mb', 'growth_mb',
-    'growth_mb_per_min'} from (seconds, RSS MB) samples; growth counts from the first sample at
-    or after warmup_s (or the middle sample of a shorter run)."""
-    if not samples:
-        return {"samples": []}
-    t = np.array([s[0] for s in samples], float)
-    m = np.array([s[1] for s in samples], float)
-    k = int(np.searchsorted(t, warmup_s)) if t[-1] > warmup_s else len(t) // 2
-    k = min(k, len(t) - 1)
-    span = t[-1] - t[k]
-    return {"samples": [list(s) for s in samples], "warmup_s": float(t[k]), "after_warmup_mb": float(m[k]),
-            "end_mb": float(m[-1]), "growth_mb": round(float(m[-1] - m[k]), 1),
-            "growth_mb_per_min": round(float((m[-1] - m[k]) / span * 60), 1) if span > 0 else None}
 
 
 class RetargetApp:
@@ -304,6 +204,9 @@ class RetargetApp:
         if getattr(self.player, "neutral", None) is not None and not hasattr(self.player, "tracker"):
             self.model.neutral = np.asarray(self.player.neutral, np.float64)
         self.worker = RetargetWorker(self.model, self._deliver, draw=self.renderer).start()
+        from .autofit import AutoFit
+
+        self.autofit = AutoFit(lambda fn: app.post_to_main_thread(win, lambda: self._guard(fn)))
         notes = [t.note for t in self.model.targets if t.note]
         self._message = "; ".join(notes)
         self._refresh_picking()
@@ -379,7 +282,7 @@ class RetargetApp:
         """Window closed: everything is autosaved already; leave with code 0 (not Open3D's
         teardown crash)."""
         self._shutdown()
-        _leave(0)
+        leave(0)
         return True
 
     # ---- frames --------------------------------------------------------------------------
@@ -420,7 +323,7 @@ class RetargetApp:
         if self.measure and now > self.measure:
             self._report_measure()
             self._shutdown()
-            _leave(0)
+            leave(0)
         if self._want_redraw:          # returning True is what reliably redraws the window here
             self._want_redraw = False
             return True
@@ -499,7 +402,9 @@ class RetargetApp:
         w["perf"].text = (f"track {med(st['track']):.0f} ms  deform {med(st['deform']):.1f} ms  "
                           f"draw {med(st['render']):.0f} ms  {fps:.1f} fps")
         errs = self.model.errors() + [e for e in (self.worker.error, getattr(self.player, "error", None)) if e]
-        w["status"].text = (self._message + ("  " if self._message and errs else "") + "; ".join(errs))[:160]
+        w["status"].text = wrap_status(self._message + ("  " if self._message and errs else "") + "; ".join(errs))
+        if self.autofit.running:
+            w["pick_hint"].text = self.autofit.progress_text
 
     # ---- recording -----------------------------------------------------------------------
     def _on_play(self):
@@ -548,6 +453,14 @@ class RetargetApp:
     def _on_method(self, text, index):
         self.model.method = text
         self.worker.rebuild()
+
+    def _on_controls(self, text, index):
+        from .model import CONTROLS
+
+        for t in self.model.targets:
+            t.controls = CONTROLS[text]
+        self.worker.rebuild()
+        self._message = f"controls: {text}"
 
     def _on_sigma(self, value):
         self.model.sigma = float(value)
@@ -627,9 +540,10 @@ class RetargetApp:
                 v.set_markers(tc.target_vertices, tcol, selected=sel, labels={sel: tc.names[sel]})
             else:
                 v.set_markers(tc.target_vertices, tcol)
-        self.w["undo"].enabled = s.can_undo
-        self.w["redo"].enabled = s.can_redo
-        self.w["pick_hint"].text = f"{c.names[sel]}: click it on {self.target.name}"
+        for key, on in button_states(s, autofit_running=bool(self.autofit.running)).items():
+            self.w[key].enabled = on
+        self.w["pick_hint"].text = (self.autofit.progress_text if self.autofit.running
+                                    else f"{c.names[sel]}: click it on {self.target.name}")
         self._want_redraw = True
         self.window.post_redraw()
 
@@ -643,10 +557,30 @@ class RetargetApp:
         self._after_edit()
 
     def _on_undo(self):
-        self._edit(lambda s: s.undo())
+        self._edit(lambda s: self._say_step("undid", s, s.undo()))
 
     def _on_redo(self):
-        self._edit(lambda s: s.redo())
+        self._edit(lambda s: self._say_step("redid", s, s.redo()))
+
+    def _say_step(self, verb, s, done):
+        self._message = f"{verb}: {s.names[s.selected]} ({s.status(s.selected)})" if done else f"nothing to {verb[:-1]}"
+
+    def _on_autofit(self):
+        """Fit the active target automatically in a worker (issue 9's fit); results arrive as
+        suggestions to accept or correct."""
+        t = self.target
+        if not self.autofit.start(t, on_done=lambda msg: self._autofit_done(t, msg),
+                                  dense=t.controls == "dense"):
+            self._message = f"Auto-fit is already running on {self.autofit.running}"
+            return
+        self._message = f"Auto-fit {t.name}: running (the picker stays usable)"
+        self._refresh_picking()
+
+    def _autofit_done(self, t, message):
+        self._message = message
+        k = self.model.targets.index(t)
+        self.target_views[k].set_axes(t.view_axes())     # the fit says where the face looks
+        self._after_edit()
 
     def _on_clear(self):
         self._edit(lambda s: s.clear())
@@ -710,18 +644,16 @@ class RetargetApp:
     def _on_export_pp(self):
         t = self.target
         path = t.path.with_suffix(".pp")
-        t.session.export_pp(path, mesh_name=t.name)
+        try:
+            t.session.export_pp(path, mesh_name=t.name)
+        except OSError as exc:
+            self._message = f"cannot write {path}: {exc.strerror or exc}"
+            return
         self._message = f"wrote {path.name}"
 
     def _on_import_pp(self):
         def done(path):
-            from o3dface.correspondence.pp import MeshlabPPError
-
-            try:
-                self.target.session.import_pp(path)
-                self._message = f"imported {Path(path).name}"
-            except MeshlabPPError as exc:
-                self._message = str(exc)
+            self._message = import_pp(self.target.session, path)
             self._after_edit()
         self._dialog("open", "Import MeshLab picked points", [(".pp", "MeshLab picked points (.pp)")], done)
 
