@@ -163,6 +163,45 @@ def _visible_vertex(view, V, F, near_px):
     return int(tri[np.argmin(np.linalg.norm(V[tri] - hit, axis=1))])
 
 
+def _wm_delete(display_name, window_id):
+    """Send WM_DELETE_WINDOW to a window, as a window manager's close button does."""
+    import ctypes
+    import ctypes.util
+
+    x = ctypes.cdll.LoadLibrary(ctypes.util.find_library("X11"))
+    x.XOpenDisplay.restype = ctypes.c_void_p
+    x.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x.XFlush.argtypes = [ctypes.c_void_p]
+    x.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    x.XInternAtom.restype = ctypes.c_ulong
+    x.XInternAtom.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int]
+    d = x.XOpenDisplay(display_name.encode())
+    if not d:
+        raise RuntimeError(f"cannot open display {display_name}")
+    protocols = x.XInternAtom(d, b"WM_PROTOCOLS", 0)
+    delete = x.XInternAtom(d, b"WM_DELETE_WINDOW", 0)
+
+    class XClientMessageEvent(ctypes.Structure):
+        _fields_ = [("type", ctypes.c_int), ("serial", ctypes.c_ulong), ("send_event", ctypes.c_int),
+                    ("display", ctypes.c_void_p), ("window", ctypes.c_ulong), ("message_type", ctypes.c_ulong),
+                    ("format", ctypes.c_int), ("data", ctypes.c_long * 5)]
+
+    class XEvent(ctypes.Union):
+        _fields_ = [("xclient", XClientMessageEvent), ("pad", ctypes.c_long * 24)]
+
+    ev = XEvent()
+    ev.xclient.type = 33               # ClientMessage
+    ev.xclient.window = window_id
+    ev.xclient.message_type = protocols
+    ev.xclient.format = 32
+    ev.xclient.data[0] = delete
+    ev.xclient.data[1] = 0             # CurrentTime
+    x.XSendEvent.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_int, ctypes.c_long, ctypes.c_void_p]
+    x.XSendEvent(d, window_id, 0, 0, ctypes.byref(ev))
+    x.XFlush(d)
+    x.XCloseDisplay(d)
+
+
 def _stop(app, log):
     """End the app subprocess (SIGTERM, then kill after 10 s) and close its log."""
     app.send_signal(signal.SIGTERM)
@@ -273,16 +312,23 @@ def test_pick_a_pair_save_and_play(display, tmp_path):
         f0 = s["frame"]
         s1 = _click_until(display, px_ + pw_ / 2, py_ + ph_ / 2, state,
                           lambda s: s["frame"] is not None and s["frame"] > f0 + 5, "playback", timeout=40)
-        a = _shot(display, "03-playing-a.png")
-        # the expressions ease in and out: wait for a frame whose shape differs from the first
-        src = ExpressionSource()
-        shape_a = src.frame(s1["frame"]).head
-        s2 = _wait(state, lambda s: np.abs(src.frame(s["frame"]).head - shape_a).max() > 4.0, 60, "another shape")
-        time.sleep(0.3)
-        b = _shot(display, "04-playing-b.png")
+        # the expressions ease in and out (about a second each): over four seconds of play,
+        # some frame of target-a differs from the first one shot
         x, y, w, h = s["views"]["target-a"]["rect"]
-        diff = np.abs(a[y:y + h, x:x + w] - b[y:y + h, x:x + w]).sum(axis=2)
-        assert (diff > 30).mean() > 0.002, "target-a did not change between two frames"
+        a = _shot(display, "03-playing-a.png")
+        best, b = 0.0, None
+        for k in range(8):
+            time.sleep(0.5)
+            img = _shot(display, "04-playing-b.png")
+            diff = np.abs(a[y:y + h, x:x + w] - img[y:y + h, x:x + w]).sum(axis=2)
+            if (diff > 30).mean() > best:
+                best, b = float((diff > 30).mean()), img
+        assert best > 0.002, f"target-a did not change while playing (at most {best:.4f} of its pixels)"
+        import cv2
+
+        cv2.imwrite(str(ART / "04-playing-b.png"), b[:, :, ::-1].astype(np.uint8))
+        s2 = _state(state)
+        assert s2["frame"] != s1["frame"]
         print(json.dumps(s2["summary"]))
     finally:
         _stop(app, log)
@@ -320,3 +366,34 @@ def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path
         print(json.dumps(s2["summary"]))
     finally:
         _stop(app, log)
+
+
+@pytest.mark.parametrize("renderer", ["scene", "cpu"])
+def test_measure_reports_and_exits_with_code_0(display, tmp_path, renderer):
+    env = {**os.environ, "DISPLAY": display, "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    r = subprocess.run([sys.executable, "-m", "o3dface", "app", "--synthetic", "--measure", "6", "--report-memory",
+                        "--size", "900x560", "--renderer", renderer, "--picks-dir", str(tmp_path / "picks")],
+                       env=env, cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-2000:]                # was 139: a crash in Open3D's teardown
+    summary = json.loads([x for x in r.stdout.splitlines() if x.startswith("{")][-1])
+    assert summary["renderer"] == renderer and summary["frames_shown"] >= 5 and summary["fps"] > 0
+    assert len(summary["memory"]["samples"]) >= 2 and summary["memory"]["samples"][0][1] > 50
+
+
+def test_closing_the_window_exits_with_code_0(display, tmp_path):
+    state = tmp_path / "state.json"
+    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
+           "OMP_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--size", "900x560",
+                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    try:
+        _wait(state, lambda s: s["frames_shown"] >= 3, 120, "frames")
+        _window_origin(display)
+        wid = int(_x(display, "search", "--name", "^o3dface$").split()[0])
+        _wm_delete(display, wid)                               # what a window manager's close button sends
+        assert app.wait(30) == 0
+    finally:
+        if app.poll() is None:
+            app.kill()
+        log.close()
