@@ -24,8 +24,20 @@ controls with no fall-off (measured by `o3dface evaluate quality`: worse than RB
 the controls). `anchors="boundary"` holds the mesh's open boundary (for a face-area mesh:
 the cut around the neck, ears and scalp) at rest, the usual region-of-interest set-up of
 Laplacian editing; an array of vertex ids holds those instead. Anchors are hard (exact zero
-displacement); a control on an anchor stays a control. Default "none", the paper's set-up
-(and the one under which a translation of all controls translates the mesh).
+displacement); a control on an anchor stays a control. anchors="none" with falloff="none" is
+the paper's set-up (a translation of all controls translates the mesh) and is refused: on a
+whole head it moves the back of the head with the face (worse than the nearest-control
+baseline, measured). `anchors="boundary"` is demoted: on a closed head there is no boundary,
+and where the rim runs near the controls (open eyes and mouth, a tight mask whose rim moves
+with the expression) holding it is worse than the baseline (measured), so it is refused there.
+`falloff` ('auto' or the fade end in controls' spreads, o3dface.deform.falloff) holds every
+vertex farther along the surface from the nearest control than the fade end, so the motion
+decays to rest over a distance set by the face itself, on heads, busts and masks alike.
+`mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
+bridge the lips, so a stitched or touching mouth opens.
+
+Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
+system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
 
 Documented repairs (never NaN): a triangle with 2 * area <= 1e-8 * (longest edge)^2 (zero-length
 edges, zero or straight angles) adds nothing to the convex / cotan weights; a vertex left with
@@ -40,6 +52,7 @@ import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._graph import boundary_vertices, unique_edges
+from ._surface import resolve_surface
 from .base import LinearDeformer, prepare
 from .units import resolve_unit
 
@@ -135,21 +148,26 @@ class LaplacianDeformer(LinearDeformer):
 
     V : (n, 3) float rest vertices.  F : (m, 3) int triangles.  controls : (k,) int vertex ids.
     Options: weights ('convex' default, 'uniform', 'cotan'), anchors ('none' default,
-    'boundary', or (a,) int vertex ids held at rest), w (soft constraint weight;
+    'boundary' (refused where the rim runs near the controls), or (a,) int vertex ids held at
+    rest), falloff ('auto' default, or the fade end in controls' spreads: vertices beyond it
+    are held at rest; 'none', the paper's set-up, only with anchors), mouth ('none'
+    default, 'auto', {name: vertex id}: cut the lips apart), control_names (for mouth='auto';
+    default the mpeg4-38 order for k = 38), w (soft constraint weight;
     default: the smallest that lands every control within 1% of the largest control
     displacement), hard (bool: controls exact, default False), unit (recorded only: the
     Laplacian is scale-free). `control_tolerance` gives the bound for the w in use.
     """
 
     name = "laplacian"
-    OPTIONS = ("weights", "anchors", "w", "hard", "unit")
-    DEFAULTS = {"weights": "convex", "anchors": "none", "w": None, "hard": False, "unit": None}
-    CHOICES = {"weights": WEIGHTS, "anchors": ("none", "boundary")}
+    OPTIONS = ("weights", "anchors", "falloff", "mouth", "control_names", "w", "hard", "unit")
+    DEFAULTS = {"weights": "convex", "anchors": "none", "falloff": "auto", "mouth": "none",
+                "control_names": None, "w": None, "hard": False, "unit": None}
+    # for choosers: what works on any face ('boundary', falloff='none' are refused on most)
+    CHOICES = {"weights": WEIGHTS, "anchors": ("none",), "falloff": ("auto",), "mouth": ("none", "auto")}
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp
         from scipy.sparse.csgraph import connected_components
-        from scipy.sparse.linalg import splu
 
         check_options(self.name, options, self.OPTIONS)
         V, F, controls = prepare(V, F, controls, self.name)
@@ -162,9 +180,11 @@ class LaplacianDeformer(LinearDeformer):
             w = check_positive(self.name, "w", w)
         unit = resolve_unit(self.name, V, options.get("unit"))
         n, k = len(V), len(controls)
+        surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
+        Fc = surf.F_cut
 
-        L = laplacian_matrix(V, F, weights)
-        E = unique_edges(F, n)
+        L = laplacian_matrix(V, Fc, weights)
+        E = unique_edges(Fc, n)
         A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
         _, comp = connected_components(A, directed=False)
         movable = np.isin(comp, comp[controls])
@@ -173,6 +193,14 @@ class LaplacianDeformer(LinearDeformer):
         anchor_ids, anchors_opt = _anchors(self.name, options.get("anchors", "none"), F, n)
         is_anchor = np.zeros(n, bool)
         is_anchor[anchor_ids] = True
+        if anchors_opt == "boundary":
+            _check_boundary_far(self.name, V, F, controls, anchor_ids)
+        elif anchors_opt == "none" and surf.falloff is None:
+            raise DeformError(f"{self.name}: falloff='none' with no anchors holds nothing but the controls, so the "
+                              "whole mesh follows them with no fall-off (worse than the nearest-control baseline "
+                              "on whole heads, measured); use falloff='auto' or give anchors")
+        if surf.falloff is not None:
+            is_anchor |= ~(surf.dist <= surf.d1)
         free = np.flatnonzero(movable & ~is_ctrl & ~is_anchor)
         K = (L.T @ L).tocsr()
         Rh = np.zeros((n, k))
@@ -181,16 +209,12 @@ class LaplacianDeformer(LinearDeformer):
             K_F = K[free]
             K_FF = K_F[:, free].tocsc()
             K_FC = K_F[:, controls].toarray()
-            try:
-                # K_FF is SPD: symmetric ordering, no pivoting (3x faster than the default, measured)
-                lu = splu(K_FF, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                          options={"SymmetricMode": True})
-            except RuntimeError as exc:
-                raise DeformError(f"{self.name}: the Laplacian system is singular for this mesh ({exc})") from None
-            Rh[free] = -lu.solve(K_FC)
+            solve, solver = spd_solver(K_FF, self.name)
+            Rh[free] = -solve(K_FC)
         Kc = (K[controls] @ Rh)  # (k, k) = K_CC + K_CF X: the Schur complement
         info = {"free": int(len(free)), "fixed": int(n - len(free) - k),
-                "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl))}
+                "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl)),
+                "solver": solver if len(free) else None, **surf.info()}
         if hard:
             R, tol, self.exact_controls = Rh, 0.0, True
             w_used = None
@@ -201,9 +225,54 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
-        super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, "w": w_used,
-                                          "hard": bool(hard), "unit": unit},
+        super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, **surf.options(),
+                                          "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
+
+
+def spd_solver(A, name="laplacian"):
+    """(solve, solver name) for a sparse symmetric positive definite A (CSC): solve(B) = A^-1 B.
+
+    CHOLMOD (scikit-sparse) when it imports, else SuperLU with a symmetric ordering and no
+    pivoting (3x faster than SuperLU's default on these systems, measured).
+    """
+    try:
+        from sksparse.cholmod import CholmodError, cholesky
+    except ImportError:
+        cholesky = None
+    if cholesky is not None:
+        try:
+            f = cholesky(A.tocsc())
+        except CholmodError as exc:
+            raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
+        return f, "cholmod"
+    from scipy.sparse.linalg import splu
+
+    try:
+        lu = splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    except RuntimeError as exc:
+        raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
+    return lu.solve, "superlu"
+
+
+def _check_boundary_far(name, V, F, controls, rim):
+    """Refuse anchors='boundary' where the open rim runs close to the controls (open eyes, an
+    open mouth, a tight mask's edge: rims that move with the face)."""
+    from scipy.spatial import cKDTree
+
+    from .falloff import INNER, AUTO_FALLOFF, control_spread
+
+    rim = np.setdiff1d(rim, controls)
+    if not len(rim):
+        return
+    d, j = cKDTree(V[controls]).query(V[rim])
+    reach = INNER * AUTO_FALLOFF * control_spread(V, controls)
+    if d.min() < reach:
+        i = int(np.argmin(d))
+        raise DeformError(f"{name}: anchors='boundary' would hold the mesh's open rim at rest where it runs "
+                          f"{d[i]:.3g} mesh units from control {int(j[i])} (open eyes or mouth, or a tight "
+                          f"mask's edge: they move with the face; worse than the nearest-control baseline, "
+                          f"measured); use falloff='auto'")
 
 
 def _anchors(name, anchors, F, n):

@@ -26,7 +26,7 @@ import numpy as np
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._graph import unique_edges
 from .base import LinearDeformer, prepare
-from .rbf import KERNELS, RBF_OPTIONS, rbf_response, resolve_rbf_options
+from .rbf import RBF_OPTIONS, check_amplification, rbf_response, resolve_rbf_options, surface_response
 
 __all__ = ["RegionRBFDeformer", "default_regions", "blend_weights", "REGION_NAMES"]
 
@@ -104,15 +104,16 @@ class RegionRBFDeformer(LinearDeformer):
     Options: regions ((n,) int labels 0 top / 1 middle / 2 bottom; default: split by height,
     see `default_regions`), blend ('smooth' default, seam-free; 'none' = the paper's hard
     split), overlap (mm, default 25: width of the smooth blend outside each region), and rbf's
-    kernel, sigma, affine, unit. Each region needs at least 1 control (4 off one plane with
+    kernel, sigma, affine, unit, falloff, mouth, control_names (the blend's surface distances
+    are measured on the mouth-cut surface too). Each region needs at least 1 control (4 off one plane with
     affine). Controls land exactly on their targets in both modes.
     """
 
     name = "rbf-regions"
     OPTIONS = ("regions", "blend", "overlap") + RBF_OPTIONS
     DEFAULTS = {"regions": None, "blend": "smooth", "overlap": 25.0, "kernel": "exp", "sigma": 64.0,
-                "affine": None, "unit": None}
-    CHOICES = {"blend": BLENDS, "kernel": KERNELS}
+                "affine": None, "unit": None, "falloff": "auto", "mouth": "none", "control_names": None}
+    CHOICES = {"blend": BLENDS, "kernel": ("exp",), "falloff": ("auto", "none"), "mouth": ("none", "auto")}
 
     def __init__(self, V, F, controls, **options):
         check_options(self.name, options, self.OPTIONS)
@@ -120,13 +121,14 @@ class RegionRBFDeformer(LinearDeformer):
         regions = options.pop("regions", None)
         blend = check_choice(self.name, "blend", options.pop("blend", "smooth"), BLENDS)
         overlap = check_positive(self.name, "overlap", options.pop("overlap", 25.0))
-        opts = resolve_rbf_options(self.name, V, **options)
+        opts = resolve_rbf_options(self.name, V, **{k: v for k, v in options.items()
+                                                     if k in ("kernel", "sigma", "affine", "unit")})
+        surf, Xmm, mouth = surface_response(self.name, V, F, controls, opts, options)
         source = "given"
         if regions is None:
             labels, source = default_regions(V, controls), "height split"
         else:
             labels = check_regions(regions, len(V), self.name)
-        Xmm = V * opts["unit"]
         clab = labels[controls]
         n, k = len(V), len(controls)
         fields = np.zeros((3, n, k))
@@ -141,13 +143,14 @@ class RegionRBFDeformer(LinearDeformer):
                 raise DeformError(f"{self.name}: region '{rname}' has {len(cols)} controls; "
                                   "affine=True needs at least 4")
             Rr, conds[rname] = rbf_response(Xmm, Xmm[controls[cols]], opts["kernel"], opts["sigma"],
-                                            opts["affine"], f"{self.name} ({rname})")
+                                            opts["affine"], f"{self.name} ({rname})", mouth=mouth,
+                                            sides=None if mouth is None else (mouth.sides, mouth.sides[controls[cols]]))
             fields[r][:, cols] = Rr
-        info = {"cond": conds, "regions_from": source}
+        info = {"cond": conds, "regions_from": source, **surf.info()}
         if blend == "none":
             R = fields[labels, np.arange(n)]
         else:
-            W = blend_weights(V, F, labels, overlap, opts["unit"])
+            W = blend_weights(V, surf.F_cut, labels, overlap, opts["unit"])
             R = np.einsum("nr,rnk->nk", W, fields)
             M = R[controls]
             condM = float(np.linalg.cond(M))
@@ -156,7 +159,12 @@ class RegionRBFDeformer(LinearDeformer):
                                   f"(condition {condM:.3g}); use a smaller overlap")
             R = np.linalg.solve(M.T, R.T).T
             info["cond_blend"] = condM
+        info["amplification"] = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls],
+                                                    mouth is not None)
+        fade = surf.fade()
+        if fade is not None:
+            R = R * fade[:, None]
         self.labels = labels
         self.labels.setflags(write=False)
-        super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts,
+        super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts, **surf.options(),
                                           "regions": source}, R, info=info)

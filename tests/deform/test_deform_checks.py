@@ -66,13 +66,32 @@ def test_nan_and_misshapen_meshes(name, mesh):
 
 
 @pytest.mark.parametrize("name, option, message", [
-    ("rbf", {"kernal": "exp"}, "rbf: unknown option 'kernal'; known: kernel, sigma, affine, unit"),
+    ("rbf", {"kernal": "exp"},
+     "rbf: unknown option 'kernal'; known: kernel, sigma, affine, unit, falloff, mouth, control_names"),
     ("rbf", {"kernel": "cubic"},
      "rbf: kernel must be one of 'exp', 'gaussian', 'thin-plate', 'multiquadric', got 'cubic'"),
     ("rbf", {"sigma": -1}, "rbf: sigma must be a positive number, got -1"),
     ("rbf", {"sigma": "wide"}, "rbf: sigma must be a positive number, got 'wide'"),
     ("rbf", {"affine": "yes"}, "rbf: affine must be True or False, got 'yes'"),
-    ("rbf", {"kernel": "thin-plate", "affine": False}, "rbf: kernel 'thin-plate' needs affine=True"),
+    ("rbf", {"kernel": "thin-plate", "affine": False},
+     "rbf: kernel 'thin-plate' needs affine=True (it is only conditionally positive definite: without the "
+     "affine term the interpolant is ill-posed)"),
+    ("rbf", {"kernel": "multiquadric", "affine": False},
+     "rbf: kernel 'multiquadric' needs affine=True (it is only conditionally positive definite: without the "
+     "affine term the interpolant is ill-posed)"),
+    ("rbf", {"affine": True, "falloff": "none"},
+     "rbf: affine=True needs a fall-off: with falloff='none' the affine term carries the forehead, scalp and "
+     "neck along with the face (worse than the nearest-control baseline, measured); use falloff='auto'"),
+    ("rbf", {"falloff": 0}, "rbf: falloff must be 'auto', 'none' or a positive number (fade end in units of "
+                            "the controls' spread), got 0"),
+    ("rbf", {"falloff": "far"}, "rbf: falloff must be 'auto', 'none' or a positive number (fade end in units "
+                                "of the controls' spread), got 'far'"),
+    ("rbf", {"mouth": "cut"}, "rbf: mouth must be 'auto', 'none' or {name: vertex id} for inner_lip_corner_l, "
+                              "inner_lip_corner_r, inner_upper_lip, inner_lower_lip, got 'cut'"),
+    ("laplacian", {"falloff": "none"},
+     "laplacian: falloff='none' with no anchors holds nothing but the controls, so the whole mesh follows them "
+     "with no fall-off (worse than the nearest-control baseline on whole heads, measured); use falloff='auto' "
+     "or give anchors"),
     ("rbf", {"unit": "inch"}, "rbf: unit must be mm per mesh unit or one of 'mm', 'cm', 'm', got 'inch'"),
     ("rbf", {"unit": 0}, "rbf: unit must be a positive number, got 0"),
     ("rbf-regions", {"blend": "soft"}, "rbf-regions: blend must be one of 'smooth', 'none', got 'soft'"),
@@ -81,7 +100,8 @@ def test_nan_and_misshapen_meshes(name, mesh):
      "laplacian: weights must be one of 'convex', 'uniform', 'cotan', got 'mvc'"),
     ("laplacian", {"w": 0}, "laplacian: w must be a positive number, got 0"),
     ("laplacian", {"hard": 1}, "laplacian: hard must be True or False, got 1"),
-    ("laplacian", {"sigma": 3}, "laplacian: unknown option 'sigma'; known: weights, anchors, w, hard, unit"),
+    ("laplacian", {"sigma": 3}, "laplacian: unknown option 'sigma'; known: weights, anchors, falloff, mouth, "
+                                "control_names, w, hard, unit"),
 ])
 def test_bad_options(mesh, name, option, message):
     V, F, c = mesh

@@ -7,14 +7,17 @@ import pytest
 
 from o3dface.deform import DEFORMERS, DeformError, make_deformer
 
-# (name, options, reproduces a rigid translation of all controls exactly)
+# (name, options, reproduces a rigid translation of all controls exactly: everywhere without
+# fall-off, where the fall-off leaves the field whole with it)
 VARIANTS = [
-    ("rbf", {}, False), ("rbf-regions", {}, False), ("laplacian", {}, True),
-    ("rbf", {"affine": True}, True), ("rbf", {"kernel": "gaussian", "sigma": 40}, False),
-    ("rbf", {"kernel": "thin-plate"}, True), ("rbf", {"kernel": "multiquadric"}, False),
-    ("rbf-regions", {"blend": "none"}, False), ("rbf-regions", {"affine": True}, True),
-    ("laplacian", {"hard": True}, True), ("laplacian", {"weights": "uniform"}, True),
-    ("laplacian", {"weights": "cotan"}, True),
+    ("rbf", {}, False), ("rbf-regions", {}, False), ("laplacian", {}, False),
+    ("rbf", {"falloff": "none"}, False), ("rbf", {"affine": True}, True),
+    ("rbf", {"kernel": "thin-plate"}, True), ("rbf", {"kernel": "multiquadric", "sigma": 10.0}, True),
+    ("rbf", {"sigma": 30.0, "mouth": "auto"}, False),
+    ("rbf-regions", {"blend": "none"}, False), ("rbf-regions", {"falloff": "none"}, False),
+    ("laplacian", {"hard": True}, False), ("laplacian", {"weights": "uniform"}, False),
+    ("laplacian", {"weights": "cotan"}, False), ("laplacian", {"mouth": "auto"}, False),
+    ("laplacian", {"falloff": "none", "anchors": np.array([0, 1, 2])}, False),
 ]
 IDS = [f"{n}-{','.join(f'{k}={v}' for k, v in o.items()) or 'default'}" for n, o, _ in VARIANTS]
 
@@ -57,7 +60,10 @@ def test_attributes(built, face):
     assert d.response.shape == (len(t.V), len(c)) and d.response.dtype == np.float32
     assert d.options["unit"] == 1.0
     for key, value in opts.items():
-        assert d.options[key] == value
+        if key == "anchors" and not isinstance(value, str):
+            assert d.options[key] == f"{len(value)} vertices"
+        else:
+            assert d.options[key] == value
     assert not d.rest.flags.writeable and not d.response.flags.writeable
 
 
@@ -101,10 +107,18 @@ def test_translation_moves_the_whole_mesh(built, face):
     name, opts, d = built
     shift = np.array([3.0, -2.0, 5.0])
     out = d(np.tile(shift, (len(c), 1)))
-    moved = np.abs(out - (t.V + shift)).max()
+    if d.options["falloff"] == "none":
+        whole = np.ones(len(t.V), bool)
+    else:   # the far mesh fades to rest exactly; near the controls the field is whole
+        from o3dface.deform.falloff import INNER, falloff_distances
+
+        dist, d1 = falloff_distances(t.V, t.F, c, 1.0)
+        assert (dist > d1).sum() > 50 and np.array_equal(out[dist > d1], t.V[dist > d1])
+        whole = dist <= INNER * d1
+    moved = np.abs(out[whole] - (t.V[whole] + shift)).max()
     if d.translates:
         assert moved < 1e-4
-    elif name == "rbf" and not opts:  # the paper's RBF without affine term does not translate
+    elif name == "rbf" and opts == {"falloff": "none"}:  # the paper's RBF without affine term does not translate
         assert moved > 0.1
 
 

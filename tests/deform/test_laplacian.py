@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from o3dface.deform import make_deformer
+from o3dface.deform import DeformError, make_deformer
 from o3dface.deform.laplacian import edge_weights, laplacian_matrix
 
 
@@ -45,14 +45,18 @@ def test_cotan_weights_are_clamped_and_symmetric():
 def test_soft_solution_is_the_papers_least_squares(face):
     """R from the Schur complement equals a direct solve of eqs. (4)-(7)'s normal equations."""
     t, c = face
-    d = make_deformer("laplacian", t.V, t.F, c)
+    held = np.setdiff1d(np.arange(0, len(t.V), 7), c)   # some vertices held at rest, nothing else
+    d = make_deformer("laplacian", t.V, t.F, c, anchors=held, falloff="none")
     D = (t.expression("sad") - t.V)[c]
     L = laplacian_matrix(t.V, t.F, "convex")
     n, k, w = len(t.V), len(c), d.options["w"]
     S = sp.coo_matrix((np.ones(k), (np.arange(k), c)), shape=(k, n))
-    A = (L.T @ L + w * w * S.T @ S).tocsc()
-    delta = L @ t.V
-    V_direct = sp.linalg.spsolve(A, L.T @ delta + w * w * S.T @ (t.V[c] + D))
+    A = (L.T @ L + w * w * S.T @ S).tocsr()
+    b = L.T @ (L @ t.V) + w * w * S.T @ (t.V[c] + D)
+    free = np.setdiff1d(np.arange(n), held)          # the held vertices are hard: eliminate them
+    V_direct = t.V.copy()
+    rhs = b[free] - A[free][:, held] @ t.V[held]
+    V_direct[free] = sp.linalg.spsolve(A[free][:, free].tocsc(), rhs)
     np.testing.assert_allclose(d(D), V_direct, atol=1e-4)
 
 
@@ -104,24 +108,41 @@ def test_a_control_on_an_isolated_vertex_moves_alone(grid):
     np.testing.assert_allclose(out[:-1], V, atol=1e-6)
 
 
-def test_boundary_anchors_hold_the_rim_and_beat_the_free_solve_on_a_real_expression(face):
+def test_boundary_anchors_are_refused_where_the_rim_moves_with_the_face(face, grid):
+    t, controls = face   # the sample's rim includes the open eyes and mouth, next to controls
+    with pytest.raises(DeformError) as e:
+        make_deformer("laplacian", t.V, t.F, controls, anchors="boundary")
+    assert str(e.value).startswith("laplacian: anchors='boundary' would hold the mesh's open rim at rest where "
+                                   "it runs ") and str(e.value).endswith("use falloff='auto'")
+    # a rim far from every control is held (a patch with the controls in its middle)
+    V, F, _ = grid
+    mid = np.flatnonzero(np.linalg.norm(V[:, :2], axis=1) < 25)[::3]
+    held = make_deformer("laplacian", V, F, mid, anchors="boundary", falloff="none")
     from o3dface.deform._graph import boundary_vertices
 
-    t, controls = face
-    rim = boundary_vertices(t.F, len(t.V))
-    assert 100 < len(rim) < 400  # the face-area cut: neck, ears, scalp
-    free = make_deformer("laplacian", t.V, t.F, controls)
-    held = make_deformer("laplacian", t.V, t.F, controls, anchors="boundary")
-    assert held.options["anchors"] == "boundary" and held.info["anchored"] == len(set(rim) - set(controls))
+    rim = boundary_vertices(F, len(V))
+    out = held(np.ones((len(mid), 3)))
+    assert held.options["anchors"] == "boundary" and np.array_equal(out[rim], V[rim])
+
+
+def test_falloff_holds_the_far_head_at_rest_and_beats_the_papers_free_solve():
+    from o3dface.evaluate.quality.topology import load_topology
+
+    T = load_topology("target-a", "head")
+    t, c = T.target, T.controls
+    d = make_deformer("laplacian", t.V, t.F, c)               # falloff='auto', the default
+    paper = make_deformer("laplacian", t.V, t.F, c, falloff="none", anchors=np.array([0]))
     truth = t.expression("surprise")
-    D = truth[controls] - t.V[controls]
-    out = held(D)
-    np.testing.assert_allclose(out[np.setdiff1d(rim, controls)], t.V[np.setdiff1d(rim, controls)], atol=1e-9)
-    scale = np.abs(D).max()
-    assert np.abs(out[controls] - truth[controls]).max() <= 0.011 * scale
-    err_free = np.linalg.norm(free(D) - truth, axis=1).mean()
-    err_held = np.linalg.norm(out - truth, axis=1).mean()
-    assert err_held < 0.8 * err_free
+    D = truth[c] - t.V[c]
+    out = d(D)
+    from o3dface.deform.falloff import falloff_distances
+
+    dist, d1 = falloff_distances(t.V, t.F, c, 1.0)
+    far = dist > d1
+    assert far.sum() > 1000 and np.array_equal(out[far], t.V[far])    # the back of the head stays
+    err = np.linalg.norm(out - truth, axis=1).mean()
+    err_paper = np.linalg.norm(paper(D) - truth, axis=1).mean()
+    assert err < 0.5 * err_paper
 
 
 def test_anchor_ids_and_their_errors(grid):

@@ -34,7 +34,14 @@ def test_affine_term_reproduces_an_affine_motion(face):
     A = np.array([[0.02, 0.01, 0.0], [0.0, -0.03, 0.01], [0.01, 0.0, 0.02]])
     D = t.V[c] @ A.T + [1.0, 2.0, -1.0]
     d = make_deformer("rbf", t.V, t.F, c, affine=True)
-    np.testing.assert_allclose(d(D), t.V + t.V @ A.T + [1.0, 2.0, -1.0], atol=1e-3)
+    # exactly where the fall-off leaves the field whole (near the controls), faded beyond
+    from o3dface.deform.falloff import INNER, falloff_distances
+
+    dist, d1 = falloff_distances(t.V, t.F, c, 1.0)
+    inner, far = dist <= INNER * d1, dist > d1
+    assert inner.sum() > 300 and far.sum() > 50
+    np.testing.assert_allclose(d(D)[inner], (t.V + t.V @ A.T + [1.0, 2.0, -1.0])[inner], atol=1e-3)
+    assert np.array_equal(d(D)[far], t.V[far])
 
 
 def test_sigma_controls_how_far_motion_reaches(face):

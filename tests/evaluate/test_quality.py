@@ -19,7 +19,10 @@ def test_metrics_of_known_errors(geo_a):
     t, geo = geo_a
     V_true = t.expression("happy")
     m, err = q.frame_metrics(geo, V_true.copy(), V_true)
-    assert all(abs(v) < 1e-4 for v in m["all"].values()) and not err.any()
+    from o3dface.evaluate.quality.figures import FIGURES
+
+    assert all(abs(v) < 1e-4 for k, v in m["all"].items() if k not in FIGURES) and not err.any()
+    assert m["all"]["turned"] == 0 and m["all"]["lip_follow_pct"] == 0 and m["all"]["lip_open_mm"] > 0.5
     # a rigid shift: every vertex off by 2 mm, normals and Laplacian detail untouched, no seam jump
     m, err = q.frame_metrics(geo, V_true + [0, 2.0, 0], V_true)
     a = m["all"]

@@ -41,10 +41,10 @@ from .command import main
 from .metrics import (METRICS, MOVING_MM, REGION_NAMES, NearestControl, RestPose, TargetGeometry, frame_metrics,
                       normal_angles, region_edges, umbrella_laplacian, vertex_normals)
 from .plots import draw_heat, plot_bars, plot_heatmaps, save_figure
-from .run import BASELINES, METHODS, SOURCES, build_methods, evaluate, format_table, summarize
+from .run import BASELINES, METHODS, REFUSED, SOURCES, build_methods, evaluate, format_table, summarize
 
 __all__ = ["METHODS", "Case", "NearestControl", "RestPose", "vertex_normals", "normal_angles",
            "umbrella_laplacian", "region_edges", "frame_metrics", "true_target_cases",
            "cross_target_cases", "recording_cases", "track_recording", "evaluate", "summarize", "main",
            "build_methods", "TargetGeometry", "sample_correspondences", "BASELINES", "SOURCES", "METRICS",
-           "MOVING_MM", "REGION_NAMES", "draw_heat", "plot_bars", "plot_heatmaps", "save_figure", "format_table"]
+           "MOVING_MM", "REFUSED", "REGION_NAMES", "draw_heat", "plot_bars", "plot_heatmaps", "save_figure", "format_table"]

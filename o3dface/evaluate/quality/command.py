@@ -7,8 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from .cases import cross_target_cases, recording_cases, sample_correspondences, true_target_cases
+from .cases import cross_target_cases, recording_cases, true_target_cases
 from .metrics import METRICS, REGION_NAMES, TargetGeometry
+from .topology import TOPOLOGIES, load_topology
 from .plots import plot_bars, plot_heatmaps
 from .run import BASELINES, METHODS, SOURCES, evaluate, format_table, summarize
 
@@ -18,6 +19,9 @@ def _parser():
     ap = argparse.ArgumentParser(prog="o3dface evaluate quality", description=__doc__.splitlines()[0])
     ap.add_argument("--targets", nargs="+", default=["target-a", "target-b"], metavar="NAME",
                     help="sample targets (with ground truth): target-a, target-b")
+    ap.add_argument("--topology", nargs="+", default=["face"], choices=TOPOLOGIES + ("all",),
+                    help="face (the sample as shipped, default), mask (cropped tight), closed-mouth (lips "
+                         "stitched shut), head (whole head), or all")
     ap.add_argument("--sources", nargs="+", choices=SOURCES,
                     help="control sources (default: true-target cross-target, and true-source tracked "
                          "with --recording)")
@@ -31,10 +35,29 @@ def _parser():
     return ap
 
 
+def format_topologies(rows, kinds, source="true-target"):
+    """Text table: a row per method, per topology 'mean/p95 turned back follow' (true-target)."""
+    per = {kind: {r["method"]: r for r in summarize([x for x in rows if x["topology"] == kind and
+                                                       x["source"] == source])} for kind in kinds}
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    w = max(len(m) for m in methods)
+    head = f"{'method':<{w}} " + " ".join(f"{k:>30}" for k in kinds)
+    lines = [head, "-" * len(head)]
+    for m in methods:
+        cells = []
+        for k in kinds:
+            r = per[k].get(m)
+            cells.append(f"{'-':>30}" if r is None else
+                         f"{r['err_mean']:5.2f}/{r['err_p95']:5.2f} {r['turned']:4.0f} {r['back_pct']:6.2f}% "
+                         f"{r['lip_follow_pct']:5.0f}%".rjust(30))
+        lines.append(f"{m:<{w}} " + " ".join(cells))
+    return "\n".join(lines)
+
+
 def main(argv=None):
     from ...cli import UserError
     from ...export import write_csv
-    from ...sample import EXPRESSIONS, TARGET_NAMES, load_target
+    from ...sample import EXPRESSIONS, TARGET_NAMES
 
     args = _parser().parse_args(argv)
     for t in args.targets:
@@ -59,19 +82,21 @@ def main(argv=None):
     out = Path(args.out)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
 
-    targets = {n: load_target(n) for n in args.targets}
-    all_targets = {n: load_target(n) for n in TARGET_NAMES}
-    ctrl = {n: sample_correspondences(n, t.V, t.F).target_vertices for n, t in all_targets.items()}
-    geos = {n: TargetGeometry.build(n, t.V, t.F, t.regions, ctrl[n]) for n, t in targets.items()}
-    cases = []
-    for n, t in targets.items():
-        if "true-target" in args.sources:
-            cases.append(true_target_cases(t, ctrl[n], args.expressions, args.amount))
-        perf = next(all_targets[m] for m in TARGET_NAMES if m != n)
-        for src in ("cross-target", "cross-target-raw"):
-            if src in args.sources:
-                cases.append(cross_target_cases(t, ctrl[n], perf, ctrl[perf.name], args.expressions, args.amount,
-                                                adjust=src == "cross-target"))
+    kinds = list(TOPOLOGIES) if "all" in args.topology else list(dict.fromkeys(args.topology))
+    targets, ctrl, geos, cases = {}, {}, {}, []
+    for kind in kinds:
+        topo = {n: load_topology(n, kind) for n in TARGET_NAMES}
+        for n in args.targets:
+            t, c = topo[n].target, topo[n].controls
+            targets[t.name], ctrl[t.name] = t, c
+            geos[t.name] = TargetGeometry.build(t.name, t.V, t.F, t.regions, c)
+            if "true-target" in args.sources:
+                cases.append(true_target_cases(t, c, args.expressions, args.amount))
+            perf = next(topo[m] for m in TARGET_NAMES if m != n)
+            for src in ("cross-target", "cross-target-raw"):
+                if src in args.sources:
+                    cases.append(cross_target_cases(t, c, perf.target, perf.controls, args.expressions, args.amount,
+                                                    adjust=src == "cross-target"))
     if args.recording and ({"true-source", "tracked"} & set(args.sources)):
         cases += recording_cases(args.recording, targets, ctrl, args.sources, log)
     if not cases:
@@ -80,27 +105,35 @@ def main(argv=None):
     rows, errors, failed = evaluate(cases, geos, args.methods, log)
     for f in failed:
         log(f"{f[0]}: {f[1]} skipped: {f[2]}")
-    summary = summarize(rows)
+    for r in rows:
+        r["topology"] = r["target"].split("/")[1] if "/" in r["target"] else "face"
     methods = list(dict.fromkeys(r["method"] for r in rows))
     sources = list(dict.fromkeys(r["source"] for r in rows))
-    cols = ["target", "source", "method", "expression", "frame", "region"] + list(METRICS)
+    cols = ["topology", "target", "source", "method", "expression", "frame", "region"] + list(METRICS)
     write_csv(out / "quality.csv", rows, cols)
-    by_region = [{"region": reg, **r} for reg in ("all",) + REGION_NAMES for r in summarize(rows, reg)]
-    write_csv(out / "summary.csv", by_region, ["method", "source", "region", "frames"] + list(METRICS))
+    by_region = [{"topology": kind, "region": reg, **r} for kind in kinds for reg in ("all",) + REGION_NAMES
+                 for r in summarize([x for x in rows if x["topology"] == kind], reg)]
+    write_csv(out / "summary.csv", by_region, ["topology", "method", "source", "region", "frames"] + list(METRICS))
     print(f"# o3dface evaluate quality {' '.join(argv if argv is not None else sys.argv[1:])}")
-    print(f"# targets {', '.join(targets)}; medians over frames x targets (column 'frames'); mm and degrees")
+    print(f"# targets {', '.join(targets)}; medians over frames x targets (column 'frames'); mm and degrees; "
+          "turned / back_pct: worst frame; lip_follow_pct: most open frame")
     for c in cases:
         if c.note:
             print(f"# {c.target} {c.source}: {c.note}")
-    print(format_table(summary))
+    for kind in kinds:
+        print(f"## topology {kind}")
+        print(format_table(summarize([x for x in rows if x["topology"] == kind])))
+    if len(kinds) > 1:
+        print("## every topology, true-target: mean / p95 mm, turned triangles, back of head %, upper lip follows %")
+        print(format_topologies(rows, kinds))
     written = [out / "quality.csv", out / "summary.csv"]
     if not args.no_plots:
         for case in cases:
-            p = out / f"heatmap-{case.target}-{case.source}.png"
+            p = out / f"heatmap-{case.target.replace('/', '-')}-{case.source}.png"
             plot_heatmaps(p, geos[case.target], case, errors, methods)
             written.append(p)
         for n in targets:
-            p = out / f"bars-{n}.png"
+            p = out / f"bars-{n.replace('/', '-')}.png"
             plot_bars(p, rows, n, methods, sources)
             written.append(p)
     log(f"evaluated {len(methods)} methods x {len(cases)} cases in {time.perf_counter() - t0:.1f} s; "

@@ -9,7 +9,7 @@ import numpy as np
 MOVING_MM = 1.0     # err_moving: vertices whose true displacement exceeds this
 REGION_NAMES = ("top", "middle", "bottom")
 METRICS = ("err_mean", "err_moving", "err_p95", "err_max", "normal_deg_mean", "normal_deg_p95", "detail_mean",
-           "seam_mean", "seam_p95")
+           "seam_mean", "seam_p95", "turned", "back_pct", "lip_open_mm", "lip_follow_pct")
 
 
 class NearestControl:
@@ -87,13 +87,18 @@ class TargetGeometry:
     controls: np.ndarray
     L: object = field(repr=False)
     seams: np.ndarray = field(repr=False)
+    figures: object = field(default=None, repr=False)
 
     @classmethod
-    def build(cls, name, V, F, regions, controls):
+    def build(cls, name, V, F, regions, controls, control_names=None):
+        """control_names : k names (default: the mpeg4-38 order) for the mouth / back figures."""
+        from .figures import FigureSets
+
         V = np.asarray(V, np.float64)
         F = np.asarray(F, np.int64)
         return cls(name, V, F, np.asarray(regions, np.int64), np.asarray(controls, np.int64),
-                   umbrella_laplacian(len(V), F), region_edges(F, regions))
+                   umbrella_laplacian(len(V), F), region_edges(F, regions),
+                   FigureSets.build(V, F, controls, control_names))
 
 
 def _stats(x, prefix):
@@ -129,5 +134,10 @@ def frame_metrics(geo, V_pred, V_true):
         s = _stats(jump[sel], "seam")
         m.update({"seam_mean": s["seam_mean"], "seam_p95": s["seam_p95"]})
         out[rname] = m
+    from .figures import FIGURES, frame_figures
+
+    figs = frame_figures(geo.figures, geo.V, V_pred, V_true) if geo.figures is not None else {}
+    for rname, m in out.items():   # whole-mesh figures: on the 'all' row only
+        m.update({f: (figs.get(f, np.nan) if rname == "all" else np.nan) for f in FIGURES})
     return out, err
 

@@ -9,16 +9,35 @@ import numpy as np
 from .metrics import METRICS, NearestControl, RestPose, frame_metrics
 
 # (row label, deformer name, options)
+# every documented option worth a row; each beats the nearest-control baseline on every
+# topology (tests/evaluate/test_quality.py checks the sample), or is in REFUSED
 METHODS = (
+    ("rbf (paper)", "rbf", {"falloff": "none"}),
     ("rbf", "rbf", {}),
+    ("rbf sigma 30", "rbf", {"sigma": 30.0}),
+    ("rbf sigma 30 mouth", "rbf", {"sigma": 30.0, "mouth": "auto"}),
     ("rbf+affine", "rbf", {"affine": True}),
-    ("rbf-regions none (paper)", "rbf-regions", {"blend": "none"}),
+    ("rbf thin-plate", "rbf", {"kernel": "thin-plate"}),
+    ("rbf multiquadric 10", "rbf", {"kernel": "multiquadric", "sigma": 10.0}),
+    ("rbf-regions none (paper)", "rbf-regions", {"blend": "none", "falloff": "none"}),
+    ("rbf-regions smooth (no fall-off)", "rbf-regions", {"blend": "smooth", "falloff": "none"}),
+    ("rbf-regions none", "rbf-regions", {"blend": "none"}),
     ("rbf-regions smooth", "rbf-regions", {"blend": "smooth"}),
     ("laplacian uniform", "laplacian", {"weights": "uniform"}),
     ("laplacian convex", "laplacian", {"weights": "convex"}),
     ("laplacian cotan", "laplacian", {"weights": "cotan"}),
-    ("laplacian convex anchored", "laplacian", {"weights": "convex", "anchors": "boundary"}),
-    ("laplacian cotan anchored", "laplacian", {"weights": "cotan", "anchors": "boundary"}),
+    ("laplacian convex mouth", "laplacian", {"weights": "convex", "mouth": "auto"}),
+    ("laplacian convex hard", "laplacian", {"weights": "convex", "hard": True}),
+)
+# documented options that are refused with an error saying why (on the sample targets)
+REFUSED = (
+    ("rbf mouth", "rbf", {"mouth": "auto"}),
+    ("rbf+affine (no fall-off)", "rbf", {"affine": True, "falloff": "none"}),
+    ("rbf gaussian", "rbf", {"kernel": "gaussian"}),
+    ("rbf multiquadric", "rbf", {"kernel": "multiquadric"}),
+    ("rbf-regions +affine", "rbf-regions", {"affine": True}),
+    ("laplacian convex (paper)", "laplacian", {"weights": "convex", "falloff": "none"}),
+    ("laplacian convex anchored", "laplacian", {"weights": "convex", "anchors": "boundary", "falloff": "none"}),
 )
 BASELINES = ("nearest", "rest")
 SOURCES = ("true-target", "cross-target", "cross-target-raw", "true-source", "tracked")
@@ -81,8 +100,30 @@ def evaluate(cases, geos, methods=None, progress=None):
     return rows, errors, failed
 
 
+WORST = ("turned", "back_pct")      # summarised by the worst frame, not the median
+
+
+def _aggregate(sel, m):
+    if m in WORST:
+        vals = np.array([r[m] for r in sel], np.float64)
+        return float(np.nanmax(vals)) if np.isfinite(vals).any() else np.nan
+    if m == "lip_follow_pct":   # at each target's most open frame, median over targets
+        per = {}
+        for r in sel:
+            if np.isfinite(r["lip_open_mm"]) and (r["target"] not in per or r["lip_open_mm"] > per[r["target"]]["lip_open_mm"]):
+                per[r["target"]] = r
+        vals = np.array([r[m] for r in per.values()], np.float64)
+        return float(np.nanmedian(vals)) if np.isfinite(vals).any() else np.nan
+    if m == "lip_open_mm":
+        vals = np.array([r[m] for r in sel], np.float64)
+        return float(np.nanmax(vals)) if np.isfinite(vals).any() else np.nan
+    vals = np.array([r[m] for r in sel], np.float64)
+    return float(np.nanmedian(vals)) if np.isfinite(vals).any() else np.nan
+
+
 def summarize(rows, region="all"):
-    """Median over frames (and targets) of each metric, per (method, source): list of dicts."""
+    """Per (method, source): the median over frames (and targets) of each metric; the worst
+    frame for turned / back_pct, the most open frame for lip_follow_pct (figures.py)."""
     keys = []
     for r in rows:
         k = (r["method"], r["source"])
@@ -93,8 +134,7 @@ def summarize(rows, region="all"):
         sel = [r for r in rows if r["method"] == method and r["source"] == source and r["region"] == region]
         s = {"method": method, "source": source, "frames": len(sel)}
         for m in METRICS:
-            vals = np.array([r[m] for r in sel], np.float64)
-            s[m] = float(np.nanmedian(vals)) if np.isfinite(vals).any() else np.nan
+            s[m] = _aggregate(sel, m)
         out.append(s)
     return out
 

@@ -1,0 +1,86 @@
+"""Fall-off with no guessing: far from every control, vertices fade to rest.
+
+The distance that matters is along the surface (the back of the head is near the face through
+the skull, far along the skin), so it is measured by Dijkstra on the mesh's edge graph (one
+multi-source pass; the graph path over-estimates the geodesic by a few per cent on a triangle
+mesh, which a fade width does not notice), on the mouth-cut surface when there is a cut
+(`o3dface.deform.mouth`). The scale is the face's own: the controls' spread
+
+    s = sqrt(mean_k |x_k - mean(x)|^2)        (mesh units; ~45 mm on an adult face)
+
+and the fade runs from full motion at d <= d0 = 0.25 d1 to rest at d >= d1 = `falloff` * s
+(a C1 smoothstep), `falloff` = 1 by default ("auto"). So a full head, a bust and a tight mask
+with the same controls fade alike, in any unit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import DeformError
+from ._graph import unique_edges
+
+__all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_falloff", "AUTO_FALLOFF",
+           "INNER"]
+
+AUTO_FALLOFF = 1.0   # d1 in units of the controls' spread (chosen by `o3dface evaluate quality`)
+INNER = 0.25         # d0 = INNER * d1
+
+
+def control_spread(V, controls):
+    """RMS distance of the control vertices from their centroid (mesh units).
+
+    V : (n, 3) float64.  controls : (k,) int.
+    """
+    C = np.asarray(V, np.float64)[np.asarray(controls)]
+    return float(np.sqrt(((C - C.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+
+def surface_distance(V, F, sources, limit=np.inf):
+    """(n,) float64 graph distance along the edges of F from the nearest of `sources`.
+
+    V : (n, 3) float64.  F : (m, 3) int64.  sources : (s,) int.  Unreached vertices (other
+    mesh pieces, or beyond `limit`) are inf.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    V = np.asarray(V, np.float64)
+    n = len(V)
+    E = unique_edges(F, n)
+    w = np.maximum(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1), 1e-12)
+    G = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
+    return dijkstra(G, directed=False, indices=np.asarray(sources, np.int64), min_only=True, limit=limit)
+
+
+def fade_weights(d, d1):
+    """(n,) float64 in [0, 1]: 1 for d <= INNER d1, C1 smoothstep down to 0 at d >= d1."""
+    d0 = INNER * d1
+    t = np.clip((np.asarray(d, np.float64) - d0) / (d1 - d0), 0.0, 1.0)
+    t = np.where(np.isfinite(d), t, 1.0)
+    return 1.0 - t * t * (3.0 - 2.0 * t)
+
+
+def resolve_falloff(name, value):
+    """None (no fall-off) or the fade end d1 in units of the controls' spread."""
+    if value is None or value == "none":
+        return None
+    if value == "auto":
+        return AUTO_FALLOFF
+    if isinstance(value, str) or isinstance(value, bool):
+        raise DeformError(f"{name}: falloff must be 'auto', 'none' or a positive number "
+                          f"(fade end in units of the controls' spread), got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not np.isfinite(v) or v <= 0:
+        raise DeformError(f"{name}: falloff must be 'auto', 'none' or a positive number "
+                          f"(fade end in units of the controls' spread), got {value!r}")
+    return v
+
+
+def falloff_distances(V, F, controls, falloff):
+    """(d (n,) surface distance to the nearest control, d1) for a resolved `falloff` factor."""
+    d1 = falloff * control_spread(V, controls)
+    return surface_distance(V, F, controls), d1

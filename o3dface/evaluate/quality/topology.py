@@ -1,0 +1,181 @@
+"""Topologies with ground truth: every deformation choice must hold on all of them.
+
+  face          the sample targets as shipped (ICT-FaceKit's face area: open rim round the face
+                and down the neck, open eyes, mouth a thin open slit)
+  mask          the same cropped to a tight face mask: every vertex within MASK_REACH x the
+                controls' spread (surface distance) of a control, so the rim runs through the
+                forehead, the cheeks and under the chin and moves with the expression
+  closed-mouth  the sample with the lips stitched shut: the mouth slit's two rims zipped with
+                triangles (lips that touch, as on most characters and scans)
+  head          the same identities as whole heads (face, scalp, ears, neck: ICT's face +
+                head_and_neck parts, o3dface/data/head-*.npz, scripts/derive_head_sample.py):
+                for the motion of the back of the head
+
+Each is a SampleTarget (same expression deltas at the same surface points: the truth) plus its
+38 control vertices; its name is the sample target's ('target-a') for face, else
+'target-a/mask' and so on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth"]
+
+TOPOLOGIES = ("face", "mask", "closed-mouth", "head")
+HEADS = {"target-a": "head-a", "target-b": "head-b"}
+MASK_REACH = 0.6
+
+
+@dataclass(frozen=True)
+class Topology:
+    """target : SampleTarget (its name is '<sample target>/<topology>').  controls : (38,) int64."""
+
+    kind: str
+    target: object
+    controls: np.ndarray
+
+
+def _sample_controls(name, target):
+    from .cases import sample_correspondences
+
+    return sample_correspondences(name, target.V, target.F).target_vertices
+
+
+def _subset(target, keep_v, F, name):
+    """SampleTarget of the vertices keep_v (bool (n,)) and triangles F (old ids)."""
+    from ...sample import SampleTarget
+
+    new = -np.ones(len(keep_v), np.int64)
+    new[keep_v] = np.arange(int(keep_v.sum()))
+    return SampleTarget(name, target.V[keep_v], new[F], target.deltas[:, keep_v], target.names,
+                        target.regions[keep_v]), new
+
+
+def crop_mask(target, controls, reach=MASK_REACH):
+    """(SampleTarget, controls) of the vertices within reach x spread of a control (surface
+    distance), the largest connected piece."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from ...deform.falloff import control_spread, surface_distance
+
+    d = surface_distance(target.V, target.F, controls)
+    keep = d <= reach * control_spread(target.V, controls)
+    F = target.F[keep[target.F].all(axis=1)]
+    n = len(target.V)
+    A = sp.coo_matrix((np.ones(3 * len(F)), (F.ravel(), np.roll(F, 1, axis=1).ravel())), shape=(n, n))
+    _, comp = connected_components(A, directed=False)
+    main = np.bincount(comp[controls]).argmax()
+    keep &= comp == main
+    keep &= np.bincount(F.ravel(), minlength=n) > 0
+    F = F[keep[F].all(axis=1)]
+    sub, new = _subset(target, keep, F, f"{target.name}/mask")
+    return sub, new[controls]
+
+
+def _mouth_loop(target, controls):
+    """Vertex ids of the boundary loop nearest the inner lips, in loop order."""
+    from ...controls import names
+
+    F = target.F
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    key = np.minimum(E[:, 0], E[:, 1]) * len(target.V) + np.maximum(E[:, 0], E[:, 1])
+    uniq, counts = np.unique(key, return_counts=True)
+    once = set(uniq[counts == 1].tolist())
+    nxt = {}
+    for a, b in E:   # boundary half-edges in triangle order: a -> b
+        if (min(a, b) * len(target.V) + max(a, b)) in once:
+            nxt[int(a)] = int(b)
+    at = dict(zip(names(), controls))
+    mid = 0.5 * (target.V[at["inner_upper_lip"]] + target.V[at["inner_lower_lip"]])
+    seen, best = set(), None
+    for start in list(nxt):
+        if start in seen:
+            continue
+        loop, v = [], start
+        while v not in seen and v in nxt:
+            seen.add(v)
+            loop.append(v)
+            v = nxt[v]
+        c = np.linalg.norm(target.V[loop].mean(axis=0) - mid)
+        if best is None or c < best[0]:
+            best = (c, loop)
+    return np.array(best[1], np.int64), at
+
+
+def stitch_mouth(target, controls):
+    """(SampleTarget, controls) with the mouth slit zipped shut: its boundary loop split at the
+    vertices nearest the inner lip corners into two rims, joined by a strip of triangles."""
+    from ...sample import SampleTarget
+
+    loop, at = _mouth_loop(target, controls)
+    V = target.V
+    i = int(np.argmin(np.linalg.norm(V[loop] - V[at["inner_lip_corner_r"]], axis=1)))
+    j = int(np.argmin(np.linalg.norm(V[loop] - V[at["inner_lip_corner_l"]], axis=1)))
+    loop = np.roll(loop, -i)
+    j = (j - i) % len(loop)
+    a = list(loop[: j + 1])                  # corner r -> corner l one way
+    b = list(loop[j:]) + [loop[0]]           # corner l -> corner r the other way
+    b = b[::-1]                              # corner r -> corner l
+    tris = []
+    p = q = 0
+    while p < len(a) - 1 or q < len(b) - 1:  # zip the two rims, shorter diagonal first
+        adv_a = q == len(b) - 1 or (p < len(a) - 1 and
+                                    np.linalg.norm(V[a[p + 1]] - V[b[q]]) <= np.linalg.norm(V[b[q + 1]] - V[a[p]]))
+        if adv_a:
+            tri = (a[p], a[p + 1], b[q])
+            p += 1
+        else:
+            tri = (a[p], b[q + 1], b[q])
+            q += 1
+        if len(set(tri)) == 3:
+            tris.append(tri)
+    T = np.array(tris, np.int64)
+    # wind them like the boundary: each rim edge a -> next(a) is used reversed by the new triangle
+    fn = np.cross(V[T[:, 1]] - V[T[:, 0]], V[T[:, 2]] - V[T[:, 0]])
+    from ...mesh import vertex_normals
+
+    vn = vertex_normals(V, target.F, zero=(0.0, 0.0, 1.0))[T].mean(axis=1)
+    flip = np.einsum("ij,ij->i", fn, vn) < 0
+    T[flip] = T[flip][:, ::-1]
+    F = np.concatenate([target.F, T])
+    return SampleTarget(f"{target.name}/closed-mouth", V, F, target.deltas, target.names, target.regions), controls
+
+
+def _head_path(name):
+    return resources.files("o3dface").joinpath("data", f"{HEADS[name]}.npz")
+
+
+def load_head(name):
+    """(SampleTarget, controls) of the sample target's identity as a whole head."""
+    from ...sample import SampleTarget
+
+    with np.load(Path(str(_head_path(name)))) as d:
+        t = SampleTarget(f"{name}/head", d["vertices"].astype(np.float64), d["triangles"].astype(np.int64),
+                         d["expression_deltas"].astype(np.float32), tuple(str(s) for s in d["expression_names"]),
+                         d["regions"].astype(np.int64))
+        return t, d["controls"].astype(np.int64)
+
+
+@lru_cache(maxsize=None)
+def load_topology(name, kind):
+    """Topology `kind` (one of TOPOLOGIES) of sample target `name`."""
+    from ...sample import load_target
+
+    if kind not in TOPOLOGIES:
+        raise ValueError(f"unknown topology {kind!r}; known: {', '.join(TOPOLOGIES)}")
+    t = load_target(name)
+    c = _sample_controls(name, t)
+    if kind == "face":
+        return Topology(kind, t, c)
+    if kind == "mask":
+        return Topology(kind, *crop_mask(t, c))
+    if kind == "closed-mouth":
+        return Topology(kind, *stitch_mouth(t, c))
+    return Topology(kind, *load_head(name))
