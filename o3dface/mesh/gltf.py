@@ -320,7 +320,7 @@ def read_gltf(path, name):
         if k:
             p.name = f"{p.name}.{k}"
     return Scene(str(path), "gltf", parts, extra={"document": doc, "buffers": buffers, "binary": binary,
-                                                  "base": str(Path(path).parent)})
+                                                  "base": str(Path(path).parent), "accessors": acc})
 
 
 def _part(gltf, acc, world, ni, node, mesh, name):
@@ -406,7 +406,7 @@ def _part(gltf, acc, world, ni, node, mesh, name):
     return Part(pname, Vw, F, uv=uv, normals=nn, material=next((m for m in mats if m), None),
                 ids=np.arange(len(Vw)),
                 source={"node": ni, "mesh": node.mesh, "primitives": prims, "to_local": to_local,
-                        "skinned": node.skin is not None})
+                        "local_V": V, "skinned": node.skin is not None})
 
 
 READERS = {".gltf": read_gltf, ".glb": read_gltf}
