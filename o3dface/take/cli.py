@@ -35,15 +35,22 @@ def _parser():
                     help="target mesh file or sample name (target-a, target-b); repeat for several")
     ap.add_argument("--correspondences", action="append", default=[], metavar="C",
                     help="correspondence JSON per --target, in order (sample targets: optional)")
+    for flag, text in (("--part", "the head part's name (default: found: the largest skin-like part near the top)"),
+                       ("--unit", "mm per target unit, or mm, cm, m, in (default: glTF's metres, else guessed)"),
+                       ("--up", "the target's up axis: +Y, -Z, ... (default: glTF's +Y, else guessed)"),
+                       ("--forward", "where the target's face looks: +Z, -Y, ... (default: glTF's +Z, else guessed)")):
+        ap.add_argument(flag, action="append", default=[], metavar=flag[2:].upper(),
+                        help=text + "; once for all targets or once per --target")
     ap.add_argument("--method", default="rbf", help="deformation method (default rbf)")
     ap.add_argument("--option", action="append", default=[], type=_parse_option, metavar="NAME=VALUE",
                     help="method option, e.g. affine=true, sigma=64, blend=smooth, weights=cotan")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
                     help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")
-    ap.add_argument("--glb-basis", choices=("frames", "pca"), default="frames",
-                    help="glTF morph targets: one per frame (exact; default) or 114 principal "
-                         "components (compact for long takes)")
+    ap.add_argument("--glb-basis", choices=("auto", "frames", "pca"), default="auto",
+                    help="glTF morph targets: one per frame (exact), or 114 principal components "
+                         "(compact for long takes; the error left is in run.json); auto (default): "
+                         "frames up to 114 frames, pca past that")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
@@ -93,6 +100,11 @@ def _print_summary(s, out=None):
     print(f"  median ms per frame: {ms}; deform: {dm}", file=out)
     for name, t in s["targets"].items():
         print(f"  {name}: {', '.join(t['outputs'])}", file=out)
+        g = t.get("glb")
+        if g:
+            err = "; ".join(f"{p} {e['max']:.3f} max, {e['mean']:.3f} mean" for p, e in g["error_mm"].items())
+            print(f"  {name}.glb: {g['basis']} basis, {sum(g['targets'].values())} morph targets, "
+                  f"error left (mm): {err}", file=out)
     if s.get("resumed_from_frame"):
         print(f"  resumed after {s['resumed_from_frame']} saved frames", file=out)
 
@@ -106,7 +118,16 @@ def main(argv=None):
     if args.correspondences and len(args.correspondences) != len(args.target):
         raise UserError(f"give one --correspondences per --target ({len(args.target)} targets, "
                         f"{len(args.correspondences)} correspondence files)")
-    tspecs = [TargetSpec(t, args.correspondences[i] if args.correspondences else None) for i, t in enumerate(args.target)]
+    per = {}
+    for key in ("part", "unit", "up", "forward"):
+        vals = getattr(args, key)
+        if len(vals) not in (0, 1, len(args.target)):
+            raise UserError(f"give --{key} once for all targets or once per --target ({len(args.target)} targets, "
+                            f"{len(vals)} --{key})")
+        per[key] = vals
+    tspecs = [TargetSpec(t, args.correspondences[i] if args.correspondences else None,
+                         **{k: (v[i] if len(v) > 1 else v[0]) if v else None for k, v in per.items()})
+              for i, t in enumerate(args.target)]
     bar = _Bar(args.quiet)
     try:
         check_formats(formats)

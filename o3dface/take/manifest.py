@@ -30,9 +30,11 @@ def _take_from_doc(doc, where, base, out, defaults):
             t = {"target": t}
         if not isinstance(t, dict) or not isinstance(t.get("target"), str):
             _fail(f"{where}: target {j} must be a name, a path or an object with 'target'")
-        for key in ("correspondences", "name"):
+        for key in ("correspondences", "name", "part", "up", "forward"):
             if t.get(key) is not None and not isinstance(t[key], str):
                 _fail(f"{where}: target {j}: '{key}' must be a string")
+        if t.get("unit") is not None and (isinstance(t["unit"], bool) or not isinstance(t["unit"], (str, int, float))):
+            _fail(f"{where}: target {j}: 'unit' must be mm per unit or one of 'mm', 'cm', 'm', 'in'")
         tgt = t["target"]
         from ..sample import TARGET_NAMES
 
@@ -41,7 +43,7 @@ def _take_from_doc(doc, where, base, out, defaults):
         c = t.get("correspondences")
         if c is not None and not Path(c).is_absolute():
             c = str(base / c)
-        tspecs.append(TargetSpec(tgt, c, t.get("name")))
+        tspecs.append(TargetSpec(tgt, c, t.get("name"), t.get("part"), t.get("unit"), t.get("up"), t.get("forward")))
     name = str(d.get("name") or rec.stem)
     take_out = d.get("out")
     take_out = Path(take_out) if take_out else out / name
@@ -53,7 +55,7 @@ def _take_from_doc(doc, where, base, out, defaults):
     return TakeSpec(str(rec), tspecs, str(take_out), method=str(d.get("method", "rbf")),
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
-                    glb_basis=str(d.get("glb_basis", "frames")))
+                    glb_basis=str(d.get("glb_basis", "auto")))
 
 
 _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_schema/manifest.schema.json

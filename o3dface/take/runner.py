@@ -105,13 +105,14 @@ def run_take(spec, report=None):
     spec : TakeSpec (or its dict).  report : callable(done, total, seconds, what) or None.
     Raises PipelineError for bad input before writing anything.
     """
+    import sys
+
     from .. import atomic
-    from ..export import save_animation, write_glb, write_mesh
     from ..tracking import FaceTracker
 
     if isinstance(spec, dict):
         spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
-    formats, targets, rigs, src = prepare(spec)
+    formats, targets, rigs, src = prepare(spec, report=lambda line: print(line, file=sys.stderr))
     try:                               # until the tracking loop's `with src` owns the source
         out = Path(spec.out)
         partial = out / PARTIAL
@@ -180,33 +181,21 @@ def run_take(spec, report=None):
         times = idx / fps                  # timestamps missing or not increasing: the frame rate
 
     # -- retarget + deform + export per target -----------------------------------------
-    outputs, deform_ms, scales = {}, {}, {}
+    from .export import export_target, head_frames
+
+    outputs, deform_ms, scales, exports = {}, {}, {}, {}
     for t, rig in zip(targets, rigs):
         rig.set_source_neutral(neutral)
         scales[t.name] = round(float(rig.retargeter.scale), 5)
+        head = head_frames(rig, disp)
         t1 = time.perf_counter()
-        frames = np.stack([rig.deform(d) for d in disp])
+        for _ in head():               # one timed pass (the writers deform again as they stream)
+            pass
         deform_ms[t.name] = round((time.perf_counter() - t1) * 1e3 / len(disp), 4)
-        tdir = out / t.name
-        files = []
-        for ending in ("obj", "ply"):
-            if ending in formats:
-                t2 = time.perf_counter()
-                for j, (k, V) in enumerate(zip(idx, frames), 1):
-                    p = tdir / "frames" / f"frame_{k:06d}.{ending}"
-                    if not (spec.resume and p.is_file()):
-                        write_mesh(p, V, t.F)
-                    if j % 25 == 0 or j == len(idx):
-                        _progress(report, j, len(idx), t2, f"{t.name} .{ending}")
-                files.append(str((tdir / "frames").relative_to(out)) + f"/frame_*.{ending}")
         meta = {"target": t.name, "method": spec.method, "options": spec.options, "fps": fps,
                 "recording": config["recording"]}
-        if "npz" in formats:
-            files.append(str(save_animation(tdir / f"{t.name}.npz", t.V, t.F, frames, times, idx, meta).relative_to(out)))
-        if "glb" in formats:
-            files.append(str(write_glb(tdir / f"{t.name}.glb", t.V, t.F, frames, times, name=t.name,
-                                       basis=spec.glb_basis).relative_to(out)))
-        outputs[t.name] = files
+        outputs[t.name], exports[t.name] = export_target(t, head, times, idx, formats, out / t.name, out,
+                                                         spec.glb_basis, meta, report, spec.resume)
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])
@@ -216,7 +205,8 @@ def run_take(spec, report=None):
         "frames": len(log) + sum(log.source_skipped.values()), "tracked": int(ok.sum()),
         "skipped": _skipped(log), "fps": fps, "ms_median": stage_ms, "deform_ms": deform_ms,
         "resumed_from_frame": resumed_from, "seconds": round(time.perf_counter() - t_start, 3),
-        "targets": {t.name: {"source": t.source, "vertices": len(t.V), "outputs": outputs[t.name]} for t in targets},
+        "targets": {t.name: {"source": t.source, "vertices": len(t.V), "outputs": outputs[t.name],
+                             **exports[t.name]} for t in targets},
         "retarget_scale": scales,
     }
     atomic.write_json(out / "run.json", summary)
@@ -233,7 +223,7 @@ def _start_over(out, targets):
         for p in (out / t.name / "frames").glob("frame_*.*") if (out / t.name / "frames").is_dir() else ():
             if p.suffix in (".obj", ".ply"):
                 p.unlink()
-        for ending in (".npz", ".glb"):
+        for ending in (".npz", ".glb", ".usdc"):
             (out / t.name / f"{t.name}{ending}").unlink(missing_ok=True)
 
 

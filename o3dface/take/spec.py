@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = ("obj", "ply", "npz", "glb", "csv")
+FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv")
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
 CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
@@ -22,11 +22,17 @@ class PipelineError(ValueError):
 @dataclass
 class TargetSpec:
     """A target: a sample name ('target-a') or a mesh path, and its correspondence file
-    (None: the sample's own file, for sample targets only)."""
+    (None: the sample's own file, for sample targets only); the head part's name, the unit
+    (mm per unit or 'mm' | 'cm' | 'm' | 'in') and the up / forward axes ('+Y', '-Z', ...) where
+    the guess is not wanted."""
 
     target: str
     correspondences: str | None = None
     name: str | None = None
+    part: str | None = None
+    unit: str | float | None = None
+    up: str | None = None
+    forward: str | None = None
 
 
 @dataclass
@@ -43,7 +49,7 @@ class TakeSpec:
     neutral_frames: int = 10
     filter: bool = True
     resume: bool = False
-    glb_basis: str = "frames"
+    glb_basis: str = "auto"
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -60,42 +66,53 @@ def _fail(msg):
 
 @dataclass
 class LoadedTarget:
+    """A loaded target: the head part (V, F) that is deformed, in the target's own units and
+    axes, and the whole scene it came in (o3dface.mesh.Scene) for the exporters."""
+
     name: str
     V: np.ndarray
     F: np.ndarray
     correspondences: object
     regions: np.ndarray | None
     source: str
+    scene: object = None
 
 
-def load_target_spec(spec):
-    """Mesh + checked correspondences of a TargetSpec, or PipelineError with one message."""
+def load_target_spec(spec, report=print):
+    """Scene + head mesh + checked correspondences of a TargetSpec, or PipelineError with one
+    message. `report` gets the scene's one-line description ("target: metres (glTF), ...")."""
     from ..correspondence import CorrespondenceError, load_correspondences
-    from ..mesh import MeshError, load_mesh
+    from ..mesh import MeshError, Part, Scene, load_scene
     from ..sample import TARGET_NAMES, correspondences_path, load_target
 
     regions = None
+    given = {k: getattr(spec, k, None) for k in ("part", "unit", "up", "forward")}
     if spec.target in TARGET_NAMES:
         t = load_target(spec.target)
         V, F, regions, name = t.V, t.F, t.regions, spec.target
         corr = spec.correspondences or str(correspondences_path(spec.target))
+        scene = Scene(spec.target, "npz", [Part("face", V, F, ids=np.arange(len(V)))], unit=1.0,
+                      how={"unit": "sample", "up": "sample", "head": "sample"})
     else:
         try:
-            V, F = load_mesh(spec.target)
+            scene = load_scene(spec.target, **given)
         except MeshError as exc:
             _fail(f"target {exc}")
+        V, F = scene.head.V, scene.head.F
         name = Path(spec.target).stem
         corr = spec.correspondences
         if corr is None:
             _fail(f"target {spec.target}: needs a correspondence file (--correspondences), "
                   "made with `o3dface app` or MeshLab")
+    if report:
+        report(f"{spec.name or name}: {scene.describe()}")
     try:
         c = load_correspondences(corr, target=(V, F))
     except CorrespondenceError as exc:
         _fail(f"correspondences {exc}")
     if not c.complete:
         _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
-    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target)
+    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, scene)
 
 
 def check_method(method, options):
@@ -127,17 +144,20 @@ def open_recording(path):
         _fail(f"recording {exc}" if str(path) not in str(exc) else str(exc))
 
 
-def prepare(spec):
-    """Everything a take needs that can fail on bad input, before any file is written."""
+def prepare(spec, report=None):
+    """Everything a take needs that can fail on bad input, before any file is written.
+    `report(line)` gets each target's scene description (None: not printed)."""
     formats = check_formats(spec.formats)
-    if spec.glb_basis not in ("frames", "pca"):
-        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: frames, pca")
+    from ..export.basis import BASES
+
+    if spec.glb_basis not in BASES:
+        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: {', '.join(BASES)}")
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
     if not spec.targets:
         _fail("no target given (--target)")
-    targets = [load_target_spec(t) for t in spec.targets]
+    targets = [load_target_spec(t, report=report) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
         _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")
@@ -146,9 +166,18 @@ def prepare(spec):
     from ..tracking import canonical_mesh
 
     Vs, _ = canonical_mesh()
-    rigs = [_rig(t, Vs, spec.method, spec.options) for t in targets]
+    rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t)) for t in targets]
     src = open_recording(spec.recording)
     return formats, targets, rigs, src
+
+
+def _with_unit(options, t):
+    """The method options with the target's unit where it was given or read (not guessed), so
+    the deformer's millimetre options mean millimetres on it."""
+    how = (t.scene.how.get("unit") if t.scene is not None else None) or "guessed"
+    if "unit" in options or how == "guessed":
+        return dict(options)
+    return {**options, "unit": float(t.scene.unit)}
 
 
 def _rig(t, source_neutral, method, options):

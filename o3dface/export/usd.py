@@ -1,0 +1,174 @@
+"""The animated target as USD (.usdc): what Blender, Houdini, Maya and Omniverse read for
+vertex caches. Optional: needs usd-core (`pip install "o3dface[usd]"`), imported at first use.
+
+    write_usd("take.usdc", scene, {scene.head_index: frames}, times, fps=30)
+
+One UsdGeom.Mesh per part under /<root>, in metres, +Y up (metersPerUnit 1, upAxis Y; the
+scene's unit / up / forward applied), with `primvars:st` (face-varying UVs), a
+UsdPreviewSurface material per material (its base-colour texture written beside the file and
+bound through UsdUVTexture), and time-sampled `points` + `extent` for the moving parts at the
+recording's rate (time code = seconds from the first frame * fps).
+
+Memory: USD's layer holds the time samples until it is saved (float32 points, T * n * 12
+bytes); the frames themselves come in chunks.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..mesh import frame_rotation
+
+__all__ = ["write_usd"]
+
+
+def _usd():
+    try:
+        from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+    except ImportError as exc:
+        raise ImportError(f"USD export needs usd-core: pip install \"o3dface[usd]\" ({exc})") from exc
+    return Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+
+def _ident(name, used):
+    s = re.sub(r"[^A-Za-z0-9_]", "_", str(name)) or "part"
+    if s[0].isdigit():
+        s = "_" + s
+    base, k = s, 1
+    while s in used:
+        s, k = f"{base}_{k}", k + 1
+    used.add(s)
+    return s
+
+
+def _textures(scene, folder):
+    """{material name: (rgb, texture file name or None)}, texture files written into `folder`."""
+    out = {}
+    if scene.format == "gltf":
+        doc, bufs = scene.extra["document"], scene.extra["buffers"]
+        images = doc.get("images", [])
+        for i, m in enumerate(doc.get("materials", [])):
+            pbr = m.get("pbrMetallicRoughness", {})
+            rgb = [float(x) for x in (pbr.get("baseColorFactor") or [1, 1, 1, 1])[:3]]
+            tex = None
+            ti = (pbr.get("baseColorTexture") or {}).get("index")
+            if ti is not None and ti < len(doc.get("textures", [])):
+                src = doc["textures"][ti].get("source")
+                img = images[src] if src is not None and src < len(images) else None
+                data = _image_bytes(img, doc, bufs, scene.extra["base"]) if img else None
+                if data:
+                    ext = ".jpg" if img.get("mimeType") == "image/jpeg" else ".png"
+                    tex = f"texture_{src}{ext}"
+                    (folder / tex).write_bytes(data)
+            out[m.get("name") or f"material_{i}"] = (rgb, tex)
+    elif scene.format == "obj":
+        from .scene_glb import _materials
+
+        for name, (kd, path) in _materials(scene).items():
+            tex = None
+            if path is not None and path.is_file():
+                tex = path.name
+                (folder / tex).write_bytes(path.read_bytes())
+            out[name] = ([float(x) for x in kd], tex)
+    return out
+
+
+def _image_bytes(img, doc, bufs, base):
+    if "bufferView" in img:
+        v = doc["bufferViews"][img["bufferView"]]
+        o = v.get("byteOffset", 0)
+        return bufs[v["buffer"]][o:o + v["byteLength"]]
+    from .scene_glb import _image_data
+
+    return _image_data(img.get("uri", ""), base)
+
+
+def write_usd(path, scene, frames, times, fps=30.0, root="Target"):
+    """Write the scene with its moving parts animated (see the module docstring); returns the path."""
+    Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _usd()
+    from .. import atomic
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    times = np.asarray(times, np.float64)
+    codes = (times - times[0]) * float(fps)
+    L = frame_rotation(scene.up, scene.forward) * (scene.unit / 1000.0)
+    with atomic.atomic_path(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+        stage.SetStartTimeCode(float(codes[0]))
+        stage.SetEndTimeCode(float(codes[-1]))
+        stage.SetTimeCodesPerSecond(float(fps))
+        stage.SetFramesPerSecond(float(fps))
+        top = UsdGeom.Xform.Define(stage, f"/{root}")
+        stage.SetDefaultPrim(top.GetPrim())
+        mats = _textures(scene, path.parent)
+        shaders, used = {}, set()
+
+        def material(name):
+            if name in shaders:
+                return shaders[name]
+            rgb, tex = mats.get(name, ([0.8, 0.62, 0.52], None))
+            mp = f"/{root}/Materials/{_ident(name or 'default', used)}"
+            mat = UsdShade.Material.Define(stage, mp)
+            sh = UsdShade.Shader.Define(stage, mp + "/Surface")
+            sh.CreateIdAttr("UsdPreviewSurface")
+            sh.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.6)
+            if tex:
+                st = UsdShade.Shader.Define(stage, mp + "/st")
+                st.CreateIdAttr("UsdPrimvarReader_float2")
+                st.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+                tx = UsdShade.Shader.Define(stage, mp + "/Texture")
+                tx.CreateIdAttr("UsdUVTexture")
+                tx.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(tex)
+                tx.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(st.ConnectableAPI(), "result")
+                tx.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+                sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).ConnectToSource(tx.ConnectableAPI(), "rgb")
+            else:
+                sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*rgb))
+            mat.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+            shaders[name] = mat
+            return mat
+
+        meshes = {}
+        for i, p in enumerate(scene.parts):
+            m = UsdGeom.Mesh.Define(stage, f"/{root}/{_ident(p.name, used)}")
+            m.CreateSubdivisionSchemeAttr("none")
+            m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(p.F), 3, np.int32)))
+            m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(p.F.reshape(-1).astype(np.int32)))
+            P = (p.V @ L.T).astype(np.float32)
+            m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(P))
+            m.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]))
+            st = None
+            if p.corner_uv is not None:
+                UV, Fuv = p.corner_uv
+                st = UV[Fuv.reshape(-1)]
+            elif p.uv is not None:
+                st = p.uv[p.F.reshape(-1)]
+                if scene.format == "gltf":
+                    st = np.stack([st[:, 0], 1.0 - st[:, 1]], axis=1)    # glTF's v runs down
+            if st is not None:
+                pv = UsdGeom.PrimvarsAPI(m).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                          UsdGeom.Tokens.faceVarying)
+                pv.Set(Vt.Vec2fArray.FromNumpy(st.astype(np.float32)))
+            mname = p.material if scene.format != "npz" else None
+            UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material(mname))
+            meshes[i] = m
+        for i, part_frames in frames.items():
+            m = meshes[i]
+            pts, ext = m.GetPointsAttr(), m.GetExtentAttr()
+            j = 0
+            for c in part_frames():
+                for V in np.asarray(c, np.float64):
+                    P = (V @ L.T).astype(np.float32)
+                    tc = Usd.TimeCode(float(codes[j]))
+                    pts.Set(Vt.Vec3fArray.FromNumpy(P), tc)
+                    ext.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]), tc)
+                    j += 1
+        stage.GetRootLayer().Save()
+        del stage
+    return path

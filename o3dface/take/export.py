@@ -1,0 +1,136 @@
+"""A take's outputs for one target, with frames streamed in chunks (memory bounded by a chunk,
+not by the take): OBJ / PLY per frame, the NPZ animation, the animated .glb, USD.
+
+Frames are deformed again for each pass a writer needs (a deformation is a matrix product,
+far cheaper than holding 3,000 frames of a 134k-vertex mesh).
+
+    head = head_frames(rig, disp)        # callable -> iterator of (c, n, 3) head positions
+    files, info = export_target(t, head, times, idx, formats, tdir, out, glb_basis, meta, report)
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["head_frames", "part_frames", "export_target", "CHUNK_FRAMES"]
+
+CHUNK_FRAMES = 32
+
+
+def head_frames(rig, disp, chunk=CHUNK_FRAMES):
+    """A callable: each call yields the deformed head, (c, n, 3) float64 chunks of `disp`'s frames."""
+    def frames():
+        for a in range(0, len(disp), chunk):
+            yield np.stack([rig.deform(d) for d in disp[a:a + chunk]])
+    return frames
+
+
+def _part_frames(scene, index, head_chunk):
+    """(c, p, 3) positions of non-head part `index` for a chunk of head frames (c, n, 3), or
+    None while the part stays at rest.
+
+    The one place where the other parts follow the face: issue 10's
+    `o3dface.deform.parts.PartFollower` (built once per part from `default_part_rule`) is to be
+    called here, one follower(head_V_new) per frame.
+    """
+    return None
+
+
+def part_frames(scene, head):
+    """{part index: callable of chunks} for the head and every part that moves with it."""
+    moving = {scene.head_index: head}
+    probe = next(iter(head()), None)
+    for i in range(len(scene.parts)):
+        if i == scene.head_index or probe is None or _part_frames(scene, i, probe[:1]) is None:
+            continue
+
+        def frames(i=i):
+            for c in head():
+                yield _part_frames(scene, i, c)
+        moving[i] = frames
+    return moving
+
+
+def _frame_parts(scene, chunk_by_part, j):
+    """The parts of frame j of a chunk as dicts for the scene writers (normals of the frame)."""
+    from ..mesh import vertex_normals
+
+    parts = []
+    for i, p in enumerate(scene.parts):
+        V = chunk_by_part[i][j] if i in chunk_by_part else p.V
+        parts.append({"name": p.name, "V": V, "F": p.F, "uv": p.uv, "corner_uv": p.corner_uv,
+                      "colors": p.colors, "normals": vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
+                      "materials": p.source.get("materials") or [p.material],
+                      "face_material": p.source.get("face_material")})
+    return parts
+
+
+def _copy_materials(scene, folder):
+    """The OBJ's mtllib files and the textures they name, copied beside the frames; their names."""
+    names = []
+    base = Path(scene.path).parent
+    for lib in scene.extra.get("mtllib", []) if scene.format == "obj" else []:
+        src = base / lib
+        if not src.is_file():
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, folder / Path(lib).name)
+        names.append(Path(lib).name)
+        for ln in src.read_text(errors="replace").splitlines():
+            t = ln.split()
+            if t and t[0].startswith("map_") and len(t) > 1 and (base / t[-1]).is_file():
+                (folder / t[-1]).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(base / t[-1], folder / t[-1])
+    return names
+
+
+def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", meta=None, report=None,
+                  resume=False):
+    """Write the target's outputs; returns (files relative to `out`, info for run.json).
+
+    t : LoadedTarget (t.scene the whole target).  head : callable of (c, n, 3) chunks.
+    times : (T,) s.  idx : (T,) recording frame numbers.  report : callable(done, total, s, what).
+    """
+    from ..export import save_animation
+    from ..export.meshes import SCENE_WRITERS
+
+    scene = t.scene
+    moving = part_frames(scene, head)
+    files, info = [], {"scene": scene.describe()}
+    for ending in ("obj", "ply"):
+        if ending not in formats:
+            continue
+        t2 = time.perf_counter()
+        mtllib = _copy_materials(scene, tdir / "frames") if ending == "obj" else []
+        j = 0
+        chunks = {i: f() for i, f in moving.items()}
+        for head_chunk in chunks[scene.head_index]:
+            by_part = {scene.head_index: head_chunk}
+            by_part.update({i: next(g) for i, g in chunks.items() if i != scene.head_index})
+            for c in range(len(head_chunk)):
+                k = idx[j]
+                p = tdir / "frames" / f"frame_{k:06d}.{ending}"
+                if not (resume and p.is_file()):
+                    SCENE_WRITERS[f".{ending}"](p, _frame_parts(scene, by_part, c), mtllib)
+                j += 1
+                if report and (j % 25 == 0 or j == len(idx)):
+                    report(j, len(idx), time.perf_counter() - t2, f"{t.name} .{ending}")
+        files.append(str((tdir / "frames").relative_to(out)) + f"/frame_*.{ending}")
+    if "npz" in formats:
+        files.append(str(save_animation(tdir / f"{t.name}.npz", t.V, t.F, head, times, idx, meta).relative_to(out)))
+    if "glb" in formats:
+        from ..export.scene_glb import write_scene_glb
+
+        g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name="o3dface")
+        files.append(str((tdir / f"{t.name}.glb").relative_to(out)))
+        info["glb"] = g
+    if "usd" in formats:
+        from ..export.usd import write_usd
+
+        fps = (meta or {}).get("fps", 30.0)
+        files.append(str(write_usd(tdir / f"{t.name}.usdc", scene, moving, times, fps=fps).relative_to(out)))
+    return files, info
