@@ -63,11 +63,11 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
             if chosen == "frames":
                 weights = np.eye(T)
-                K = _add_targets(b, doc, g, (D for c in offsets() for D in c))
+                K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
                 err = {"max": 0.0, "mean": 0.0}
             else:
                 targets, weights, err = pca_basis(offsets, T, len(part.V), n_basis)
-                K = _add_targets(b, doc, g, iter(targets))
+                K = _add_targets(b, doc, g, iter(targets), "pc_")
                 weights = weights[:, :K]
             samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
                                                                   "SCALAR"), "interpolation": "LINEAR"})
@@ -87,7 +87,7 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
 # ------------------------------------------------------------------------- morph targets
 
-def _add_targets(b, doc, g, target_iter):
+def _add_targets(b, doc, g, target_iter, prefix):
     """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh; returns K."""
     mesh = doc["meshes"][g["mesh"]]
     prims = mesh["primitives"]
@@ -119,7 +119,8 @@ def _add_targets(b, doc, g, target_iter):
     if extras is None or isinstance(extras, dict):
         mesh["extras"] = extras = extras or {}
         names = list(extras.get("targetNames") or [f"target_{i}" for i in range(old)])
-        extras["targetNames"] = names + [f"o3dface_{i:04d}" for i in range(K)]
+        extras["targetNames"] = names + [f"{prefix}{i:06d}" if prefix == "frame_" else f"{prefix}{i:03d}"
+                                         for i in range(K)]
     if old:
         _pad_old_weight_animations(b, doc, g, old, K)
     return K

@@ -62,7 +62,10 @@ def _frame_parts(scene, chunk_by_part, j):
     parts = []
     for i, p in enumerate(scene.parts):
         V = chunk_by_part[i][j] if i in chunk_by_part else p.V
-        parts.append({"name": p.name, "V": V, "F": p.F, "uv": p.uv, "corner_uv": p.corner_uv,
+        uv = p.uv
+        if uv is not None and scene.format == "gltf":          # glTF's v runs down, OBJ's and PLY's up
+            uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
+        parts.append({"name": p.name, "V": V, "F": p.F, "uv": uv, "corner_uv": p.corner_uv,
                       "colors": p.colors, "normals": vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
                       "materials": p.source.get("materials") or [p.material],
                       "face_material": p.source.get("face_material")})
@@ -70,9 +73,18 @@ def _frame_parts(scene, chunk_by_part, j):
 
 
 def _copy_materials(scene, folder):
-    """The OBJ's mtllib files and the textures they name, copied beside the frames; their names."""
+    """The OBJ's mtllib files and the textures they name, copied beside the frames (a glTF's
+    materials and textures written as one materials.mtl); their names."""
     names = []
     base = Path(scene.path).parent
+    if scene.format == "gltf":
+        from ..export.usd import _textures
+
+        folder.mkdir(parents=True, exist_ok=True)
+        text = "".join(f"newmtl {name}\nKd {rgb[0]:g} {rgb[1]:g} {rgb[2]:g}\n" + (f"map_Kd {tex}\n" if tex else "")
+                       for name, (rgb, tex) in _textures(scene, folder).items())
+        (folder / "materials.mtl").write_text(text)
+        return ["materials.mtl"]
     for lib in scene.extra.get("mtllib", []) if scene.format == "obj" else []:
         src = base / lib
         if not src.is_file():

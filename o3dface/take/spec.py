@@ -78,9 +78,9 @@ class LoadedTarget:
     scene: object = None
 
 
-def load_target_spec(spec, report=print):
+def load_target_spec(spec):
     """Scene + head mesh + checked correspondences of a TargetSpec, or PipelineError with one
-    message. `report` gets the scene's one-line description ("target: metres (glTF), ...")."""
+    message. `LoadedTarget.scene.describe()` says how it was read ("target: metres (glTF), ...")."""
     from ..correspondence import CorrespondenceError, load_correspondences
     from ..mesh import MeshError, Part, Scene, load_scene
     from ..sample import TARGET_NAMES, correspondences_path, load_target
@@ -104,8 +104,6 @@ def load_target_spec(spec, report=print):
         if corr is None:
             _fail(f"target {spec.target}: needs a correspondence file (--correspondences), "
                   "made with `o3dface app` or MeshLab")
-    if report:
-        report(f"{spec.name or name}: {scene.describe()}")
     try:
         c = load_correspondences(corr, target=(V, F))
     except CorrespondenceError as exc:
@@ -157,7 +155,7 @@ def prepare(spec, report=None):
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
     if not spec.targets:
         _fail("no target given (--target)")
-    targets = [load_target_spec(t, report=report) for t in spec.targets]
+    targets = [load_target_spec(t) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
         _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")
@@ -168,6 +166,8 @@ def prepare(spec, report=None):
     Vs, _ = canonical_mesh()
     rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t)) for t in targets]
     src = open_recording(spec.recording)
+    for t in targets if report else ():
+        report(f"{t.name}: {t.scene.describe()}")
     return formats, targets, rigs, src
 
 
