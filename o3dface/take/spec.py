@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = ("obj", "ply", "npz", "glb", "csv")
+FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv")
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
 CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
@@ -22,11 +22,17 @@ class PipelineError(ValueError):
 @dataclass
 class TargetSpec:
     """A target: a sample name ('target-a') or a mesh path, and its correspondence file
-    (None: the sample's own file, for sample targets only)."""
+    (None: the sample's own file, for sample targets only); the head part's name, the unit
+    (mm per unit or 'mm' | 'cm' | 'm' | 'in') and the up / forward axes ('+Y', '-Z', ...) where
+    the guess is not wanted."""
 
     target: str
     correspondences: str | None = None
     name: str | None = None
+    part: str | None = None
+    unit: str | float | None = None
+    up: str | None = None
+    forward: str | None = None
 
 
 @dataclass
@@ -43,7 +49,7 @@ class TakeSpec:
     neutral_frames: int = 10
     filter: bool = True
     resume: bool = False
-    glb_basis: str = "frames"
+    glb_basis: str = "auto"
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
     soft: float = 0.0               # smooth source displacements first (TargetRig.soft)
 
@@ -62,31 +68,41 @@ def _fail(msg):
 
 @dataclass
 class LoadedTarget:
+    """A loaded target: the head part (V, F) that is deformed, in the target's own units and
+    axes, and the whole scene it came in (o3dface.mesh.Scene) for the exporters."""
+
     name: str
     V: np.ndarray
     F: np.ndarray
     correspondences: object
     regions: np.ndarray | None
     source: str
+    scene: object = None
     fitted: str | None = None       # the fit made the correspondences: save them here
 
 
 def load_target_spec(spec, out=None, controls="38"):
-    """Mesh + checked correspondences of a TargetSpec, or PipelineError with one message."""
+    """Scene + head mesh + checked correspondences of a TargetSpec, or PipelineError with one
+    message. `LoadedTarget.scene.describe()` says how it was read ("target: metres (glTF), ...").
+    With no correspondence file (or `controls="dense"` and none in it) the target is fitted."""
     from ..correspondence import CorrespondenceError, load_correspondences
-    from ..mesh import MeshError, load_mesh
+    from ..mesh import MeshError, Part, Scene, load_scene
     from ..sample import TARGET_NAMES, correspondences_path, load_target
 
     regions = None
+    given = {k: getattr(spec, k, None) for k in ("part", "unit", "up", "forward")}
     if spec.target in TARGET_NAMES:
         t = load_target(spec.target)
         V, F, regions, name = t.V, t.F, t.regions, spec.target
         corr = spec.correspondences or str(correspondences_path(spec.target))
+        scene = Scene(spec.target, "npz", [Part("face", V, F, ids=np.arange(len(V)))], unit=1.0,
+                      how={"unit": "sample", "up": "sample", "head": "sample"})
     else:
         try:
-            V, F = load_mesh(spec.target)
+            scene = load_scene(spec.target, **given)
         except MeshError as exc:
             _fail(f"target {exc}")
+        V, F = scene.head.V, scene.head.F
         name = Path(spec.target).stem
         corr = spec.correspondences
     c = None
@@ -109,7 +125,7 @@ def load_target_spec(spec, out=None, controls="38"):
         except CorrespondenceError as exc:
             _fail(f"target {spec.target}: {exc}")
         print(message, file=sys.stderr, flush=True)
-    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, fitted=fitted and str(fitted))
+    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, scene, fitted=fitted and str(fitted))
 
 
 def check_method(method, options):
@@ -141,11 +157,14 @@ def open_recording(path):
         _fail(f"recording {exc}" if str(path) not in str(exc) else str(exc))
 
 
-def prepare(spec):
-    """Everything a take needs that can fail on bad input, before any file is written."""
+def prepare(spec, report=None):
+    """Everything a take needs that can fail on bad input, before any file is written.
+    `report(line)` gets each target's scene description (None: not printed)."""
     formats = check_formats(spec.formats)
-    if spec.glb_basis not in ("frames", "pca"):
-        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: frames, pca")
+    from ..export.basis import BASES
+
+    if spec.glb_basis not in BASES:
+        _fail(f"unknown glTF basis {spec.glb_basis!r}; known: {', '.join(BASES)}")
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
@@ -164,14 +183,25 @@ def prepare(spec):
     from ..tracking import canonical_mesh
 
     Vs, _ = canonical_mesh()
-    rigs = [_rig(t, Vs, spec.method, spec.options, spec.controls, spec.soft) for t in targets]
+    rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t), spec.controls, spec.soft) for t in targets]
     src = open_recording(spec.recording)
     from ..correspondence import save_correspondences
 
     for t in targets:          # fitted files are written once every input has been checked
         if t.fitted:
             save_correspondences(t.fitted, t.correspondences, source=canonical_mesh(), target=(t.V, t.F))
+    for t in targets if report else ():
+        report(f"{t.name}: {t.scene.describe()}")
     return formats, targets, rigs, src
+
+
+def _with_unit(options, t):
+    """The method options with the target's unit where it was given or read (not guessed), so
+    the deformer's millimetre options mean millimetres on it."""
+    how = (t.scene.how.get("unit") if t.scene is not None else None) or "guessed"
+    if "unit" in options or how == "guessed":
+        return dict(options)
+    return {**options, "unit": float(t.scene.unit)}
 
 
 def _rig(t, source_neutral, method, options, controls="38", soft=0.0):
