@@ -105,6 +105,8 @@ def _print_summary(s, out=None):
     print(f"{s['name']}: {s['frames']} frames, {s['tracked']} tracked, skipped: {sk}", file=out)
     print(f"  median ms per frame: {ms}; deform: {dm}", file=out)
     for name, t in s["targets"].items():
+        if t.get("read_as"):
+            print(f"  {name}: {t['read_as']}", file=out)
         print(f"  {name}: {', '.join(t['outputs'])}", file=out)
         g = t.get("glb")
         if g:

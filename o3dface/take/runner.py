@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 import time
 import warnings
 import zipfile
@@ -137,7 +136,7 @@ def run_take(spec, report=None):
     """
     if isinstance(spec, dict):
         spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
-    formats, targets, rigs, src = prepare(spec, report=lambda line: print(line, file=sys.stderr))
+    formats, targets, rigs, src = prepare(spec)
     out = Path(spec.out)
     created = not out.exists()
     try:
@@ -264,7 +263,8 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         "frames": len(log) + sum(log.source_skipped.values()), "tracked": int(ok.sum()),
         "skipped": _skipped(log), "fps": fps, "ms_median": stage_ms, "deform_ms": deform_ms,
         "resumed_from_frame": resumed_from, "seconds": round(time.perf_counter() - t_start, 3),
-        "targets": {t.name: {"source": t.source, "vertices": len(t.V), "outputs": outputs[t.name],
+        "targets": {t.name: {"source": t.source, "vertices": len(t.V), "read_as": t.scene.describe(),
+                             "outputs": outputs[t.name],
                              **exports[t.name]} for t in targets},
         "retarget_scale": scales,
         "video": _video_summary(log),

@@ -157,9 +157,8 @@ def open_recording(path):
         _fail(f"recording {exc}" if str(path) not in str(exc) else str(exc))
 
 
-def prepare(spec, report=None):
-    """Everything a take needs that can fail on bad input, before any file is written.
-    `report(line)` gets each target's scene description (None: not printed)."""
+def prepare(spec):
+    """Everything a take needs that can fail on bad input, before any file is written."""
     formats = check_formats(spec.formats)
     from ..export.basis import BASES
 
@@ -190,8 +189,6 @@ def prepare(spec, report=None):
     for t in targets:          # fitted files are written once every input has been checked
         if t.fitted:
             save_correspondences(t.fitted, t.correspondences, source=canonical_mesh(), target=(t.V, t.F))
-    for t in targets if report else ():
-        report(f"{t.name}: {t.scene.describe()}")
     return formats, targets, rigs, src
 
 
