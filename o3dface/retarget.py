@@ -17,6 +17,8 @@ Controls: "38" drives the target with the 38 named points; "dense" with every so
 that has a target vertex (the correspondence file's `dense` list, made by `o3dface fit
 --dense`, plus the 38, whose own pairs win; one source point per target vertex). The
 similarity is fitted on the 38 either way, so the two differ only in what drives the deformer.
+On a large target the dense controls are capped (`dense_limit`: n x k <= DENSE_BUDGET, the
+extra points farthest-point sampled) so a frame stays cheap; max_dense overrides the cap.
 `soft` > 0 smooths the source displacements over the 468-vertex tracking mesh first,
 (I + soft * L)^-1 with L its uniform graph Laplacian, to average out tracker noise.
 """
@@ -29,16 +31,26 @@ import numpy as np
 
 from .transform import similarity_fit
 
-__all__ = ["Retargeter", "TargetRig", "CONTROLS", "control_pairs", "smoothing_matrix"]
+__all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "dense_limit", "control_pairs", "smoothing_matrix"]
 
 CONTROLS = ("38", "dense")
+DENSE_BUDGET = 8_000_000   # n x k response entries for dense driving (32 MB float32 read per frame)
 
 
-def control_pairs(c, controls="38"):
+def dense_limit(n):
+    """The most dense controls a target of n vertices gets (at least the 38): n x k stays within
+    DENSE_BUDGET, so a frame costs at most about a 32 MB read (3k and 12k vertices: all ~420;
+    47k: 171; 186k: 43, i.e. the 38 and 5 more)."""
+    return max(38, DENSE_BUDGET // max(int(n), 1))
+
+
+def control_pairs(c, controls="38", V=None, max_k=None):
     """(source ids (k,), target ids (k,)) int64 of a Correspondences for `controls`.
 
     "38": its named points, in preset order. "dense": those first, then every other pair of
     its `dense` list by source vertex, skipping a pair whose target vertex is already used.
+    max_k (with V (n, 3), the target's vertices): keep at most max_k pairs, the extra ones
+    chosen by farthest-point sampling of their target positions from the 38 (well spread).
     """
     src = np.asarray(c.source_vertices, np.int64)
     dst = np.asarray(c.target_vertices, np.int64)
@@ -54,7 +66,21 @@ def control_pairs(c, controls="38"):
     if not extra:
         return src, dst
     e = np.array(extra, np.int64)
+    if max_k is not None and V is not None and len(src) + len(e) > max_k:
+        e = e[_farthest(np.asarray(V, np.float64), dst, e[:, 1], max(0, int(max_k) - len(src)))]
     return np.concatenate([src, e[:, 0]]), np.concatenate([dst, e[:, 1]])
+
+
+def _farthest(V, fixed, candidates, k):
+    """Indices into candidates of k vertices picked farthest-first from `fixed` (sorted)."""
+    d = np.min(np.linalg.norm(V[candidates][:, None] - V[fixed][None], axis=2), axis=1)
+    out = []
+    for _ in range(min(k, len(candidates))):
+        i = int(np.argmax(d))
+        out.append(i)
+        d = np.minimum(d, np.linalg.norm(V[candidates] - V[candidates[i]], axis=1))
+        d[i] = -1.0
+    return np.sort(np.array(out, np.int64))
 
 
 def smoothing_matrix(F, n, soft):
@@ -102,6 +128,7 @@ class TargetRig:
     regions: np.ndarray | None = None   # (n,) int 0 top / 1 middle / 2 bottom, for rbf-regions
     controls: str = "38"                # "38" | "dense"
     soft: float = 0.0                   # > 0: smooth source displacements first (see module doc)
+    max_dense: int | None = None        # most dense controls; None = dense_limit(n)
 
     def __post_init__(self):
         c = self.correspondences
@@ -118,7 +145,7 @@ class TargetRig:
         if controls == "dense" and not self.correspondences.dense:
             raise ValueError(f"{self.name}: dense driving needs a correspondence file with a 'dense' list "
                              "(make one with `o3dface fit --dense`)")
-        return control_pairs(self.correspondences, controls)
+        return control_pairs(self.correspondences, controls, self.V, self.max_dense or dense_limit(len(self.V)))
 
     def set_controls(self, controls):
         """Drive with "38" or "dense" controls: builds the new deformer first (the old one

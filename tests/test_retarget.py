@@ -72,7 +72,7 @@ def test_rig_region_labels_reach_rbf_regions():
 
 # ------------------------------------------------------------------------- dense driving
 
-def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, **opts):
+def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, max_dense=None, **opts):
     """The canonical face, 1.1x, as its own target: every source point has its own vertex."""
     from dataclasses import replace
 
@@ -83,7 +83,8 @@ def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, **opts)
     c = new_correspondences(target=(V, F))
     c = replace(c, target_vertices=c.source_vertices.copy(),
                 dense=tuple((i, i) for i in range(468)) if dense else None)
-    return V, c, TargetRig("face", V, F, c, Vs, method=method, options=opts, controls=controls, soft=soft)
+    return V, c, TargetRig("face", V, F, c, Vs, method=method, options=opts, controls=controls, soft=soft,
+                           max_dense=max_dense)
 
 
 @pytest.mark.parametrize("method", ["rbf", "rbf-regions", "laplacian"])
@@ -135,3 +136,21 @@ def test_soft_keeps_a_uniform_motion_and_averages_noise():
     assert np.std(rig.target_displacements(noise)) < 0.5 * 1.1 * np.std(noise)
     with pytest.raises(ValueError, match="face: soft must be >= 0, got -1.0"):
         rig.set_soft(-1)
+
+
+def test_dense_controls_are_capped_on_a_large_target_and_well_spread():
+    from o3dface.retarget import DENSE_BUDGET, control_pairs, dense_limit
+
+    assert dense_limit(3000) == DENSE_BUDGET // 3000 > 468 and dense_limit(186_000) == 43
+    assert dense_limit(10 ** 9) == 38
+    V, c, rig = _canonical_rig(max_dense=100)
+    assert rig.deformer.k == 100 and np.array_equal(rig.source_ids[:38], c.source_vertices)
+    src, dst = control_pairs(c, "dense", V, 100)
+    assert np.array_equal(src, rig.source_ids)
+    rng = np.random.default_rng(2)
+    rand = rng.choice(np.setdiff1d(np.arange(468), c.source_vertices), 62, replace=False)
+
+    def gap(ids):     # the largest distance from a vertex to its nearest control
+        return np.min(np.linalg.norm(V[:, None] - V[ids][None], axis=2), axis=1).max()
+
+    assert gap(dst) < gap(np.concatenate([c.target_vertices, rand]))
