@@ -13,8 +13,9 @@ How (every step measured in `o3dface evaluate fit`):
    well the model's relative depth of the landmarks agrees with the rendered depth under them
    (a face seen from inside an open mask is mirrored and has its nose furthest away) times
    how well the canonical face fits the landmarks cast onto the mesh (an affine fit that
-   keeps handedness: stylised proportions are fine, a mirror image is not). When no axis view finds
-   a face, the mesh's principal axes are tried as well (a head turned off its axes).
+   keeps handedness: stylised proportions are fine, a mirror image is not). When no axis view
+   scores over 0.6, the 6 directions of the mesh's principal axes are tried too (a head turned
+   45 degrees off two axes: score 0.36-0.5 from the axis views, 0.78-0.84 from these).
 2. Pose. The canonical face (MediaPipe's, +z forward, +y up) is fitted (similarity) to the
    landmarks cast back onto the surface: forward, up, face size and centre.
 3. Refine. Seven renders framed on the face (frontal; turned 20 and 40 degrees left and right;
@@ -49,6 +50,7 @@ REFINE_SIZE = 384         # pixels, the renders framed on the face
 REFINE_VIEWS = ((0.0, 0.0), (-20.0, 0.0), (20.0, 0.0), (-40.0, 0.0), (40.0, 0.0), (0.0, -15.0), (0.0, 15.0))  # (yaw, pitch) deg
 MIN_SCORE = 0.35          # the best candidate's score below this: no face
 GOOD_SCORE = 0.6          # a direction scoring this ends the search
+SEARCH_STEPS = 12         # 6 axis directions + 6 principal-axis directions
 _HELP = "pick 4 spread points (eyes, nose tip, mouth corners) on the target, then Auto-suggest"
 
 
@@ -212,7 +214,7 @@ def _search(models, scene, V, progress):
     S = SEARCH_SIZE
     best = (0.0, None, None, None)
     for i, (f, u) in enumerate(_frames(V)):
-        if best[0] >= GOOD_SCORE or (i == 6 and best[0] >= MIN_SCORE):
+        if best[0] >= GOOD_SCORE:
             break
         view = View.looking(centre, f, u, 1.6 * size, 1.2 * S, S)
         img = scene.render(view)
@@ -225,7 +227,7 @@ def _search(models, scene, V, progress):
             if sc > best[0]:
                 best = (sc, view, lm, P)
         if progress:
-            progress(i + 1, 12 if i >= 6 else 6 + len(REFINE_VIEWS), "searching for a face")
+            progress(i + 1, SEARCH_STEPS + len(REFINE_VIEWS), "searching for a face")
     return best
 
 
@@ -359,7 +361,7 @@ def fit_correspondences(V, F, dense=False, progress=None, symmetric=True):
         raise FitError(f"no face found on the target mesh (best detection score {score:.2f} of "
                        f"{MIN_SCORE} needed): {_HELP}")
     t = time.perf_counter()
-    P, conf, fwd, up, s, pose, pres = _refine(models, scene, P0, progress, 6)
+    P, conf, fwd, up, s, pose, pres = _refine(models, scene, P0, progress, SEARCH_STEPS)
     ms["refine"] = (time.perf_counter() - t) * 1e3
     C = _canonical()[0]
     face_w = s * float(np.ptp(C[:, 0]))

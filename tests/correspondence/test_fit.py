@@ -79,12 +79,14 @@ def _bust(V, F):
 
 
 _R = _rot(1, 35) @ _rot(0, -20) @ _rot(2, 25)
+_R45 = _rot(1, 45) @ _rot(0, 45)
 _WIDE = np.array([1.3, 0.8, 1.0])
 VARIANTS = {
     # name: (make (V, F) -> (V', F'), back: V' points -> the original frame in mm)
     "metres, Z-up": (lambda V, F: (V @ _rot(0, 90).T / 1000.0, F), lambda P: P @ _rot(0, 90) * 1000.0),
     "centimetres, facing -Z": (lambda V, F: (V @ _rot(1, 180).T / 10.0, F), lambda P: P @ _rot(1, 180) * 10.0),
     "turned off its axes, moved": (lambda V, F: (V @ _R.T + [500.0, -20.0, 3.0], F), lambda P: (P - [500.0, -20.0, 3.0]) @ _R),
+    "turned 45 degrees off two axes (principal axes)": (lambda V, F: (V @ _R45.T, F), lambda P: P @ _R45),
     "Loop-subdivided (4x the vertices)": (_loop, lambda P: P),
     "on a bust 3x its size": (_bust, lambda P: P),
     "stylised: 1.3x wide, 0.8x tall": (lambda V, F: (V * _WIDE, F), lambda P: P / _WIDE),
