@@ -30,20 +30,17 @@ def _parser():
 
 
 def load_head(path, part=None, unit=None, up=None, forward=None):
-    """(V, F) of the target's head part: the one place that chooses it.
-
-    A sample name gives the sample target. Until `o3dface.mesh.load_scene` (issue 8) lands,
-    files are read with `load_mesh` and part/unit/up/forward are accepted but not used (the
-    fit finds the face's axes itself and works in any unit). Wire: `scene = load_scene(path,
-    part=part, unit=unit, up=up, forward=forward); return scene.head.V, scene.head.F`.
-    """
-    from ..mesh import load_mesh
+    """(V, F) of the target's head part (`o3dface.mesh.load_scene`): the one place that
+    chooses it. A sample name gives the sample target. The fit finds the face's axes itself
+    and works in any unit; part/unit/up/forward choose what is read as the head."""
+    from ..mesh import load_scene
     from ..sample import TARGET_NAMES, load_target
 
     if str(path) in TARGET_NAMES:
         t = load_target(str(path))
         return t.V, t.F
-    return load_mesh(path)
+    scene = load_scene(path, part=part, unit=unit, up=up, forward=forward)
+    return scene.head.V, scene.head.F
 
 
 def fit_and_save(V, F, out, dense=False, progress=None):
