@@ -9,6 +9,11 @@ RealSense recorders write:
 
 Colour and depth are paired by file stem (000012.jpg with 000012.png); without matching stems,
 by sorted position. A folder with colour only is read too (depth None).
+
+Frames are read through o3dface.capture.images: a frame whose file is not a regular file (a
+named pipe is never opened), is over 64 Mpx by its header, cannot be decoded, or whose depth is
+not 16-bit single-channel is skipped and counted with the reason; the intrinsic JSON is read
+through o3dface.safeio (bounded; width and height whole numbers 1..65536).
 """
 
 from __future__ import annotations
