@@ -146,6 +146,11 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     B = load_animation(b / "target-a" / "target-a.npz")
     assert np.array_equal(A["frame_index"], B["frame_index"])
     assert np.array_equal(A["frames"], B["frames"])      # the tracker's filter state was restored
+    objs = sorted((tmp_path / "a" / "target-a" / "frames").glob("*.obj"))
+    assert len(objs) == 40
+    assert all(p.read_bytes() == (b / "target-a" / "frames" / p.name).read_bytes() for p in objs)
+    glb = "target-a/target-a.glb"
+    assert (tmp_path / "a" / glb).read_bytes() == (b / glb).read_bytes()
     assert (tmp_path / "a" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
     # a finished run resumed again does nothing; other settings refuse to resume
     assert runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
