@@ -166,6 +166,8 @@ def _run_take_dict(d):
 def _worker(d, conn):
     try:
         conn.send(_run_take_dict(d))
+    except KeyboardInterrupt:     # Ctrl-C reaches the whole process group: the take saved its chunks
+        conn.send({"name": d.get("name"), "error": "interrupted; continue with --resume"})
     finally:
         conn.close()
 
