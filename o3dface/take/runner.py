@@ -205,7 +205,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
             for frame in src:
                 if frame.index <= log.last_index:
                     if frame.index > log.last_index - warmup:
-                        tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
+                        _track(tracker, frame, tracker.checkpoint())   # old chunks: warm up, keep the saved result
                     continue
                 r = _track(tracker, frame, state)
                 state = tracker.checkpoint()
