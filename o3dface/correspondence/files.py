@@ -15,7 +15,6 @@ Auto-suggest lives in `o3dface.correspondence.suggest`; MeshLab picked-points fi
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -18,10 +17,12 @@ from .spec import DEFAULT_FORMATS, FORMATS, PipelineError, TakeSpec, TargetSpec,
 def _parse_option(text):
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"option {text!r} must look like name=value")
+    from ..safeio import SafeReadError, loads_json
+
     k, v = text.split("=", 1)
     try:
-        return k.strip(), json.loads(v)
-    except json.JSONDecodeError:
+        return k.strip(), loads_json(v, "--option", SafeReadError)   # bounded: no NaN, 1e400, deep nesting
+    except SafeReadError:
         return k.strip(), v
 
 
