@@ -6,6 +6,7 @@ reads it or raises its documented error type, nothing else. Cases that once brok
 kept under tests/fuzz_cases/<loader>/ and replayed by `regression_cases`.
 """
 
+import contextlib
 import hashlib
 import json
 import os
@@ -93,12 +94,38 @@ def regression_cases(loader):
     return sorted(p for p in d.iterdir() if p.is_file()) if d.is_dir() else []
 
 
+MEMORY_BUDGET = 2 * 2**30      # bytes a loader may add to the process while reading one case
+
+
+@contextlib.contextmanager
+def memory_budget(extra=MEMORY_BUDGET):
+    """Cap the address space at its current size + `extra` (Linux), so a loader that tries a
+    multi-GB allocation from a tiny file fails the test with MemoryError instead of the OOM
+    killer ending the whole run."""
+    try:
+        import resource
+
+        vm = int(Path("/proc/self/statm").read_text().split()[0]) * resource.getpagesize()
+        old = resource.getrlimit(resource.RLIMIT_AS)
+        limit = vm + extra if old[1] == resource.RLIM_INFINITY else min(vm + extra, old[1])
+        resource.setrlimit(resource.RLIMIT_AS, (limit, old[1]))
+    except (ImportError, OSError, ValueError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, old)
+
+
 def only(error, call, data=None, loader="case"):
     """call(); returns True when it succeeded, False when it raised exactly `error` (or a
-    subclass) with a one-line message; any other exception fails the test (and, with
-    O3DFACE_FUZZ_DUMP=folder set, writes the input `data` there, to keep as a case)."""
+    subclass) with a one-line message; any other exception (MemoryError included: see
+    memory_budget) fails the test (and, with O3DFACE_FUZZ_DUMP=folder set, writes the input
+    `data` there, to keep as a case)."""
     try:
-        call()
+        with memory_budget():
+            call()
     except error as exc:
         msg = str(exc)
         assert msg and "\n" not in msg and "Traceback" not in msg, repr(msg)

@@ -168,6 +168,8 @@ def _npz_headers(path):
                 raise SourceError(f"{path}: member {name!r} holds Python objects (not read, for safety)")
             if any(int(n) < 0 for n in shape):
                 raise ValueError(f"negative dimension in {name!r}")
+            if any(int(n) > MAX_INDEX for n in shape):     # (2^40, 0, 3) holds no bytes but 2^40 frames
+                raise SourceError(f"{path}: member {name!r} claims shape {tuple(shape)}, a dimension over {MAX_INDEX}")
             need = int(np.prod([int(n) for n in shape], dtype=object)) * dtype.itemsize
             if need > info.file_size:
                 raise SourceError(f"{path}: member {name!r} claims shape {tuple(shape)} ({need} bytes) but holds "
@@ -189,7 +191,7 @@ def _read_npz(path, units):
         if "points" not in heads:
             raise KeyError("points")
         shape, dtype = heads["points"]
-        if len(shape) != 3 or shape[2] != 3 or dtype.kind not in "biuf":
+        if len(shape) != 3 or shape[2] != 3 or shape[1] == 0 or dtype.kind not in "biuf":
             raise SourceError(f"{path}: 'points' must be (T, N, 3) numbers, got {shape} {dtype}")
         if "timestamps" in heads and heads["timestamps"][0] != (shape[0],):
             raise SourceError(f"{path}: 'timestamps' must be ({shape[0]},), one per frame, got "
