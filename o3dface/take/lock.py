@@ -21,6 +21,8 @@ from .spec import _fail
 __all__ = ["folder_lock", "LOCK_NAME"]
 
 LOCK_NAME = ".o3dface.lock"
+_HELD = set()        # locks this process holds: a lock naming our own PID and not in here is a
+                     # dead process's whose PID was reused (containers restart PIDs from 1)
 
 
 def _alive(pid):
@@ -73,7 +75,10 @@ def folder_lock(out):
         held = _holder(path)
         if held is None and _age(path) < 10.0:       # just created, its PID not written yet
             _fail(f"{out}: is being written by another run (just starting); try again in a moment")
-        if held is not None and (held[1] != socket.gethostname() or _alive(held[0])):
+        mine = held == (os.getpid(), socket.gethostname())
+        if mine and str(path.resolve()) in _HELD:
+            _fail(f"{out}: is being written by another run in this process")
+        if held is not None and not mine and (held[1] != socket.gethostname() or _alive(held[0])):
             where = "" if held[1] == socket.gethostname() else f" on {held[1]}"
             _fail(f"{out}: is being written by another run (process {held[0]}{where}); wait for it to "
                   f"finish, or remove {path} if that run is gone")
@@ -82,9 +87,12 @@ def folder_lock(out):
             path.unlink()
     else:
         _fail(f"{out}: could not take the lock {path}")
+    key = str(path.resolve())
+    _HELD.add(key)
     try:
         yield path
     finally:
+        _HELD.discard(key)
         if _holder(path) == (os.getpid(), socket.gethostname()):
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()

@@ -278,3 +278,15 @@ def test_resume_with_damaged_saved_state_is_one_message(tmp_path, monkeypatch, c
     (out / "run.json").write_text("{not json")
     rc, text, err = run_cli(argv + ["--resume"], capsys)
     assert rc == 2 and "run.json: not valid JSON" in err
+
+
+def test_a_lock_naming_this_pid_is_stale_unless_this_process_holds_it(tmp_path):
+    import socket
+
+    (tmp_path / lock.LOCK_NAME).write_text(f"{os.getpid()} {socket.gethostname()}\n")   # a reused PID
+    with lock.folder_lock(tmp_path):
+        with pytest.raises(take_spec.PipelineError, match="is being written by another run in this process"):
+            with lock.folder_lock(tmp_path):
+                pass
+        assert (tmp_path / lock.LOCK_NAME).exists()
+    assert not (tmp_path / lock.LOCK_NAME).exists()
