@@ -126,8 +126,8 @@ def run_take(spec, report=None):
 
     spec : TakeSpec (or its dict).  report : callable(done, total, seconds, what) or None.
     Raises PipelineError for bad input before writing anything, and when another run holds
-    the output folder (o3dface.take.lock) or no frame could be tracked (then nothing is left
-    in the output folder either).
+    the output folder (o3dface.take.lock) or no frame could be tracked (then a folder this run
+    created is removed again; in an existing one only this run's partial state is).
     """
     if isinstance(spec, dict):
         spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
