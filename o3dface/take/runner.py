@@ -131,8 +131,8 @@ def run_take(spec, report=None):
 
     spec : TakeSpec (or its dict).  report : callable(done, total, seconds, what) or None.
     Raises PipelineError for bad input before writing anything, and when another run holds
-    the output folder (o3dface.take.lock) or no frame could be tracked (then nothing is left
-    in the output folder either).
+    the output folder (o3dface.take.lock) or no frame could be tracked (then a folder this run
+    created is removed again; in an existing one only this run's partial state is).
     """
     if isinstance(spec, dict):
         spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
@@ -209,7 +209,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
             for frame in src:
                 if frame.index <= log.last_index:
                     if frame.index > log.last_index - warmup:
-                        tracker.process(frame)   # old chunks: warm the filter and ROI up, keep the saved result
+                        _track(tracker, frame, tracker.checkpoint())   # old chunks: warm up, keep the saved result
                     continue
                 r = _track(tracker, frame, state)
                 state = tracker.checkpoint()
