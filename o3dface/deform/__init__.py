@@ -13,6 +13,12 @@ V_new = d.rest + d.response @ displacements, and a frame call is that product (n
 
 Units: sigma and overlap are millimetres; `unit=` is mm per mesh unit, guessed from the face size
 when not given (o3dface.deform.units). Bad input raises `DeformError` (a ValueError).
+
+DEFAULT = (method name, options) is what the app and retargeting use unless told otherwise:
+the convex-weight Laplacian with the surface fall-off, chosen by `o3dface evaluate quality
+--topology all` (with 38 and 468 controls): the lowest mean and p95 error on every topology
+(sample face, tight mask, closed mouth, whole head), the back of the head at rest, the upper
+lip following the lower one by < 3%. Other parts of a target follow by o3dface.deform.parts.
 """
 
 from __future__ import annotations
@@ -23,8 +29,10 @@ from .laplacian import LaplacianDeformer
 from .rbf import RBFDeformer
 from .regions import RegionRBFDeformer
 
-__all__ = ["DEFORMERS", "make_deformer", "DeformError", "LinearDeformer", "RBFDeformer",
-           "RegionRBFDeformer", "LaplacianDeformer"]
+__all__ = ["DEFORMERS", "DEFAULT", "make_deformer", "make_default", "DeformError", "LinearDeformer",
+           "RBFDeformer", "RegionRBFDeformer", "LaplacianDeformer"]
+
+DEFAULT = ("laplacian", {"weights": "convex", "falloff": "auto"})
 
 DEFORMERS = {
     "rbf": RBFDeformer,
@@ -45,3 +53,10 @@ def make_deformer(name, V, F, controls, **options):
     except (KeyError, TypeError):
         raise DeformError(f"unknown deformer {name!r}; known: {', '.join(map(repr, DEFORMERS))}") from None
     return cls(V, F, controls, **options)
+
+
+def make_default(V, F, controls, **overrides):
+    """The DEFAULT deformer for (V, F, controls); `overrides` replace DEFAULT's options
+    (e.g. control_names=, unit=)."""
+    name, options = DEFAULT
+    return make_deformer(name, V, F, controls, **{**options, **overrides})

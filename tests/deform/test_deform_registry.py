@@ -188,3 +188,13 @@ def test_degenerate_triangles_and_isolated_vertices_never_give_nan(name, grid):
     out = d(D)
     assert np.isfinite(out).all() and np.isfinite(d.response).all()
     np.testing.assert_allclose(out[c], Vd[c] + D, atol=d.control_tolerance * np.abs(D).max() * 2 + 1e-9)
+
+
+def test_default_is_a_registered_method_with_accepted_options(face):
+    from o3dface.deform import DEFAULT, make_default
+
+    name, options = DEFAULT
+    assert name in DEFORMERS and set(options) <= set(DEFORMERS[name].OPTIONS)
+    t, c = face
+    d = make_default(t.V, t.F, c)
+    assert d.name == name and all(d.options[k] == v for k, v in options.items())

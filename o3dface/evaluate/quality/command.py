@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .cases import cross_target_cases, recording_cases, true_target_cases
 from .metrics import METRICS, REGION_NAMES, TargetGeometry
-from .topology import TOPOLOGIES, load_topology
+from .topology import DENSE_K, TOPOLOGIES, dense_controls, load_topology
 from .plots import plot_bars, plot_heatmaps
 from .run import BASELINES, METHODS, SOURCES, evaluate, format_table, summarize
 
@@ -22,6 +22,9 @@ def _parser():
     ap.add_argument("--topology", nargs="+", default=["face"], choices=TOPOLOGIES + ("all",),
                     help="face (the sample as shipped, default), mask (cropped tight), closed-mouth (lips "
                          "stitched shut), head (whole head), or all")
+    ap.add_argument("--controls", type=int, choices=(38, DENSE_K), default=38,
+                    help=f"38 (the sample correspondences, default) or {DENSE_K} (dense driving: the 38 plus "
+                         "well-spread face vertices; true-target and cross-target sources only)")
     ap.add_argument("--sources", nargs="+", choices=SOURCES,
                     help="control sources (default: true-target cross-target, and true-source tracked "
                          "with --recording)")
@@ -70,6 +73,8 @@ def main(argv=None):
     if args.sources is None:
         args.sources = ["true-target", "cross-target"] + (["true-source", "tracked"] if args.recording else [])
     need = [s for s in args.sources if s in ("true-source", "tracked")]
+    if need and args.controls != 38:
+        raise UserError(f"source {need[0]!r} drives the 38 controls only; use --controls 38")
     if need and not args.recording:
         raise UserError(f"source {need[0]!r} needs --recording (a recording with ground truth, or 'sample')")
     if args.methods:
@@ -86,10 +91,15 @@ def main(argv=None):
     targets, ctrl, geos, cases = {}, {}, {}, []
     for kind in kinds:
         topo = {n: load_topology(n, kind) for n in TARGET_NAMES}
+        names = {}
+        if args.controls != 38:
+            dense = {n: dense_controls(topo[n].target.V, topo[n].target.F, topo[n].controls) for n in TARGET_NAMES}
+            names = {n: dense[n][1] for n in TARGET_NAMES}
+            topo = {n: type(topo[n])(kind, topo[n].target, dense[n][0]) for n in TARGET_NAMES}
         for n in args.targets:
             t, c = topo[n].target, topo[n].controls
             targets[t.name], ctrl[t.name] = t, c
-            geos[t.name] = TargetGeometry.build(t.name, t.V, t.F, t.regions, c)
+            geos[t.name] = TargetGeometry.build(t.name, t.V, t.F, t.regions, c, names.get(n))
             if "true-target" in args.sources:
                 cases.append(true_target_cases(t, c, args.expressions, args.amount))
             perf = next(topo[m] for m in TARGET_NAMES if m != n)

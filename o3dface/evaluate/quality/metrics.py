@@ -88,6 +88,7 @@ class TargetGeometry:
     L: object = field(repr=False)
     seams: np.ndarray = field(repr=False)
     figures: object = field(default=None, repr=False)
+    control_names: list | None = field(default=None, repr=False)
 
     @classmethod
     def build(cls, name, V, F, regions, controls, control_names=None):
@@ -98,7 +99,7 @@ class TargetGeometry:
         F = np.asarray(F, np.int64)
         return cls(name, V, F, np.asarray(regions, np.int64), np.asarray(controls, np.int64),
                    umbrella_laplacian(len(V), F), region_edges(F, regions),
-                   FigureSets.build(V, F, controls, control_names))
+                   FigureSets.build(V, F, controls, control_names), control_names)
 
 
 def _stats(x, prefix):

@@ -59,6 +59,8 @@ def build_methods(geo, methods=None):
             failed.append((label, f"deformer {name!r} is not registered"))
             continue
         kw = dict(opts)
+        if geo.control_names is not None:
+            kw.setdefault("control_names", geo.control_names)
         if name == "rbf-regions":
             kw.setdefault("regions", geo.regions)
         try:

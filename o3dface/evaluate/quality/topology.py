@@ -25,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth"]
+__all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth", "dense_controls", "DENSE_K"]
 
 TOPOLOGIES = ("face", "mask", "closed-mouth", "head")
 HEADS = {"target-a": "head-a", "target-b": "head-b"}
 MASK_REACH = 0.6
+DENSE_K = 468
 
 
 @dataclass(frozen=True)
@@ -179,3 +180,24 @@ def load_topology(name, kind):
     if kind == "closed-mouth":
         return Topology(kind, *stitch_mouth(t, c))
     return Topology(kind, *load_head(name))
+
+
+def dense_controls(V, F, controls, k=DENSE_K, reach=MASK_REACH):
+    """((k,) int64 control ids, k names) for dense driving: the 38 controls first (their
+    preset names), then farthest-point samples (by Euclidean distance, from the 38) among the
+    vertices within `reach` x the controls' spread of a control along the surface, unnamed.
+    Stands in for the fit issue's 468 dense correspondences on the targets with ground truth."""
+    from ...controls import names
+    from ...deform.falloff import control_spread, surface_distance
+
+    V = np.asarray(V, np.float64)
+    pool = np.flatnonzero(surface_distance(V, F, controls) <= reach * control_spread(V, controls))
+    ids = list(np.asarray(controls, np.int64))
+    d = np.min(np.linalg.norm(V[pool][:, None] - V[ids][None], axis=2), axis=1)
+    while len(ids) < k:
+        j = int(np.argmax(d))
+        if d[j] <= 0:
+            raise ValueError(f"only {len(ids)} distinct vertices near the controls; need {k}")
+        ids.append(int(pool[j]))
+        d = np.minimum(d, np.linalg.norm(V[pool] - V[pool[j]], axis=1))
+    return np.array(ids, np.int64), list(names()) + [None] * (k - len(controls))

@@ -1,0 +1,97 @@
+"""The topologies with ground truth, the mouth / back-of-head figures, and the rule that every
+documented method beats the nearest-control baseline on every topology (or is refused)."""
+
+import numpy as np
+import pytest
+
+from o3dface.deform import DeformError, make_deformer
+from o3dface.deform._graph import boundary_vertices
+from o3dface.deform.falloff import control_spread, surface_distance
+from o3dface.evaluate import quality as q
+from o3dface.evaluate.quality.figures import frame_figures
+from o3dface.evaluate.quality.topology import MASK_REACH, TOPOLOGIES, dense_controls, load_topology
+
+
+@pytest.fixture(scope="module")
+def topo():
+    return {k: load_topology("target-a", k) for k in TOPOLOGIES}
+
+
+@pytest.fixture(scope="module")
+def geos(topo):
+    return {k: q.TargetGeometry.build(T.target.name, T.target.V, T.target.F, T.target.regions, T.controls)
+            for k, T in topo.items()}
+
+
+def test_topologies(topo):
+    face, mask, closed, head = (topo[k].target for k in TOPOLOGIES)
+    assert face.name == "target-a" and mask.name == "target-a/mask" and head.name == "target-a/head"
+    # the mask's rim runs through the face: within the crop reach of a control, everywhere
+    rim = boundary_vertices(mask.F, len(mask.V))
+    d = surface_distance(mask.V, mask.F, topo["mask"].controls)
+    assert len(mask.V) < 0.6 * len(face.V)
+    assert d[rim].max() <= MASK_REACH * control_spread(mask.V, topo["mask"].controls) + 1e-9
+    # the stitched mouth: the face's triangles plus a strip, and one boundary loop fewer round the lips
+    assert np.array_equal(closed.F[:len(face.F)], face.F) and 8 <= len(closed.F) - len(face.F) <= 30
+    assert len(boundary_vertices(closed.F, len(closed.V))) < len(boundary_vertices(face.F, len(face.V))) - 8
+    # the head: bigger, same truth at the same controls (same identity, same surface points)
+    assert len(head.V) > len(face.V) and len(np.unique(topo["head"].controls)) == 38
+    for k in ("mask", "head"):
+        D = topo[k].target.expression("happy")[topo[k].controls] - topo[k].target.V[topo[k].controls]
+        D0 = face.expression("happy")[topo["face"].controls] - face.V[topo["face"].controls]
+        assert np.abs(D - D0).max() < (0.01 if k == "mask" else 1.5)
+
+
+def test_figures(topo, geos):
+    head, geo = topo["head"].target, geos["head"]
+    assert len(geo.figures.back) > 1000 and len(geos["mask"].figures.back) == 0
+    truth = head.expression("surprise")
+    f = frame_figures(geo.figures, head.V, truth, truth)
+    assert f["turned"] == 0 and f["lip_follow_pct"] == 0 and f["lip_open_mm"] > 10
+    assert 0 < f["back_pct"] < 2   # ICT's brow raise pulls the scalp a little, even at the back
+    # the upper lip dragged down with the lower one: ~100 %
+    drag = truth.copy()
+    d = truth - head.V
+    drag[geo.figures.upper] = head.V[geo.figures.upper] + d[geo.figures.lower].mean(axis=0)
+    assert 80 < frame_figures(geo.figures, head.V, drag, truth)["lip_follow_pct"] < 120
+    # the whole head carried 1 mm: back of the head 1 mm over the eye-corner distance
+    f = frame_figures(geo.figures, head.V, head.V + [0, 1.0, 0], truth)
+    assert np.isclose(f["back_pct"], 100.0 / geo.figures.eye_mm)
+    # a triangle near the mouth turned over counts, one the truth turns too does not
+    flip = truth.copy()
+    tri = geo.figures.F[geo.figures.mouth_tris[0]]
+    flip[tri[0]], flip[tri[1]] = truth[tri[1]], truth[tri[0]]
+    assert frame_figures(geo.figures, head.V, flip, truth)["turned"] >= 1
+    assert frame_figures(geo.figures, head.V, flip, flip)["turned"] == 0
+
+
+def test_every_method_beats_the_baseline_on_every_topology(topo, geos):
+    cases = [q.true_target_cases(T.target, T.controls, ["surprise", "happy"]) for T in topo.values()]
+    rows, _, failed = q.evaluate(cases, {g.name: g for g in geos.values()})
+    assert failed == []
+    for k, T in topo.items():
+        s = {r["method"]: r for r in q.summarize([r for r in rows if r["target"] == T.target.name])}
+        for label, _, _ in q.METHODS:
+            for m in ("err_mean", "err_p95", "turned"):
+                assert s[label][m] < s["nearest"][m], (k, label, m)
+    head = {r["method"]: r for r in q.summarize([r for r in rows if r["target"] == "target-a/head"])}
+    assert head["rbf (paper)"]["back_pct"] > 3 and head["laplacian convex"]["back_pct"] < 1
+    assert head["laplacian convex"]["lip_follow_pct"] < 35
+
+
+@pytest.mark.parametrize("label, name, options", q.REFUSED, ids=[r[0] for r in q.REFUSED])
+def test_refused_options_say_why(topo, label, name, options):
+    T = topo["face"]
+    with pytest.raises(DeformError) as e:
+        make_deformer(name, T.target.V, T.target.F, T.controls, **options)
+    msg = str(e.value)
+    assert msg.startswith(f"{name}: ") and ("use" in msg or "needs" in msg), msg
+
+
+def test_dense_controls(topo):
+    T = topo["head"]
+    ids, names = dense_controls(T.target.V, T.target.F, T.controls)
+    assert len(ids) == 468 == len(set(ids.tolist())) and np.array_equal(ids[:38], T.controls)
+    assert names[:2] == ["chin_bottom", "inner_upper_lip"] and names[38:] == [None] * 430
+    d = surface_distance(T.target.V, T.target.F, T.controls)
+    assert d[ids].max() <= MASK_REACH * control_spread(T.target.V, T.controls) + 1e-9
