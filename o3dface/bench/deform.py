@@ -43,6 +43,9 @@ def _parser():
     p.add_argument("--out", default="bench-out", help="folder for bench-deform.csv and .png (default ./bench-out/)")
     p.add_argument("--frames", type=int, default=None, help="frames of motion (default 100, --quick 20)")
     p.add_argument("--max-subdiv", type=int, default=None, help="Loop subdivisions of target-a (default 3, --quick 1)")
+    p.add_argument("--scale", action="store_true",
+                   help="instead: setup and frame time with 38 and 468 controls at 3k, 47k and 186k vertices "
+                        "(--quick: 3k and 12k), o3dface.bench.deform_scale")
     p.add_argument("--budget", type=float, default=None,
                    help="seconds per (mesh, method) before a slow cell stops early (default 3, --quick 0.5)")
     return p
@@ -59,6 +62,10 @@ def main(argv=None):
         env = {**os.environ, **{v: "1" for v in THREAD_VARS}}
         argv = list(sys.argv[1:] if argv is None else argv)
         return subprocess.call([sys.executable, "-m", "o3dface", "bench", "deform", *argv], env=env)
+    if args.scale:
+        from o3dface.bench import deform_scale
+
+        return deform_scale.main(args.quick, args.out, args.frames)
     frames = args.frames if args.frames is not None else (20 if args.quick else 100)
     subdiv = args.max_subdiv if args.max_subdiv is not None else (1 if args.quick else 3)
     budget = args.budget if args.budget is not None else (0.5 if args.quick else 3.0)

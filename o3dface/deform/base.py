@@ -7,6 +7,12 @@ A linear deformer precomputes, in its constructor, a response matrix R (n, k) wi
 so a frame is one blocked float32 matrix product plus the rest shape: no solve, and no
 allocation beyond the output and one block-sized buffer. The product reads R once per frame
 (the memory floor is reading R).
+
+Dense driving on big meshes (n x k above SPARSE_ENTRIES, e.g. 468 controls on 186k vertices:
+350 MB of float32) stores R sparse instead: entries below SPARSE_TOL (R is dimensionless: a
+fraction of a control's displacement) are dropped, which moves no vertex by more than
+info['sparse_error'] x the largest control displacement (the largest row sum of what was
+dropped, reported), and a frame is a sparse product over what is left.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from ._checks import check_displacements, check_inputs
 __all__ = ["LinearDeformer"]
 
 _BLOCK = 4096  # vertices per block of the frame product: keeps the float32 partial in L1/L2
+SPARSE_ENTRIES = 8_000_000
+SPARSE_TOL = 1e-4
 
 
 class LinearDeformer:
@@ -58,13 +66,27 @@ class LinearDeformer:
         if self.exact_controls:
             R = R.copy()
             R[self.controls] = np.eye(len(self.controls))
+        self._RS = None
+        if R.size > SPARSE_ENTRIES:
+            import scipy.sparse as sp
+
+            small = np.abs(R) < SPARSE_TOL
+            self.info["sparse_error"] = float(np.where(small, np.abs(R), 0.0).sum(axis=1).max())
+            R = np.where(small, 0.0, R)
+            self._RS = sp.csr_matrix(R.astype(np.float32))
+            self.info["sparse_fill"] = self._RS.nnz / R.size
+            self._RT = None
+            return
         # stored transposed (k, n): in the frame product the long axis is innermost for BLAS,
         # which OpenBLAS runs 1.4-2.5x faster than R (n, k) C-order @ D (measured: o3dface bench deform).
         self._RT = _frozen(np.ascontiguousarray(R.T, dtype=np.float32))
 
     @property
     def response(self):
-        """(n, k) float32 read-only: V_new = rest + response @ displacements."""
+        """(n, k) float32 read-only: V_new = rest + response @ displacements (a dense copy
+        when the response is stored sparse, see the module docstring)."""
+        if self._RS is not None:
+            return _frozen(self._RS.toarray())
         return self._RT.T
 
     @property
@@ -82,6 +104,11 @@ class LinearDeformer:
         modified.
         """
         D = check_displacements(displacements, self.k)
+        if self._RS is not None:
+            out = self.rest + self._RS @ D.astype(np.float32)
+            if self.exact_controls:
+                out[self.controls] = self.rest[self.controls] + D
+            return out
         D32 = np.ascontiguousarray(D.T, dtype=np.float32).T  # (k, 3) Fortran order
         RT, rest, n = self._RT, self.rest, self.n
         out = np.empty((n, 3), np.float64)
