@@ -157,3 +157,15 @@ def test_anchor_ids_and_their_errors(grid):
         make_deformer("laplacian", V, F, c, anchors=[9999])
     with pytest.raises(ValueError, match="laplacian: anchors must be one of 'none', 'boundary', got 'rim'"):
         make_deformer("laplacian", V, F, c, anchors="rim")
+
+
+def test_superlu_fallback_gives_the_cholmod_response(face, monkeypatch):
+    import sys
+
+    t, c = face
+    first = make_deformer("laplacian", t.V, t.F, c)
+    monkeypatch.setitem(sys.modules, "sksparse", None)
+    monkeypatch.setitem(sys.modules, "sksparse.cholmod", None)
+    fallback = make_deformer("laplacian", t.V, t.F, c)
+    assert fallback.info["solver"] == "superlu"
+    np.testing.assert_allclose(fallback.response, first.response, atol=1e-5)
