@@ -137,7 +137,7 @@ def _default_w(Kc, tol):
     top = max(float(lam.max()), 1e-12)
     hi = top * (1 - tol) / tol * len(lam)  # guarantees ||E||_inf <= sqrt(k) ||E||_2 <= tol
     lo = top * 1e-3
-    for _ in range(60):
+    for _ in range(30):   # log-bisection over a ~1e9 range: 30 halvings leave w within 2e-9 relative
         mid = np.sqrt(lo * hi)
         lo, hi = (lo, mid) if err(mid) <= tol else (mid, hi)
     return float(np.sqrt(hi))
