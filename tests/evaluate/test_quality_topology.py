@@ -95,3 +95,24 @@ def test_dense_controls(topo):
     assert names[:2] == ["chin_bottom", "inner_upper_lip"] and names[38:] == [None] * 430
     d = surface_distance(T.target.V, T.target.F, T.controls)
     assert d[ids].max() <= MASK_REACH * control_spread(T.target.V, T.controls) + 1e-9
+
+
+def test_command_with_topologies(tmp_path, capsys):
+    import csv
+
+    from o3dface import cli
+
+    rc = cli.main(["evaluate", "quality", "--targets", "target-a", "--topology", "mask", "head", "--expressions",
+                   "surprise", "--sources", "true-target", "--methods", "laplacian convex", "--no-plots",
+                   "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "## topology mask" in out and "## topology head" in out and "## every topology" in out
+    rows = list(csv.DictReader((tmp_path / "summary.csv").read_text().splitlines()))
+    assert {r["topology"] for r in rows} == {"mask", "head"}
+    head = [r for r in rows if r["topology"] == "head" and r["method"] == "laplacian convex" and r["region"] == "all"]
+    assert len(head) == 1 and float(head[0]["back_pct"]) < 1 and float(head[0]["lip_follow_pct"]) < 35
+    rc = cli.main(["evaluate", "quality", "--controls", "468", "--recording", "sample", "--sources", "tracked",
+                   "--out", str(tmp_path / "q")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "drives the 38 controls only; use --controls 38" in err and len(err.strip().splitlines()) == 1
