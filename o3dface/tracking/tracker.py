@@ -194,7 +194,8 @@ class FaceTracker:
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
                  view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5, face=None,
-                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z"):
+                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z",
+                 shot_neutral="keep"):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -218,6 +219,9 @@ class FaceTracker:
         if color_depth not in ("pose", "model-z", "spread", "pose+z"):
             raise ValueError(f"color_depth must be 'pose+z', 'pose', 'model-z' or 'spread', not {color_depth!r}")
         self.color_depth = color_depth
+        if shot_neutral not in ("keep", "refit"):
+            raise ValueError(f"shot_neutral must be 'keep' or 'refit', not {shot_neutral!r}")
+        self.shot_neutral = shot_neutral
         self.tile_px = int(tile_px or 0)
         self.cut_threshold = None if cut_threshold is None else float(cut_threshold)
         self._detector = self._landmarker = None
@@ -240,6 +244,8 @@ class FaceTracker:
         self._prev_sig = None
         self._pnp = None
         self.shot = 0
+        self._shot_calib = None
+        self.shot_offset = None
         self.filter.reset()
         if not keep_neutral:
             self.neutral = None
@@ -362,6 +368,8 @@ class FaceTracker:
             self.filter.reset()
             self.shot += 1
             self._calib = []   # a neutral is made of one shot's frames
+            if self.neutral is not None and self.shot_neutral != "keep":
+                self._shot_calib = []
         return cut
 
     # -- per frame ------------------------------------------------------------------------
@@ -439,6 +447,11 @@ class FaceTracker:
         R, tr = res.pose[:3, :3], res.pose[:3, 3]
         res.points = res.head @ R.T + tr if self.filter_on else res.points
         ms["filter"] = (time.perf_counter() - t) * 1e3
+        if self._shot_fit(res):
+            ms["total"] = (time.perf_counter() - t0) * 1e3
+            return res
+        if self.shot_offset is not None:
+            res.head = res.head - self.shot_offset
         if self.neutral is None and self.neutral_frames > 0:
             self._calib.append(res.head)
             if len(self._calib) >= self.neutral_frames:
@@ -448,6 +461,28 @@ class FaceTracker:
         res.ok = True
         ms["total"] = (time.perf_counter() - t0) * 1e3
         return res
+
+    def _shot_fit(self, res):
+        """Colour only, after a cut, with shot_neutral='refit': the new shot's first
+        neutral_frames frames of the performer make its own neutral; they wait (not ok, says
+        why), and later frames' head points are moved by (that neutral - the performer's first
+        neutral): the shape change a new framing and guessed intrinsics make (~3 mm median on
+        the test clips, `python scripts/make_test_videos.py --measure`). Right only when each
+        shot starts with a neutral face: a shot starting mid-expression is worse than keeping
+        the first neutral (the default 'keep', frames marked by `shot`). Returns whether this
+        frame waits. With depth the shape is measured: nothing to refit."""
+        if self._shot_calib is None or res.depth_source != "model":
+            self._shot_calib = None
+            return False
+        self._shot_calib.append(res.head)
+        n = max(self.neutral_frames, 1)
+        res.flags.append("shot neutral")
+        if len(self._shot_calib) < n:
+            res.reason = f"new shot: fitting its neutral ({len(self._shot_calib)}/{n})"
+            return True
+        self.shot_offset = np.median(np.stack(self._shot_calib), axis=0) - self.neutral
+        self._shot_calib = None
+        return False
 
     def _pose(self, P, from_depth=False):
         """(camera_from_head (4, 4), head points (468, 3), view cosines (468,) or None) for

@@ -272,3 +272,30 @@ def test_the_neutral_is_the_performers_when_someone_else_comes_first(clips, vide
     assert all(truth[i]["layers"][videos.who_is_at(truth[i], r.landmarks_px[:, :2].mean(0))]["who"] == "performer"
                for i, r in enumerate(res) if r.ok)
     np.testing.assert_allclose(tr.neutral, np.median(np.stack([r.head for r in res[joins:joins + 10]]), axis=0))
+
+
+def test_a_new_framing_after_a_cut_can_refit_the_neutral(videos, short_recording):
+    """The sample's still neutral frames, then a cut to another framing (smaller, off centre):
+    with the first shot's neutral the face seems to move (the shape a new framing gives with
+    guessed intrinsics); shot_neutral='refit' fits the new shot's own neutral first."""
+    from o3dface.controls import source_vertices
+
+    src = videos.sample_colour_frames(short_recording, 18)
+    clip = []
+    for shot, (scale, cx, seed) in enumerate(((0.85, 320, 3), (0.6, 480, 4))):
+        x, y = videos._place(scale, cx, 180)
+        clip += [videos.composite(videos.background(seed), [dict(who="performer", frame=i, scale=scale, x=x, y=y)], src, None)
+                 for i in range(len(src))]
+    ctrl = source_vertices()
+    moved = {}
+    for mode in ("keep", "refit"):
+        tr = FaceTracker(neutral_frames=8, shot_neutral=mode)
+        res = [tr.process(Frame(color=f, index=i, timestamp=i / 30)) for i, f in enumerate(clip)]
+        assert [r.shot for r in res] == [0] * 18 + [1] * 18 and "cut" in res[18].flags
+        if mode == "refit":
+            assert [r.reason for r in res[18:25]] == [f"new shot: fitting its neutral ({k}/8)" for k in range(1, 8)]
+            assert res[25].ok and "shot neutral" in res[25].flags
+        moved[mode] = np.median(np.linalg.norm(np.stack([r.displacement[ctrl] for r in res[28:]]), axis=2))
+    assert moved["keep"] > 0.8 and moved["refit"] < 0.3
+    with pytest.raises(ValueError, match="shot_neutral must be 'keep' or 'refit', not 'x'"):
+        FaceTracker(shot_neutral="x")
