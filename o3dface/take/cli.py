@@ -25,6 +25,14 @@ def _parse_option(text):
         return k.strip(), v
 
 
+def _face(text):
+    if text in ("largest", "auto"):
+        return text
+    if text.isdigit() and int(text) >= 1:
+        return int(text)
+    raise argparse.ArgumentTypeError(f"{text!r} is not 'largest', 'auto' or a number >= 1")
+
+
 def _parser():
     ap = argparse.ArgumentParser(prog="o3dface retarget", description=_TAKE_DOC.splitlines()[0])
     src = ap.add_mutually_exclusive_group(required=True)
@@ -46,6 +54,12 @@ def _parser():
                          "components (compact for long takes)")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
+    ap.add_argument("--face", type=_face, default="largest", metavar="largest|N|auto",
+                    help="the performer among several faces: the largest (default), the N-th from the left, "
+                         "or auto (a first pass finds the face seen largest for longest)")
+    ap.add_argument("--shot-neutral", choices=("keep", "refit"), default="keep",
+                    help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
+                         "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     ap.add_argument("--jobs", type=int, help="local processes for many takes (default: the cores)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run the takes on this Dask scheduler (tcp://host:8786)")
@@ -114,7 +128,8 @@ def main(argv=None):
         if args.recording:
             spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
-                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis)
+                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
+                            face=args.face, shot_neutral=args.shot_neutral)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:

@@ -95,7 +95,7 @@ def _config(spec, targets):
 
     return {"recording": str(Path(spec.recording).resolve()) if Path(spec.recording).exists() else spec.recording,
             "method": spec.method, "options": spec.options, "neutral_frames": spec.neutral_frames,
-            "filter": spec.filter,
+            "filter": spec.filter, "face": spec.face, "shot_neutral": spec.shot_neutral,
             "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F)} for t in targets]}
 
 
@@ -142,7 +142,12 @@ def run_take(spec, report=None):
         _drop_temp_files(out, targets)
 
         # -- capture + tracking ------------------------------------------------------------
-        tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
+        tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames, shot_neutral=spec.shot_neutral,
+                              face=None if spec.face in ("largest", "auto") else spec.face)
+        if spec.face == "auto":            # a pre-scan: the face seen largest for longest (issue 13)
+            from ..tracking.faces import find_performer_in
+
+            tracker.select_face(identity=find_performer_in(tracker, spec.recording))
         if log.neutral is not None:
             tracker.set_neutral(log.neutral)
     except BaseException:

@@ -44,6 +44,8 @@ class TakeSpec:
     filter: bool = True
     resume: bool = False
     glb_basis: str = "frames"
+    face: object = "largest"       # the performer among several faces: 'largest', N (from the left), 'auto'
+    shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -135,6 +137,11 @@ def prepare(spec):
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
+    if not (spec.face in ("largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)
+                                                   and spec.face >= 1)):
+        _fail(f"face must be 'largest', 'auto' or a number >= 1 (--face), got {spec.face!r}")
+    if spec.shot_neutral not in ("keep", "refit"):
+        _fail(f"shot neutral must be 'keep' or 'refit' (--shot-neutral), got {spec.shot_neutral!r}")
     if not spec.targets:
         _fail("no target given (--target)")
     targets = [load_target_spec(t) for t in spec.targets]

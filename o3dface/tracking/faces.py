@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
+__all__ = ["find_performer", "find_performer_in", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
            "frame_signature", "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
@@ -250,3 +250,15 @@ def find_performer(tracker, frames, every=5):
             else:
                 groups.append([Identity.of(rgb, lm, i), face_px(lm)])
     return max(groups, key=lambda g: g[1])[0] if groups else None
+
+
+def find_performer_in(tracker, recording, every=5):
+    """find_performer over the colour frames of a recording (path or source name; opened
+    once more, read through). None when it has no colour frames or no face."""
+    from o3dface.capture import open_source
+
+    src = open_source(recording)
+    try:
+        return find_performer(tracker, (f.color for f in src if f.color is not None), every)
+    finally:
+        src.close()

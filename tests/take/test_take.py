@@ -369,3 +369,27 @@ def test_a_colour_video_with_cuts_says_so_in_frames_csv_and_run_json(tmp_path, c
     v = json.loads((out / "run.json").read_text())["video"]
     assert v["shots"] == 3 and v["performer_not_in_view"] == len(other)
     assert v["cuts_at_frames"] == [i for i in range(1, len(shots)) if shots[i] != shots[i - 1]]
+
+
+def test_face_auto_takes_the_performer_not_whoever_comes_first(tmp_path, capsys, clips, videos):
+    import csv
+
+    frames, truth = clips["other_first"]
+    video = tmp_path / "other_first.avi"
+    videos.write_video(video, frames)
+    joins = next(i for i, t in enumerate(truth) if len(t["layers"]) == 2)
+    rows = {}
+    for face in ("largest", "auto"):
+        out = tmp_path / face
+        rc, text, err = run_cli(["--recording", str(video), "--target", "target-a", "--formats", "csv",
+                                 "--out", str(out), "--quiet", "--face", face], capsys)
+        assert rc == 0, err
+        rows[face] = list(csv.DictReader((out / "frames.csv").read_text().splitlines()))
+    assert all(r["ok"] == "1" for r in rows["largest"])          # the other person, from frame 0
+    auto = rows["auto"]
+    assert all(r["ok"] == "0" and r["reason"] == "performer not in view (1 other face)" for r in auto[:joins])
+    assert all(r["ok"] == "1" and float(r["face_px"]) > 90 for r in auto[joins:])   # the performer, larger
+    with pytest.raises(SystemExit) as exc:
+        run_cli(["--recording", str(video), "--target", "target-a", "--out", str(tmp_path / "x"), "--face", "first"], capsys)
+    assert exc.value.code == 2
+    assert "argument --face: 'first' is not 'largest', 'auto' or a number >= 1" in capsys.readouterr().err
