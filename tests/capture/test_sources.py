@@ -112,3 +112,24 @@ def test_open3d_rgbd_images_become_frames_in_mm():
     with pytest.warns(UserWarning, match="bag: skipped frame 4: all-zero depth"):
         assert _make_frame(src, 4, empty, 1000.0, K, 0.0) is None
     assert src.skipped == {"all-zero depth": 1}
+
+
+def test_video_intrinsics_given_beside_or_by_argument_scaled_to_the_frames(tmp_path):
+    from o3dface.capture.folder import write_intrinsic_json
+    from o3dface.capture.video import VideoSource
+
+    path = tmp_path / "clip.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 20.0, (64, 48))
+    for _ in range(2):
+        w.write(np.full((48, 64, 3), 120, np.uint8))
+    w.release()
+    K = np.array([[100.0, 0, 63.5], [0, 100.0, 47.5], [0, 0, 1]])
+    write_intrinsic_json(tmp_path / "clip.intrinsic.json", K, 128, 96)       # calibrated at twice the size
+    frames = list(open_source(path))
+    np.testing.assert_allclose(frames[0].intrinsics, [[50, 0, 31.5], [0, 50, 23.5], [0, 0, 1]])
+    np.testing.assert_allclose(next(iter(VideoSource(path, intrinsics=np.diag([80.0, 80, 1])))).intrinsics[0, 0], 80)
+    write_intrinsic_json(tmp_path / "wide.json", K, 160, 90)
+    with pytest.raises(SourceError, match=r"wide.json: made for 160x90 frames, the video's are 64x48 \(another aspect ratio\)"):
+        VideoSource(path, intrinsics=tmp_path / "wide.json")
+    with pytest.raises(SourceError, match=r"intrinsics must be a finite \(3, 3\) matrix with positive focal lengths"):
+        VideoSource(path, intrinsics=np.zeros((3, 3)))
