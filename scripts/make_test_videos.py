@@ -1,6 +1,8 @@
 """Test videos for the colour-only tracker, made from the sample recording's colour frames.
 
     python scripts/make_test_videos.py --out videos/ [--frames N] [--recording R]
+    python scripts/make_test_videos.py --small-recording small/ [--scale 0.26]
+    python scripts/make_test_videos.py --measure
 
 Writes four short 640x360 MJPG .avi clips and truth.json beside them:
   small.avi        the sample performer composited small (face about 48 px: the larger side
@@ -15,8 +17,15 @@ truth.json holds, per clip and frame, the shot number and where each face was pa
 (`layers`: who, the sample frame shown, scale, x, y of the pasted frame's top-left corner), so a
 test maps the sample's own landmarks into the clip.
 
-The functions (`make_videos(frames, other)`, `composite`, ...) build the same clips in memory
-for the tests (tests/tracking/conftest.py), from any list of sample colour frames.
+--small-recording writes the whole sample recording composited small (face ~48 px in 640x360)
+as a recording folder with ground truth: its depth pasted the same way and the intrinsics of
+the camera that such an image is (focal length times the scale, principal point moved), so
+`o3dface evaluate tracking --recording small/ --color-only` measures a small face as it does
+the sample. --measure prints the figures of .notes/issue-13.md: detection rate and time by
+face size with and without tiles, and the shape offset a cut to another framing leaves.
+
+The functions (`make_clip(name, frames, other)`, `composite`, ...) build the same clips in
+memory for the tests (tests/conftest.py), from any list of sample colour frames.
 """
 
 from __future__ import annotations
@@ -184,12 +193,112 @@ def write_video(path, frames, fps=30.0):
     vw.release()
 
 
+def make_small_recording(out, recording=None, scale=SMALL, centre=(320, 200), seed=1):
+    """Write the sample recording composited small as a recording folder (see the module doc)."""
+    import cv2
+
+    from o3dface.capture.folder import read_intrinsic_json, write_intrinsic_json
+    from o3dface.sample.recording import ensure_sample_recording
+
+    rec = Path(recording or ensure_sample_recording())
+    out = Path(out)
+    (out / "color").mkdir(parents=True, exist_ok=True)
+    (out / "depth").mkdir(exist_ok=True)
+    K, (w, h), extras = read_intrinsic_json(rec / "intrinsic.json")
+    x, y = _place(scale, *centre)
+    bg = background(seed)
+    for c in sorted((rec / "color").glob("*.jpg")):
+        rgb = cv2.cvtColor(cv2.imread(str(c)), cv2.COLOR_BGR2RGB)
+        img = paste(bg.copy(), rgb, scale, x, y)
+        depth = cv2.imread(str(rec / "depth" / (c.stem + ".png")), cv2.IMREAD_UNCHANGED)
+        d = cv2.resize(depth, (int(round(w * scale)), int(round(h * scale))), interpolation=cv2.INTER_NEAREST)
+        D = np.zeros((H, W), np.uint16)
+        X0, Y0, X1, Y1 = max(0, x), max(0, y), min(W, x + d.shape[1]), min(H, y + d.shape[0])
+        D[Y0:Y1, X0:X1] = d[Y0 - y:Y1 - y, X0 - x:X1 - x]
+        cv2.imwrite(str(out / "color" / c.name), cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95])
+        cv2.imwrite(str(out / "depth" / (c.stem + ".png")), D)
+    # the camera this image is: pixel centres map as x' = (x + 0.5) s - 0.5 + offset
+    K2 = K.copy()
+    K2[0, 0], K2[1, 1] = K[0, 0] * scale, K[1, 1] * scale
+    K2[0, 2], K2[1, 2] = (K[0, 2] + 0.5) * scale - 0.5 + x, (K[1, 2] + 0.5) * scale - 0.5 + y
+    write_intrinsic_json(out / "intrinsic.json", K2, W, H, **extras)
+    with np.load(rec / "ground_truth.npz") as gt:
+        np.savez(out / "ground_truth.npz", **{k: (K2 if k == "intrinsics" else gt[k]) for k in gt.files})
+    return out
+
+
+def measure(log=print):
+    """The detection and shot-offset figures (see the module doc); prints tables."""
+    import time
+
+    import cv2
+
+    from o3dface.capture import Frame
+    from o3dface.controls import source_vertices
+    from o3dface.tracking import FaceTracker, faces
+    from o3dface.tracking.models import FaceDetector
+
+    cv2.setNumThreads(1)
+    fr = sample_colour_frames(frames=80)
+    side = faces.face_px(FaceTracker().detect(fr[0]))
+    det = FaceDetector(0.5)
+    rng = np.random.default_rng(0)
+    modes = ("full", 128, 192, 256, 320)
+    log("detection, sample frames pasted at random places on 10 scenes, 640x360: found / 10, median ms")
+    log("face px | " + " | ".join(f"{m} px tiles" if m != "full" else "whole frame" for m in modes))
+    for size in (30, 40, 50, 60, 80, 120):
+        sc = size / side
+        cells = []
+        for mode in modes:
+            hit, ms = 0, []
+            for j in range(10):
+                cx, cy = rng.uniform(80, 560), rng.uniform(80, 280)
+                x, y = _place(sc, cx, cy)
+                img = composite(background(10 + j), [dict(who="performer", frame=6 * j, scale=sc, x=x, y=y)], fr, None)
+                t = time.perf_counter()
+                d = det(img) if mode == "full" else faces.find_faces(det, img, mode, full=False)
+                ms.append((time.perf_counter() - t) * 1e3)
+                hit += any(np.hypot((b[0] + b[2]) / 2 - cx, (b[1] + b[3]) / 2 - cy) < 0.5 * size for _, b, _ in d)
+            cells.append(f"{hit}/10 {np.median(ms):.1f} ms")
+        log(f"{size} | " + " | ".join(cells))
+    log("\nshot offset: the sample's frames 0-79 centred (face ~160 px), cut to frames 24-79 in another framing;")
+    log("median |displacement in shot 2 - displacement of the same frame in shot 1| over frames 40-79, mm")
+    ctrl = source_vertices()
+    for sc_b, cx in ((0.26, 150), (0.6, 500), (0.85, 320)):
+        v = []
+        for i in range(80):
+            x, y = _place(SHOT, 320, 175)
+            v.append(composite(background(3), [dict(who="performer", frame=i, scale=SHOT, x=x, y=y)], fr, None))
+        for i in range(24, 80):
+            x, y = _place(sc_b, cx, 200)
+            v.append(composite(background(4), [dict(who="performer", frame=i, scale=sc_b, x=x, y=y)], fr, None))
+        cells = []
+        for mode in ("keep", "refit"):
+            tr = FaceTracker(neutral_frames=10, shot_neutral=mode)
+            res = [tr.process(Frame(color=f, index=i, timestamp=i / 30)) for i, f in enumerate(v)]
+            A = np.stack([res[k].displacement[ctrl] for k in range(40, 80)])
+            B = np.stack([res[80 + k - 24].displacement[ctrl] for k in range(40, 80)])
+            cells.append(f"{mode} {np.median(np.linalg.norm(B - A, axis=2)):.2f}")
+        log(f"shot 2 face ~{side * sc_b:.0f} px at x={cx}: " + ", ".join(cells))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True, help="folder for the clips and truth.json")
+    ap.add_argument("--out", help="folder for the clips and truth.json")
     ap.add_argument("--frames", type=int, help="use only the first N sample frames")
     ap.add_argument("--recording", help="a recording folder (default: the cached sample)")
+    ap.add_argument("--small-recording", metavar="DIR", help="write the sample composited small as a recording")
+    ap.add_argument("--scale", type=float, default=SMALL, help="with --small-recording (default %(default)s)")
+    ap.add_argument("--measure", action="store_true", help="print the detection and shot-offset figures")
     args = ap.parse_args(argv)
+    if args.measure:
+        measure()
+        return 0
+    if args.small_recording:
+        print(make_small_recording(args.small_recording, args.recording, args.scale))
+        return 0
+    if not args.out:
+        ap.error("give --out, --small-recording or --measure")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     frames = sample_colour_frames(args.recording, args.frames)
