@@ -1,14 +1,13 @@
 """Several faces: finding small ones, telling the performer from other people, shot cuts.
 
-- `find_faces(detector, rgb, tile)`: MediaPipe's short-range detector sees a face only when it
-  is >= ~80 px in a 640x360 frame (its input is 128x128). A second pass over overlapping square
-  tiles (default 256 px, 40% overlap, each letterboxed to 128) finds faces down to 30 px.
-  Measured on composites of the sample (`scripts/make_test_videos.py`; /tmp-free numbers in
-  .notes/issue-13.md): 256 px tiles found 30-120 px faces 10/10 at 18 ms for 8 tiles; 320 px
-  tiles miss 30 px faces; 128 px (upscaled) crops find all but cost 90 ms (40 crops).
+- `find_faces(detector, rgb, tile)`: MediaPipe's short-range detector (its input is 128x128)
+  sees a face only when it is >= ~80 px in a 640x360 frame. A second pass over overlapping
+  square tiles (default 256 px, 40% overlap, each letterboxed to 128) finds faces down to
+  ~35 px; 320 px tiles miss faces under ~45 px, 128 px (upscaled) crops find them all but
+  take 40 detector runs instead of 8 (`python scripts/make_test_videos.py --measure`).
 - `Identity`: the performer's landmark shape (similarity-invariant, lips and jaw left out: an
-  expression moves them) and appearance (skin and hair chromaticity and lightness pattern at
-  fixed landmarks), compared with a face found in a new frame (`Identity.distance`).
+  expression moves them) and appearance (skin chromaticity and lightness pattern at fixed
+  landmarks), compared with a face found in a new frame (`Identity.distance`).
 - `frame_signature` / `cut_distance`: a hue-saturation histogram of a thumbnail of the frame;
   a shot cut changes it (Bhattacharyya distance), a moving face in one shot hardly does.
 
@@ -22,8 +21,9 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "find_performer_in", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
-           "frame_signature", "cut_distance", "TILE_PX"]
+__all__ = ["find_performer", "find_performer_in", "choose_face", "continues", "same_place", "find_faces",
+           "tile_origins", "face_px", "shape_distance", "appearance", "Identity", "frame_signature",
+           "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
 # skin: forehead, cheeks, nose, chin (a point above the forehead, for the hair, fell on the
@@ -110,8 +110,9 @@ def shape_distance(A, B):
 
 
 def appearance(rgb, landmarks_px):
-    """(15, 3) float64 appearance of a face: at 15 skin landmarks, the median colour of a small window as (r, g) chromaticity and lightness over the
-    face's mean lightness. Lighting level cancels; hue and the light/dark pattern stay."""
+    """(15, 3) float64 appearance of a face: at 15 skin landmarks, the median colour of a small
+    window as (r, g) chromaticity and lightness over the face's mean lightness. Lighting level
+    cancels; hue and the light/dark pattern stay."""
     H, W = rgb.shape[:2]
     P = np.asarray(landmarks_px, np.float64)[:, :2]
     pts = P[list(_SKIN)]

@@ -11,8 +11,8 @@ import numpy as np
 from ..mesh import vertex_normals  # noqa: F401  (re-exported)
 from ..transform import rigid_fit, similarity_fit  # noqa: F401  (re-exported: the tracker's fits)
 
-__all__ = ["lift_landmarks", "lift_without_depth", "lift_by_pose", "fit_pose_pnp", "rigid_fit", "similarity_fit", "default_intrinsics",
-           "vertex_normals", "view_cosines", "shrink_along_rays"]
+__all__ = ["lift_landmarks", "lift_without_depth", "lift_by_pose", "fit_pose_pnp", "rigid_fit", "similarity_fit",
+           "default_intrinsics", "vertex_normals", "view_cosines", "shrink_along_rays"]
 
 
 def default_intrinsics(width, height):

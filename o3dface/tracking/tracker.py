@@ -342,9 +342,10 @@ class FaceTracker:
         if others:
             res.flags.append(f"others {others}")
         if pick is None:
-            if cands:
-                res.reason = (f"face {self._choice[1]} asked for; {len(cands)} found" if self._choice[0] == "index"
-                              and not known else f"performer not in view ({len(cands)} other face{'s' * (len(cands) > 1)})")
+            if cands and self._choice[0] == "index" and not known:
+                res.reason = f"face {self._choice[1]} asked for; {len(cands)} found"
+            elif cands:
+                res.reason = f"performer not in view ({len(cands)} other face{'s' * (len(cands) > 1)})"
             return 0.0, None, True
         presence, lm = cands[pick]
         if self.performer is None:

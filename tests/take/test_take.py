@@ -390,6 +390,7 @@ def test_face_auto_takes_the_performer_not_whoever_comes_first(tmp_path, capsys,
     assert all(r["ok"] == "0" and r["reason"] == "performer not in view (1 other face)" for r in auto[:joins])
     assert all(r["ok"] == "1" and float(r["face_px"]) > 90 for r in auto[joins:])   # the performer, larger
     with pytest.raises(SystemExit) as exc:
-        run_cli(["--recording", str(video), "--target", "target-a", "--out", str(tmp_path / "x"), "--face", "first"], capsys)
+        run_cli(["--recording", str(video), "--target", "target-a", "--out", str(tmp_path / "x"),
+                 "--face", "first"], capsys)
     assert exc.value.code == 2
     assert "argument --face: 'first' is not 'largest', 'auto' or a number >= 1" in capsys.readouterr().err

@@ -237,7 +237,8 @@ def test_select_face_by_a_point_and_its_errors(clips, videos):
     r = tr.process(Frame(color=frames[0]))
     assert r.ok and videos.who_is_at(truth[0], r.landmarks_px[:, :2].mean(0)) == 1
     for bad in (0, -1, "biggest", 1.5, True):
-        with pytest.raises(ValueError, match=r"face must be 'largest' or a number >= 1 \(the N-th face from the left\)"):
+        with pytest.raises(ValueError, match=r"face must be 'largest' or a number >= 1 "
+                                             r"\(the N-th face from the left\)"):
             tr.select_face(bad)
     with pytest.raises(ValueError, match="identity must be a faces.Identity"):
         tr.select_face(identity="me")
@@ -248,7 +249,8 @@ def test_a_cut_to_another_person_is_not_followed_and_the_performer_is_found_afte
     shots = [t["shot"] for t in truth]
     tr, res, who = _track_clip(clips["cut"], videos)
     assert [r.shot for r in res] == shots
-    assert [i for i, r in enumerate(res) if "cut" in r.flags] == [i for i in range(1, len(shots)) if shots[i] != shots[i - 1]]
+    cuts = [i for i in range(1, len(shots)) if shots[i] != shots[i - 1]]
+    assert [i for i, r in enumerate(res) if "cut" in r.flags] == cuts
     other = [r for r, s in zip(res, shots) if s == 1]
     assert all(not r.ok and r.reason == "performer not in view (1 other face)" for r in other)
     after = [(r, w) for r, s, w in zip(res, shots, who) if s == 2]
@@ -263,7 +265,7 @@ def test_the_neutral_is_the_performers_when_someone_else_comes_first(clips, vide
 
     frames, truth = clips["other_first"]
     _, res, who = _track_clip(clips["other_first"], videos)              # 'the largest' of the first frame
-    assert truth[0]["layers"][who[0]]["who"] == "other"                  # is the other person: a one-pass tracker cannot know
+    assert truth[0]["layers"][who[0]]["who"] == "other"          # the other person: one pass cannot know
     tr = FaceTracker(neutral_frames=10)
     tr.select_face(identity=find_performer(tr, frames, every=3))
     res = [tr.process(Frame(color=f, index=i, timestamp=i / 30)) for i, f in enumerate(frames)]
@@ -284,7 +286,8 @@ def test_a_new_framing_after_a_cut_can_refit_the_neutral(videos, short_recording
     clip = []
     for shot, (scale, cx, seed) in enumerate(((0.85, 320, 3), (0.6, 480, 4))):
         x, y = videos._place(scale, cx, 180)
-        clip += [videos.composite(videos.background(seed), [dict(who="performer", frame=i, scale=scale, x=x, y=y)], src, None)
+        bg = videos.background(seed)
+        clip += [videos.composite(bg, [dict(who="performer", frame=i, scale=scale, x=x, y=y)], src, None)
                  for i in range(len(src))]
     ctrl = source_vertices()
     moved = {}
