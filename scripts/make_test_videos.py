@@ -37,6 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))   # this checkout's o3dface, not an installed one
+
 W, H = 640, 360
 # the sample's face (landmark box ~186 px, its larger side) -> faces of ~48, 112, 63, 158 px
 SMALL, LARGE, MEDIUM, SHOT = 0.26, 0.6, 0.34, 0.85
