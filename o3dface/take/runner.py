@@ -147,7 +147,10 @@ def run_take(spec, report=None):
         if spec.face == "auto":            # a pre-scan: the face seen largest for longest (issue 13)
             from ..tracking.faces import find_performer_in
 
-            tracker.select_face(identity=find_performer_in(tracker, spec.recording))
+            try:
+                tracker.select_face(identity=find_performer_in(tracker, spec.recording))
+            except ValueError as exc:
+                _fail(str(exc))
         if log.neutral is not None:
             tracker.set_neutral(log.neutral)
     except BaseException:

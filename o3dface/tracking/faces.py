@@ -255,11 +255,17 @@ def find_performer(tracker, frames, every=5):
 
 def find_performer_in(tracker, recording, every=5):
     """find_performer over the colour frames of a recording (path or source name; opened
-    once more, read through). None when it has no colour frames or no face."""
+    once more, read through). None when it has no colour frames or no face. ValueError for a
+    live source (a camera cannot be looked through first)."""
     from o3dface.capture import open_source
 
     src = open_source(recording)
     try:
+        try:
+            len(src)
+        except TypeError:
+            raise ValueError(f"{recording}: a live source cannot be scanned for its performer first "
+                             "(choose the face with largest or N instead of auto)") from None
         return find_performer(tracker, (f.color for f in src if f.color is not None), every)
     finally:
         src.close()
