@@ -230,7 +230,7 @@ def make_small_recording(out, recording=None, scale=SMALL, centre=(320, 200), se
     return out
 
 
-def measure(log=print):
+def measure(log=print, parts=("detection", "framing", "camera")):
     """The detection and shot-offset figures (see the module doc); prints tables."""
     import time
 
@@ -246,10 +246,10 @@ def measure(log=print):
     side = faces.face_px(FaceTracker().detect(fr[0]))
     det = FaceDetector(0.5)
     rng = np.random.default_rng(0)
-    modes = ("full", 128, 192, 256, 320)
+    modes = ("full", 128, 192, 256, 320) if "detection" in parts else ()
     log("detection, sample frames pasted at random places on 10 scenes, 640x360: found / 10, median ms")
     log("face px | " + " | ".join(f"{m} px tiles" if m != "full" else "whole frame" for m in modes))
-    for size in (30, 40, 50, 60, 80, 120):
+    for size in (30, 40, 50, 60, 80, 120) if modes else ():
         sc = size / side
         cells = []
         for mode in modes:
@@ -267,7 +267,7 @@ def measure(log=print):
     log("\nshot offset: the sample's frames 0-79 centred (face ~160 px), cut to frames 24-79 in another framing;")
     log("median |displacement in shot 2 - displacement of the same frame in shot 1| over frames 40-79, mm")
     ctrl = source_vertices()
-    for sc_b, cx in ((0.26, 150), (0.6, 500), (0.85, 320)):
+    for sc_b, cx in ((0.26, 150), (0.6, 500), (0.85, 320)) if "framing" in parts else ():
         v = []
         for i in range(80):
             x, y = _place(SHOT, 320, 175)
@@ -283,6 +283,55 @@ def measure(log=print):
             B = np.stack([res[80 + k - 24].displacement[ctrl] for k in range(40, 80)])
             cells.append(f"{mode} {np.median(np.linalg.norm(B - A, axis=2)):.2f}")
         log(f"shot 2 face ~{side * sc_b:.0f} px at x={cx}: " + ", ".join(cells))
+    log("the same, shot 2 rendered by another camera (turned about the head, another focal length), both")
+    log("shots on scenes (640x480), intrinsics guessed from the image size / given:")
+    from o3dface.sample.recording import INTRINSICS
+
+    src = other_camera_frames(range(24, 80)) if "camera" in parts else {}
+    bg1, bg2 = background(3, 640, 480), background(4, 640, 480)
+    for (yaw, f), shot2 in src.items():
+        v = [paste(bg1.copy(), c, 1.0, 0, 0) for c in fr[:80]] + [paste(bg2.copy(), c, 1.0, 0, 0) for c in shot2]
+        K2 = INTRINSICS.copy()
+        K2[0, 0] = K2[1, 1] = f
+        cells = []
+        for given in (False, True):
+            for mode in ("keep", "refit"):
+                tr = FaceTracker(neutral_frames=10, shot_neutral=mode)
+                res = [tr.process(Frame(color=c, index=i, timestamp=i / 30,
+                                        intrinsics=(INTRINSICS if i < 80 else K2) if given else None))
+                       for i, c in enumerate(v)]
+                ok = [k for k in range(40, 80) if res[k].ok and res[80 + k - 24].ok]
+                A = np.stack([res[k].displacement[ctrl] for k in ok])
+                B = np.stack([res[80 + k - 24].displacement[ctrl] for k in ok])
+                cells.append(f"{mode} {np.median(np.linalg.norm(B - A, axis=2)):.2f}")
+        log(f"camera turned {yaw} deg, focal {f} px (cut seen: {res[80].shot == 1}): guessed " + ", ".join(cells[:2])
+            + "; given " + ", ".join(cells[2:]))
+
+
+def other_camera_frames(frames, views=((25, 525), (0, 900), (-15, 350))):
+    """{(yaw deg, focal px): list of 640x480 RGB frames} of the sample's `frames` (indices of
+    its script) rendered by other cameras: turned by yaw about the head's centre, at the same
+    distance, with another focal length (the sample's is 525 px: 900 shows the face larger)."""
+    from o3dface.sample import recording as R
+    from o3dface.sample.performer import load_performer
+
+    perf = load_performer()
+    script = R.sequence()
+    out = {}
+    for yaw, f in views:
+        K = R.INTRINSICS.copy()
+        K[0, 0] = K[1, 1] = f
+        c = np.array([0.0, 0.0, R.DISTANCE])
+        Ry = R._rot(1, np.radians(yaw))
+        rng = np.random.default_rng(1)
+        imgs = []
+        for i in frames:
+            expr, amount, pose, _ = script[i]
+            w = perf.weights(expr, amount) if expr != "neutral" else np.zeros(len(perf.all_blendshape_names))
+            V = perf.shape(w) @ pose[:3, :3].T + pose[:3, 3]
+            imgs.append(R.render_frame((V - c) @ Ry.T + c, perf.F, perf.colors, rng, K=K)[0])
+        out[(yaw, f)] = imgs
+    return out
 
 
 def main(argv=None):
@@ -292,10 +341,11 @@ def main(argv=None):
     ap.add_argument("--recording", help="a recording folder (default: the cached sample)")
     ap.add_argument("--small-recording", metavar="DIR", help="write the sample composited small as a recording")
     ap.add_argument("--scale", type=float, default=SMALL, help="with --small-recording (default %(default)s)")
-    ap.add_argument("--measure", action="store_true", help="print the detection and shot-offset figures")
+    ap.add_argument("--measure", nargs="*", choices=("detection", "framing", "camera"),
+                    help="print the detection and shot-offset figures (all, or the parts named)")
     args = ap.parse_args(argv)
-    if args.measure:
-        measure()
+    if args.measure is not None:
+        measure(parts=args.measure or ("detection", "framing", "camera"))
         return 0
     if args.small_recording:
         print(make_small_recording(args.small_recording, args.recording, args.scale))
