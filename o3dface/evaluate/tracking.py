@@ -238,9 +238,10 @@ def main(argv=None):
                     help="also track the colour frames alone (depth dropped) and print both sets of figures")
     ap.add_argument("--guess-intrinsics", action="store_true",
                     help="with --color-only: guess the intrinsics from the image size (a webcam)")
-    ap.add_argument("--color-depth", choices=("pose", "model-z", "spread", "pose+z"), default="pose",
-                    help="colour-only depth: from the PnP head pose (default), the model's z mapped by "
-                         "that pose, or the old landmark-spread guess")
+    ap.add_argument("--color-depth", choices=("pose+z", "pose", "model-z", "spread"), default="pose+z",
+                    help="colour-only depth (FaceTracker color_depth): pose+z (default: the head pose fitted to "
+                         "the model's z mapped by PnP, depths from the reference at that pose), pose (PnP "
+                         "alone), model-z, or spread (the old landmark-spread guess)")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     import cv2
