@@ -108,7 +108,8 @@ class TrackResult:
     flags : what happened, in words: 'cut' (a new shot: the colours changed), 'jump' (the
         landmarks jumped: tracked again from a detection), 'found' (the performer found again
         after a cut or a loss), 'small face' (under 64 px: landmarks less accurate),
-        'others N' (N other faces seen and left alone).
+        'others N' (N other faces seen and left alone, on frames that detect), 'shot neutral'
+        (a frame of a new shot's own neutral, shot_neutral='refit').
     ms : {stage: milliseconds}.
     """
 
