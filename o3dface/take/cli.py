@@ -54,9 +54,10 @@ def _parser():
                          "components (compact for long takes)")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
-    ap.add_argument("--face", type=_face, default="largest", metavar="largest|N|auto",
-                    help="the performer among several faces: the largest (default), the N-th from the left, "
-                         "or auto (a first pass finds the face seen largest for longest)")
+    ap.add_argument("--face", type=_face, metavar="largest|N|auto",
+                    help="the performer among several faces: the largest, the N-th from the left, or auto "
+                         "(a first pass finds the face seen largest for longest); default auto for a video "
+                         "file, largest for the rest")
     ap.add_argument("--shot-neutral", choices=("keep", "refit"), default="keep",
                     help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
                          "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")

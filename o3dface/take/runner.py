@@ -143,8 +143,10 @@ def run_take(spec, report=None):
 
         # -- capture + tracking ------------------------------------------------------------
         tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames, shot_neutral=spec.shot_neutral,
-                              face=None if spec.face in ("largest", "auto") else spec.face)
-        if spec.face == "auto":            # a pre-scan: the face seen largest for longest (issue 13)
+                              face=None if spec.face in (None, "largest", "auto") else spec.face)
+        if spec.face == "auto" or (spec.face is None and getattr(src, "kind", "") == "video"
+                                   and not getattr(src, "is_webcam", False)):
+            # a first pass: the face seen largest for longest, not whoever comes first (issue 13)
             from ..tracking.faces import find_performer_in
 
             try:

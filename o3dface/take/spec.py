@@ -44,7 +44,8 @@ class TakeSpec:
     filter: bool = True
     resume: bool = False
     glb_basis: str = "frames"
-    face: object = "largest"       # the performer among several faces: 'largest', N (from the left), 'auto'
+    face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
+                                   # video file, largest for the rest
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
 
     def to_dict(self):
@@ -137,7 +138,7 @@ def prepare(spec):
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
-    if not (spec.face in ("largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)
+    if not (spec.face in (None, "largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)
                                                    and spec.face >= 1)):
         _fail(f"face must be 'largest', 'auto' or a number >= 1 (--face), got {spec.face!r}")
     if spec.shot_neutral not in ("keep", "refit"):

@@ -379,14 +379,15 @@ def test_face_auto_takes_the_performer_not_whoever_comes_first(tmp_path, capsys,
     videos.write_video(video, frames)
     joins = next(i for i, t in enumerate(truth) if len(t["layers"]) == 2)
     rows = {}
-    for face in ("largest", "auto"):
-        out = tmp_path / face
+    for face in ("largest", "auto", None):                        # None: the default, auto for a video file
+        out = tmp_path / str(face)
         rc, text, err = run_cli(["--recording", str(video), "--target", "target-a", "--formats", "csv",
-                                 "--out", str(out), "--quiet", "--face", face], capsys)
+                                 "--out", str(out), "--quiet"] + (["--face", face] if face else []), capsys)
         assert rc == 0, err
         rows[face] = list(csv.DictReader((out / "frames.csv").read_text().splitlines()))
     assert all(r["ok"] == "1" for r in rows["largest"])          # the other person, from frame 0
     auto = rows["auto"]
+    assert [r["ok"] for r in rows[None]] == [r["ok"] for r in auto]
     assert all(r["ok"] == "0" and r["reason"] == "performer not in view (1 other face)" for r in auto[:joins])
     assert all(r["ok"] == "1" and float(r["face_px"]) > 90 for r in auto[joins:])   # the performer, larger
     with pytest.raises(SystemExit) as exc:
