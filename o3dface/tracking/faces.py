@@ -186,10 +186,13 @@ def same_place(a, b):
             np.linalg.norm(a[:, :2].mean(0) - b[:, :2].mean(0)) <= 0.3 * face_px(b))
 
 
-def choose_face(rgb, landmarks, choice, performer=None):
+def choose_face(rgb, landmarks, choice, performer=None, recent=False):
     """Index into `landmarks` (list of (468, 3) px) of the performer, or None.
 
-    performer : an Identity: the face nearest it, if under Identity.MATCH (never another).
+    performer : an Identity: the face nearest it, if under Identity.MATCH (never another); with
+    `recent` (the performer was tracked a moment ago, in this shot) a face where it was, of its
+    size (centre within half a face, size within 1.5x), is allowed up to 2 MATCH: continuity
+    of position and size vouches for a face an expression or a turn made look less like itself.
     Without one, choice (the tracker's): ('largest',), ('index', N) the N-th from the left
     (None if fewer), ('point', x, y) the face whose landmark box holds the point, else the
     nearest; ('identity', Identity) as performer.
@@ -199,7 +202,11 @@ def choose_face(rgb, landmarks, choice, performer=None):
     if performer is None and choice[0] == "identity":
         performer = choice[1]
     if performer is not None:
-        d = [performer.distance(lm, appearance(rgb, lm)) for lm in landmarks]
+        d = np.array([performer.distance(lm, appearance(rgb, lm)) for lm in landmarks])
+        if recent:
+            near = np.array([np.linalg.norm(lm[:, :2].mean(0) - performer.centre) < 0.5 * performer.size
+                             and 0.67 < face_px(lm) / max(performer.size, 1e-9) < 1.5 for lm in landmarks])
+            d = np.where(near, d / 2, d)
         best = int(np.argmin(d))
         return best if d[best] < Identity.MATCH else None
     size = [face_px(lm) for lm in landmarks]

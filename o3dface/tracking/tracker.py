@@ -333,11 +333,12 @@ class FaceTracker:
         # a known performer or 'the largest' can be found in one full-frame pass; the tiles
         # (small faces) only when that fails, or to see every face for 'N-th' / a click
         cands = self._candidates(rgb, tiles=self._choice[0] in ("index", "point") and not known)
-        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
+        recent = known and "cut" not in res.flags and res.index - self.performer.seen <= 5
+        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer, recent)
         if (pick is None or (not known and self._choice[0] == "largest")) and self.tile_px:
             more = self._candidates(rgb, tiles=True, full=False)
             cands += [c for c in more if not any(faces.same_place(c[1], o) for _, o in cands)]
-            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
+            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer, recent)
         ms["detect"] = (time.perf_counter() - t) * 1e3
         others = len(cands) - (pick is not None)
         if others:

@@ -99,3 +99,18 @@ def test_find_performer_in_refuses_a_live_source(monkeypatch):
                                          r"\(choose the face with largest or N instead of auto\)"):
         faces.find_performer_in(FaceTracker(), "webcam")
     assert live.closed
+
+
+def test_a_face_where_the_performer_just_was_may_look_less_like_it(clips):
+    frames, _ = clips["cut"]
+    tr = FaceTracker()
+    (lm,) = _landmarks(tr, frames[0])
+    me = faces.Identity.of(frames[0], lm)
+    other = faces.Identity.of(frames[20], _landmarks(tr, frames[20])[0])   # the astronaut's look
+    me.colour = other.colour                    # ... the same place and size, but another colour
+    d = me.distance(lm, faces.appearance(frames[0], lm))
+    assert faces.Identity.MATCH < d < 2 * faces.Identity.MATCH
+    assert faces.choose_face(frames[0], [lm], ("largest",), me) is None
+    assert faces.choose_face(frames[0], [lm], ("largest",), me, recent=True) == 0
+    me.centre = me.centre + me.size                                         # but not elsewhere
+    assert faces.choose_face(frames[0], [lm], ("largest",), me, recent=True) is None
