@@ -398,8 +398,10 @@ class FaceTracker:
             except (ValueError, AttributeError):
                 res.reason = "bad frame"
                 return res
+            t = time.perf_counter()
             if self._cut(rgb):
                 res.flags.append("cut")
+            ms["cut"] = (time.perf_counter() - t) * 1e3
             res.shot = self.shot
             res.presence, lm, res.detected = self._landmarks(rgb, ms, res)
             if lm is None:
