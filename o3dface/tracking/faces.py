@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "find_performer_in", "choose_face", "continues", "same_place", "find_faces",
+__all__ = ["find_performer", "find_performer_in", "candidates", "parse_choice", "choose_face", "continues", "same_place", "find_faces",
            "tile_origins", "face_px", "shape_distance", "appearance", "Identity", "frame_signature",
            "cut_distance", "TILE_PX"]
 
@@ -76,6 +76,21 @@ def find_faces(detector, rgb, tile=TILE_PX, overlap=0.4, full=True):
             for s, b, k in detector(np.ascontiguousarray(rgb[y:y + tile, x:x + tile])):
                 dets.append((s, b + off, k + off[:2]))
     return _nms(dets)
+
+
+def candidates(detector, landmarker, rgb, tile=TILE_PX, min_presence=0.5, full=True, most=8):
+    """[(presence, (468, 3) landmarks px)] of the faces find_faces finds (at most `most`),
+    each refined once on its landmark ROI; one face found twice is kept once."""
+    out = []
+    for d in find_faces(detector, rgb, tile, full=full)[:most]:
+        presence, lm = landmarker(rgb, detector.roi(d))
+        if presence >= min_presence:
+            p2, lm2 = landmarker(rgb, landmarker.roi(lm))
+            if p2 >= min_presence:
+                presence, lm = p2, lm2
+            if not any(same_place(lm, o) for _, o in out):
+                out.append((presence, lm))
+    return out
 
 
 def face_px(landmarks_px):
@@ -184,6 +199,23 @@ def same_place(a, b):
     sizes within 2x)."""
     return (face_px(a) >= 0.5 * face_px(b) and
             np.linalg.norm(a[:, :2].mean(0) - b[:, :2].mean(0)) <= 0.3 * face_px(b))
+
+
+def parse_choice(face=None, point=None, identity=None):
+    """The tracker's choice of performer (see FaceTracker.select_face) as a tuple:
+    ('point', x, y), ('identity', Identity), ('largest',) or ('index', N)."""
+    if point is not None:
+        x, y = (float(v) for v in point)
+        return ("point", x, y)
+    if identity is not None:
+        if not isinstance(identity, Identity):
+            raise ValueError("identity must be a faces.Identity")
+        return ("identity", identity)
+    if face is None or face == "largest":
+        return ("largest",)
+    if isinstance(face, (int, np.integer)) and not isinstance(face, bool) and face >= 1:
+        return ("index", int(face))
+    raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
 
 
 def choose_face(rgb, landmarks, choice, performer=None, recent=False):

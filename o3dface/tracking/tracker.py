@@ -105,11 +105,9 @@ class TrackResult:
         and its viewing ray (1 facing the camera, ~0 on the silhouette), or None (no depth).
     face_px : the tracked face's size in the image (px, the larger side of its landmark box;
         0 without one).  shot : the shot number (0, +1 at each cut the tracker saw).
-    flags : what happened, in words: 'cut' (a new shot: the colours changed), 'jump' (the
-        landmarks jumped: tracked again from a detection), 'found' (the performer found again
-        after a cut or a loss), 'small face' (under 64 px: landmarks less accurate),
-        'others N' (N other faces seen and left alone, on frames that detect), 'shot neutral'
-        (a frame of a new shot's own neutral, shot_neutral='refit').
+    flags : 'cut' (the colours changed: a new shot), 'jump' (the landmarks jumped: detected
+        again), 'found' (the performer, after a cut or a loss), 'small face' (under 64 px),
+        'others N' (N other faces left alone, on frames that detect), 'shot neutral'.
     ms : {stage: milliseconds}.
     """
 
@@ -173,23 +171,15 @@ class FaceTracker:
         A landmark facing the camera keeps its motion; one on the silhouette keeps its motion in
         the image plane only.
 
-    Colour only (a video, a webcam: no depth), with the frame's intrinsics or, without them, a
-    guess from the image size (geometry.default_intrinsics), color_depth chooses the landmarks'
-    depth: 'pose+z' (default) the neutral (or canonical face) posed by a weighted PnP fit
-    (geometry.lift_by_pose), the model's relative z mapped to mm by that fit, the head pose
-    fitted to those points, then each landmark's depth taken from the reference at that pose;
-    'pose' the PnP pose and the reference's depths; 'model-z' the model's z as mapped; 'spread'
-    the old guess (distance from the landmarks' spread, which an open mouth changes). Without
-    depth the face's size is unknown: the canonical face's is used (mm are canonical mm; a
-    retarget's scale fit absorbs it).
-
-    Several faces and cuts (o3dface.tracking.faces): face ('largest' default, or N >= 1, the
-    N-th from the left) chooses the performer at the first detection, `select_face` later (a
-    click, a faces.Identity from faces.find_performer); tile_px (256; 0 = off) is the tile of
-    the second, small-face detection pass; cut_threshold (0.3; None = off) the colour-histogram
-    distance between frames that counts as a shot cut. The performer is kept by its Identity:
-    a frame without it is not tracked ('performer not in view (N other faces)'), never another
-    person's face. See TrackResult.face_px / shot / flags.
+    Colour only (no depth; the frame's intrinsics or a guess from the image size), color_depth:
+    'pose+z' (default) the model's z mapped to mm by a weighted PnP pose of the neutral (or
+    canonical) face (geometry.lift_by_pose), the pose fitted to those points, each landmark's
+    depth the reference's at that pose; 'pose' PnP alone; 'model-z'; 'spread' (the old guess).
+    mm are then the canonical face's (its size is unknown; a retarget's scale fit absorbs it).
+    Several faces and cuts (o3dface.tracking.faces): face ('largest' or N >= 1, from the left)
+    or select_face chooses the performer, kept by its Identity (a frame without it is not
+    tracked, never another person); tile_px (256; 0 = off): the small-face detection pass;
+    cut_threshold (0.3; None = off): the colour change that is a shot cut; shot_neutral.
     """
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
@@ -281,37 +271,16 @@ class FaceTracker:
         Takes effect at the next frame (which detects again); the old performer and, unless
         keep_neutral, its neutral are forgotten (the neutral is the performer's own face).
         """
-        if point is not None:
-            x, y = (float(v) for v in point)
-            self._choice = ("point", x, y)
-        elif identity is not None:
-            if not isinstance(identity, faces.Identity):
-                raise ValueError("identity must be a faces.Identity")
-            self._choice = ("identity", identity)
-        elif face is None or face == "largest":
-            self._choice = ("largest",)
-        elif isinstance(face, (int, np.integer)) and not isinstance(face, bool) and face >= 1:
-            self._choice = ("index", int(face))
-        else:
-            raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
+        self._choice = faces.parse_choice(face, point, identity)
         self.performer = copy.deepcopy(identity)
         self._prev_px = None
         if hasattr(self, "neutral") and not keep_neutral:
             self.reset()
 
     def _candidates(self, rgb, tiles, full=True):
-        """(presence, landmarks) of each face the detector finds (refined once on its ROI)."""
+        """(presence, landmarks) of each face found (faces.candidates)."""
         det, lmk = self._models()
-        out = []
-        for d in faces.find_faces(det, rgb, self.tile_px if tiles else 0, full=full)[:8]:
-            presence, lm = lmk(rgb, det.roi(d))
-            if presence >= self.min_presence:
-                p2, lm2 = lmk(rgb, lmk.roi(lm))
-                if p2 >= self.min_presence:
-                    presence, lm = p2, lm2
-                if not any(faces.same_place(lm, o) for _, o in out):   # two detections of one face
-                    out.append((presence, lm))
-        return out
+        return faces.candidates(det, lmk, rgb, self.tile_px if tiles else 0, self.min_presence, full)
 
     def _landmarks(self, rgb, ms, res=None):
         """Track from the previous ROI; detect when there is none, the face was lost or it
@@ -469,13 +438,10 @@ class FaceTracker:
 
     def _shot_fit(self, res):
         """Colour only, after a cut, with shot_neutral='refit': the new shot's first
-        neutral_frames frames of the performer make its own neutral; they wait (not ok, says
-        why), and later frames' head points are moved by (that neutral - the performer's first
-        neutral): the shape change a new framing and guessed intrinsics make (~3 mm median on
-        the test clips, `python scripts/make_test_videos.py --measure`). Right only when each
-        shot starts with a neutral face: a shot starting mid-expression is worse than keeping
-        the first neutral (the default 'keep', frames marked by `shot`). Returns whether this
-        frame waits. With depth the shape is measured: nothing to refit."""
+        neutral_frames frames make its own neutral (they wait: not ok, with a reason); later
+        head points move by (that neutral - the first one), the shape change of a new framing
+        (0.5-3 mm, `scripts/make_test_videos.py --measure`). Right only if the shot starts
+        neutral (else worse than 'keep'). Returns whether this frame waits."""
         if self._shot_calib is None or res.depth_source != "model":
             self._shot_calib = None
             return False
