@@ -117,7 +117,7 @@ def _config(spec, targets):
 
     return {"recording": str(Path(spec.recording).resolve()) if Path(spec.recording).exists() else spec.recording,
             "method": spec.method, "options": spec.options, "neutral_frames": spec.neutral_frames,
-            "filter": spec.filter,
+            "filter": spec.filter, "face": spec.face, "shot_neutral": spec.shot_neutral,
             "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F)} for t in targets]}
 
 
@@ -190,7 +190,17 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     _drop_temp_files(out, targets)
 
     # -- capture + tracking ------------------------------------------------------------
-    tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames)
+    tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames, shot_neutral=spec.shot_neutral,
+                          face=None if spec.face in (None, "largest", "auto") else spec.face)
+    if log.state is None and (spec.face == "auto" or (spec.face is None and getattr(src, "kind", "") == "video"
+                                                      and not getattr(src, "is_webcam", False))):
+        # a first pass: the face seen largest for longest, not whoever comes first (issue 13)
+        from ..tracking.faces import find_performer_in
+
+        try:
+            tracker.select_face(identity=find_performer_in(tracker, spec.recording))
+        except ValueError as exc:
+            _fail(str(exc))
     warmup = 0
     if log.state is not None:
         tracker.restore(log.state[1])            # exactly where the saved chunk ended

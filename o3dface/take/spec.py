@@ -52,6 +52,9 @@ class TakeSpec:
     glb_basis: str = "auto"
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
     soft: float = 0.0               # smooth source displacements first (TargetRig.soft)
+    face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
+                                   # video file, largest for the rest
+    shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -167,6 +170,11 @@ def prepare(spec):
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
+    if not (spec.face in (None, "largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)
+                                                   and spec.face >= 1)):
+        _fail(f"face must be 'largest', 'auto' or a number >= 1 (--face), got {spec.face!r}")
+    if spec.shot_neutral not in ("keep", "refit"):
+        _fail(f"shot neutral must be 'keep' or 'refit' (--shot-neutral), got {spec.shot_neutral!r}")
     if not spec.targets:
         _fail("no target given (--target)")
     if spec.controls not in ("38", "dense"):

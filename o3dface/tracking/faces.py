@@ -1,14 +1,13 @@
 """Several faces: finding small ones, telling the performer from other people, shot cuts.
 
-- `find_faces(detector, rgb, tile)`: MediaPipe's short-range detector sees a face only when it
-  is >= ~80 px in a 640x360 frame (its input is 128x128). A second pass over overlapping square
-  tiles (default 256 px, 40% overlap, each letterboxed to 128) finds faces down to 30 px.
-  Measured on composites of the sample (`scripts/make_test_videos.py`; /tmp-free numbers in
-  .notes/issue-13.md): 256 px tiles found 30-120 px faces 10/10 at 18 ms for 8 tiles; 320 px
-  tiles miss 30 px faces; 128 px (upscaled) crops find all but cost 90 ms (40 crops).
+- `find_faces(detector, rgb, tile)`: MediaPipe's short-range detector (its input is 128x128)
+  sees a face only when it is >= ~80 px in a 640x360 frame. A second pass over overlapping
+  square tiles (default 256 px, 40% overlap, each letterboxed to 128) finds faces down to
+  ~35 px; 320 px tiles miss faces under ~45 px, 128 px (upscaled) crops find them all but
+  take 40 detector runs instead of 8 (`python scripts/make_test_videos.py --measure`).
 - `Identity`: the performer's landmark shape (similarity-invariant, lips and jaw left out: an
-  expression moves them) and appearance (skin and hair chromaticity and lightness pattern at
-  fixed landmarks), compared with a face found in a new frame (`Identity.distance`).
+  expression moves them) and appearance (skin chromaticity and lightness pattern at fixed
+  landmarks), compared with a face found in a new frame (`Identity.distance`).
 - `frame_signature` / `cut_distance`: a hue-saturation histogram of a thumbnail of the frame;
   a shot cut changes it (Bhattacharyya distance), a moving face in one shot hardly does.
 
@@ -22,8 +21,9 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "choose_face", "continues", "same_place", "find_faces", "tile_origins", "face_px", "shape_distance", "appearance", "Identity",
-           "frame_signature", "cut_distance", "TILE_PX"]
+__all__ = ["find_performer", "find_performer_in", "candidates", "parse_choice", "choose_face", "continues", "same_place", "find_faces",
+           "tile_origins", "face_px", "shape_distance", "appearance", "Identity", "frame_signature",
+           "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
 # skin: forehead, cheeks, nose, chin (a point above the forehead, for the hair, fell on the
@@ -78,6 +78,21 @@ def find_faces(detector, rgb, tile=TILE_PX, overlap=0.4, full=True):
     return _nms(dets)
 
 
+def candidates(detector, landmarker, rgb, tile=TILE_PX, min_presence=0.5, full=True, most=8):
+    """[(presence, (468, 3) landmarks px)] of the faces find_faces finds (at most `most`),
+    each refined once on its landmark ROI; one face found twice is kept once."""
+    out = []
+    for d in find_faces(detector, rgb, tile, full=full)[:most]:
+        presence, lm = landmarker(rgb, detector.roi(d))
+        if presence >= min_presence:
+            p2, lm2 = landmarker(rgb, landmarker.roi(lm))
+            if p2 >= min_presence:
+                presence, lm = p2, lm2
+            if not any(same_place(lm, o) for _, o in out):
+                out.append((presence, lm))
+    return out
+
+
 def face_px(landmarks_px):
     """The face's size in the image: the larger side (px) of its landmarks' bounding box."""
     p = np.asarray(landmarks_px)[:, :2]
@@ -110,8 +125,9 @@ def shape_distance(A, B):
 
 
 def appearance(rgb, landmarks_px):
-    """(15, 3) float64 appearance of a face: at 15 skin landmarks, the median colour of a small window as (r, g) chromaticity and lightness over the
-    face's mean lightness. Lighting level cancels; hue and the light/dark pattern stay."""
+    """(15, 3) float64 appearance of a face: at 15 skin landmarks, the median colour of a small
+    window as (r, g) chromaticity and lightness over the face's mean lightness. Lighting level
+    cancels; hue and the light/dark pattern stay."""
     H, W = rgb.shape[:2]
     P = np.asarray(landmarks_px, np.float64)[:, :2]
     pts = P[list(_SKIN)]
@@ -185,10 +201,30 @@ def same_place(a, b):
             np.linalg.norm(a[:, :2].mean(0) - b[:, :2].mean(0)) <= 0.3 * face_px(b))
 
 
-def choose_face(rgb, landmarks, choice, performer=None):
+def parse_choice(face=None, point=None, identity=None):
+    """The tracker's choice of performer (see FaceTracker.select_face) as a tuple:
+    ('point', x, y), ('identity', Identity), ('largest',) or ('index', N)."""
+    if point is not None:
+        x, y = (float(v) for v in point)
+        return ("point", x, y)
+    if identity is not None:
+        if not isinstance(identity, Identity):
+            raise ValueError("identity must be a faces.Identity")
+        return ("identity", identity)
+    if face is None or face == "largest":
+        return ("largest",)
+    if isinstance(face, (int, np.integer)) and not isinstance(face, bool) and face >= 1:
+        return ("index", int(face))
+    raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
+
+
+def choose_face(rgb, landmarks, choice, performer=None, recent=False):
     """Index into `landmarks` (list of (468, 3) px) of the performer, or None.
 
-    performer : an Identity: the face nearest it, if under Identity.MATCH (never another).
+    performer : an Identity: the face nearest it, if under Identity.MATCH (never another); with
+    `recent` (the performer was tracked a moment ago, in this shot) a face where it was, of its
+    size (centre within half a face, size within 1.5x), is allowed up to 2 MATCH: continuity
+    of position and size vouches for a face an expression or a turn made look less like itself.
     Without one, choice (the tracker's): ('largest',), ('index', N) the N-th from the left
     (None if fewer), ('point', x, y) the face whose landmark box holds the point, else the
     nearest; ('identity', Identity) as performer.
@@ -198,7 +234,11 @@ def choose_face(rgb, landmarks, choice, performer=None):
     if performer is None and choice[0] == "identity":
         performer = choice[1]
     if performer is not None:
-        d = [performer.distance(lm, appearance(rgb, lm)) for lm in landmarks]
+        d = np.array([performer.distance(lm, appearance(rgb, lm)) for lm in landmarks])
+        if recent:
+            near = np.array([np.linalg.norm(lm[:, :2].mean(0) - performer.centre) < 0.5 * performer.size
+                             and 0.67 < face_px(lm) / max(performer.size, 1e-9) < 1.5 for lm in landmarks])
+            d = np.where(near, d / 2, d)
         best = int(np.argmin(d))
         return best if d[best] < Identity.MATCH else None
     size = [face_px(lm) for lm in landmarks]
@@ -250,3 +290,21 @@ def find_performer(tracker, frames, every=5):
             else:
                 groups.append([Identity.of(rgb, lm, i), face_px(lm)])
     return max(groups, key=lambda g: g[1])[0] if groups else None
+
+
+def find_performer_in(tracker, recording, every=5):
+    """find_performer over the colour frames of a recording (path or source name; opened
+    once more, read through). None when it has no colour frames or no face. ValueError for a
+    live source (a camera cannot be looked through first)."""
+    from o3dface.capture import open_source
+
+    src = open_source(recording)
+    try:
+        try:
+            len(src)
+        except TypeError:
+            raise ValueError(f"{recording}: a live source cannot be scanned for its performer first "
+                             "(choose the face with largest or N instead of auto)") from None
+        return find_performer(tracker, (f.color for f in src if f.color is not None), every)
+    finally:
+        src.close()

@@ -105,10 +105,9 @@ class TrackResult:
         and its viewing ray (1 facing the camera, ~0 on the silhouette), or None (no depth).
     face_px : the tracked face's size in the image (px, the larger side of its landmark box;
         0 without one).  shot : the shot number (0, +1 at each cut the tracker saw).
-    flags : what happened, in words: 'cut' (a new shot: the colours changed), 'jump' (the
-        landmarks jumped: tracked again from a detection), 'found' (the performer found again
-        after a cut or a loss), 'small face' (under 64 px: landmarks less accurate),
-        'others N' (N other faces seen and left alone).
+    flags : 'cut' (the colours changed: a new shot), 'jump' (the landmarks jumped: detected
+        again), 'found' (the performer, after a cut or a loss), 'small face' (under 64 px),
+        'others N' (N other faces left alone, on frames that detect), 'shot neutral'.
     ms : {stage: milliseconds}.
     """
 
@@ -172,29 +171,22 @@ class FaceTracker:
         A landmark facing the camera keeps its motion; one on the silhouette keeps its motion in
         the image plane only.
 
-    Colour only (a video, a webcam: no depth), with the frame's intrinsics or, without them, a
-    guess from the image size (geometry.default_intrinsics), color_depth chooses the landmarks'
-    depth: 'pose+z' (default) the neutral (or canonical face) posed by a weighted PnP fit
-    (geometry.lift_by_pose), the model's relative z mapped to mm by that fit, the head pose
-    fitted to those points, then each landmark's depth taken from the reference at that pose;
-    'pose' the PnP pose and the reference's depths; 'model-z' the model's z as mapped; 'spread'
-    the old guess (distance from the landmarks' spread, which an open mouth changes). Without
-    depth the face's size is unknown: the canonical face's is used (mm are canonical mm; a
-    retarget's scale fit absorbs it).
-
-    Several faces and cuts (o3dface.tracking.faces): face ('largest' default, or N >= 1, the
-    N-th from the left) chooses the performer at the first detection, `select_face` later (a
-    click, a faces.Identity from faces.find_performer); tile_px (256; 0 = off) is the tile of
-    the second, small-face detection pass; cut_threshold (0.3; None = off) the colour-histogram
-    distance between frames that counts as a shot cut. The performer is kept by its Identity:
-    a frame without it is not tracked ('performer not in view (N other faces)'), never another
-    person's face. See TrackResult.face_px / shot / flags.
+    Colour only (no depth; the frame's intrinsics or a guess from the image size), color_depth:
+    'pose+z' (default) the model's z mapped to mm by a weighted PnP pose of the neutral (or
+    canonical) face (geometry.lift_by_pose), the pose fitted to those points, each landmark's
+    depth the reference's at that pose; 'pose' PnP alone; 'model-z'; 'spread' (the old guess).
+    mm are then the canonical face's (its size is unknown; a retarget's scale fit absorbs it).
+    Several faces and cuts (o3dface.tracking.faces): face ('largest' or N >= 1, from the left)
+    or select_face chooses the performer, kept by its Identity (a frame without it is not
+    tracked, never another person); tile_px (256; 0 = off): the small-face detection pass;
+    cut_threshold (0.3; None = off): the colour change that is a shot cut; shot_neutral.
     """
 
     def __init__(self, filter=True, min_cutoff=1.0, beta=0.5, d_cutoff=1.0, neutral_frames=10,
                  min_presence=0.5, min_detection=0.5, depth_radius=2, pose_weights=None,
                  view_weights=True, motion_sigma_mm=3.0, landmark_sigma_px=1.5, face=None,
-                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z"):
+                 tile_px=faces.TILE_PX, cut_threshold=0.3, color_depth="pose+z",
+                 shot_neutral="keep"):
         if int(neutral_frames) < 0:
             raise ValueError("neutral_frames must be >= 0")
         self.filter_on = bool(filter)
@@ -218,6 +210,9 @@ class FaceTracker:
         if color_depth not in ("pose", "model-z", "spread", "pose+z"):
             raise ValueError(f"color_depth must be 'pose+z', 'pose', 'model-z' or 'spread', not {color_depth!r}")
         self.color_depth = color_depth
+        if shot_neutral not in ("keep", "refit"):
+            raise ValueError(f"shot_neutral must be 'keep' or 'refit', not {shot_neutral!r}")
+        self.shot_neutral = shot_neutral
         self.tile_px = int(tile_px or 0)
         self.cut_threshold = None if cut_threshold is None else float(cut_threshold)
         self._detector = self._landmarker = None
@@ -240,6 +235,8 @@ class FaceTracker:
         self._prev_sig = None
         self._pnp = None
         self.shot = 0
+        self._shot_calib = None
+        self.shot_offset = None
         self.filter.reset()
         if not keep_neutral:
             self.neutral = None
@@ -274,37 +271,16 @@ class FaceTracker:
         Takes effect at the next frame (which detects again); the old performer and, unless
         keep_neutral, its neutral are forgotten (the neutral is the performer's own face).
         """
-        if point is not None:
-            x, y = (float(v) for v in point)
-            self._choice = ("point", x, y)
-        elif identity is not None:
-            if not isinstance(identity, faces.Identity):
-                raise ValueError("identity must be a faces.Identity")
-            self._choice = ("identity", identity)
-        elif face is None or face == "largest":
-            self._choice = ("largest",)
-        elif isinstance(face, (int, np.integer)) and not isinstance(face, bool) and face >= 1:
-            self._choice = ("index", int(face))
-        else:
-            raise ValueError(f"face must be 'largest' or a number >= 1 (the N-th face from the left), not {face!r}")
+        self._choice = faces.parse_choice(face, point, identity)
         self.performer = copy.deepcopy(identity)
         self._prev_px = None
         if hasattr(self, "neutral") and not keep_neutral:
             self.reset()
 
     def _candidates(self, rgb, tiles, full=True):
-        """(presence, landmarks) of each face the detector finds (refined once on its ROI)."""
+        """(presence, landmarks) of each face found (faces.candidates)."""
         det, lmk = self._models()
-        out = []
-        for d in faces.find_faces(det, rgb, self.tile_px if tiles else 0, full=full)[:8]:
-            presence, lm = lmk(rgb, det.roi(d))
-            if presence >= self.min_presence:
-                p2, lm2 = lmk(rgb, lmk.roi(lm))
-                if p2 >= self.min_presence:
-                    presence, lm = p2, lm2
-                if not any(faces.same_place(lm, o) for _, o in out):   # two detections of one face
-                    out.append((presence, lm))
-        return out
+        return faces.candidates(det, lmk, rgb, self.tile_px if tiles else 0, self.min_presence, full)
 
     def _landmarks(self, rgb, ms, res=None):
         """Track from the previous ROI; detect when there is none, the face was lost or it
@@ -326,19 +302,21 @@ class FaceTracker:
         # a known performer or 'the largest' can be found in one full-frame pass; the tiles
         # (small faces) only when that fails, or to see every face for 'N-th' / a click
         cands = self._candidates(rgb, tiles=self._choice[0] in ("index", "point") and not known)
-        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
+        recent = known and "cut" not in res.flags and res.index - self.performer.seen <= 5
+        pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer, recent)
         if (pick is None or (not known and self._choice[0] == "largest")) and self.tile_px:
             more = self._candidates(rgb, tiles=True, full=False)
             cands += [c for c in more if not any(faces.same_place(c[1], o) for _, o in cands)]
-            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer)
+            pick = faces.choose_face(rgb, [lm for _, lm in cands], self._choice, self.performer, recent)
         ms["detect"] = (time.perf_counter() - t) * 1e3
         others = len(cands) - (pick is not None)
         if others:
             res.flags.append(f"others {others}")
         if pick is None:
-            if cands:
-                res.reason = (f"face {self._choice[1]} asked for; {len(cands)} found" if self._choice[0] == "index"
-                              and not known else f"performer not in view ({len(cands)} other face{'s' * (len(cands) > 1)})")
+            if cands and self._choice[0] == "index" and not known:
+                res.reason = f"face {self._choice[1]} asked for; {len(cands)} found"
+            elif cands:
+                res.reason = f"performer not in view ({len(cands)} other face{'s' * (len(cands) > 1)})"
             return 0.0, None, True
         presence, lm = cands[pick]
         if self.performer is None:
@@ -362,6 +340,8 @@ class FaceTracker:
             self.filter.reset()
             self.shot += 1
             self._calib = []   # a neutral is made of one shot's frames
+            if self.neutral is not None and self.shot_neutral != "keep":
+                self._shot_calib = []
         return cut
 
     # -- per frame ------------------------------------------------------------------------
@@ -387,8 +367,10 @@ class FaceTracker:
             except (ValueError, AttributeError):
                 res.reason = "bad frame"
                 return res
+            t = time.perf_counter()
             if self._cut(rgb):
                 res.flags.append("cut")
+            ms["cut"] = (time.perf_counter() - t) * 1e3
             res.shot = self.shot
             res.presence, lm, res.detected = self._landmarks(rgb, ms, res)
             if lm is None:
@@ -439,6 +421,11 @@ class FaceTracker:
         R, tr = res.pose[:3, :3], res.pose[:3, 3]
         res.points = res.head @ R.T + tr if self.filter_on else res.points
         ms["filter"] = (time.perf_counter() - t) * 1e3
+        if self._shot_fit(res):
+            ms["total"] = (time.perf_counter() - t0) * 1e3
+            return res
+        if self.shot_offset is not None:
+            res.head = res.head - self.shot_offset
         if self.neutral is None and self.neutral_frames > 0:
             self._calib.append(res.head)
             if len(self._calib) >= self.neutral_frames:
@@ -448,6 +435,25 @@ class FaceTracker:
         res.ok = True
         ms["total"] = (time.perf_counter() - t0) * 1e3
         return res
+
+    def _shot_fit(self, res):
+        """Colour only, after a cut, with shot_neutral='refit': the new shot's first
+        neutral_frames frames make its own neutral (they wait: not ok, with a reason); later
+        head points move by (that neutral - the first one), the shape change of a new framing
+        (0.5-3 mm, `scripts/make_test_videos.py --measure`). Right only if the shot starts
+        neutral (else worse than 'keep'). Returns whether this frame waits."""
+        if self._shot_calib is None or res.depth_source != "model":
+            self._shot_calib = None
+            return False
+        self._shot_calib.append(res.head)
+        n = max(self.neutral_frames, 1)
+        res.flags.append("shot neutral")
+        if len(self._shot_calib) < n:
+            res.reason = f"new shot: fitting its neutral ({len(self._shot_calib)}/{n})"
+            return True
+        self.shot_offset = np.median(np.stack(self._shot_calib), axis=0) - self.neutral
+        self._shot_calib = None
+        return False
 
     def _pose(self, P, from_depth=False):
         """(camera_from_head (4, 4), head points (468, 3), view cosines (468,) or None) for
