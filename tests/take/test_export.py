@@ -83,7 +83,7 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
                             capsys)
     assert rc == 0, err
     unit, up, faces = CASES[case]
-    assert f"target: {unit}, {up}, {faces}" in err
+    assert f"target: {unit}, {up}, {faces}" in text        # the summary says how the target was read
     src = load_scene(target)
     name = target.stem
     d = out / name
