@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["head_frames", "part_frames", "export_target", "CHUNK_FRAMES"]
+__all__ = ["head_frames", "part_followers", "part_frames", "export_target", "CHUNK_FRAMES"]
 
 CHUNK_FRAMES = 32
 
@@ -29,28 +29,37 @@ def head_frames(rig, disp, chunk=CHUNK_FRAMES):
     return frames
 
 
-def _part_frames(scene, index, head_chunk):
-    """(c, p, 3) positions of non-head part `index` for a chunk of head frames (c, n, 3), or
-    None while the part stays at rest.
+def part_followers(scene, controls, rules=None):
+    """{part index: o3dface.deform.parts.PartFollower} for every non-head part that moves.
 
-    The one place where the other parts follow the face: issue 10's
-    `o3dface.deform.parts.PartFollower` (built once per part from `default_part_rule`) is to be
-    called here, one follower(head_V_new) per frame.
+    controls : (ids (38,) int head vertex ids, names (38,) str) of the 38 named controls (the
+    jaw rule fits the chin and jaw ones).  rules : {part name: 'head' | 'jaw' | 'surface'}
+    overrides; the rest by `default_part_rule` (name, else geometry). A part rigid with the head
+    stays at rest in head space, so it gets no follower (and no morph targets).
     """
-    return None
+    from ..deform.parts import PartFollower, default_part_rule
 
-
-def part_frames(scene, head):
-    """{part index: callable of chunks} for the head and every part that moves with it."""
-    moving = {scene.head_index: head}
-    probe = next(iter(head()), None)
-    for i in range(len(scene.parts)):
-        if i == scene.head_index or probe is None or _part_frames(scene, i, probe[:1]) is None:
+    ids, names = controls
+    H = scene.head
+    rules = dict(rules or {})
+    out = {}
+    for i, p in enumerate(scene.parts):
+        if i == scene.head_index:
             continue
+        rule = rules.get(p.name) or default_part_rule(p.name, p.V, H.V, H.F)
+        if rule != "head":
+            out[i] = PartFollower(rule, p.V, H.V, H.F, ids, names)
+    return out
 
-        def frames(i=i):
+
+def part_frames(scene, head, followers=None):
+    """{part index: callable of (c, p, 3) chunks} for the head and every part that moves with
+    it (`followers` from `part_followers`; None: the other parts stay at rest)."""
+    moving = {scene.head_index: head}
+    for i, f in (followers or {}).items():
+        def frames(f=f):
             for c in head():
-                yield _part_frames(scene, i, c)
+                yield np.stack([f(H) for H in c])
         moving[i] = frames
     return moving
 
@@ -111,7 +120,9 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     from ..export.meshes import SCENE_WRITERS
 
     scene = t.scene
-    moving = part_frames(scene, head)
+    c = t.correspondences            # the 38 named points, whatever drives the head
+    followers = part_followers(scene, (c.target_vertices, c.names), getattr(t, "part_rules", None))
+    moving = part_frames(scene, head, followers)
     files, info = [], {"scene": scene.describe()}
     for ending in ("obj", "ply"):
         if ending not in formats:

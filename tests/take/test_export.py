@@ -146,3 +146,39 @@ def test_a_long_take_gets_the_pca_basis_and_its_error(tmp_path, capsys):
     assert s["basis"] == "pca" and s["targets"]["face"] <= 114
     assert s["error_mm"]["face"]["max"] < 0.01             # linear deformers: rank <= 114, exact
     assert "mediapipe_face.glb: pca basis" in text and "error left (mm): face" in text
+
+
+def test_the_other_parts_follow_the_face_by_their_rules(tmp_path, capsys):
+    """Jaw-open on the multi-part character: the tongue (jaw rule) and the lashes (surface rule)
+    move and get morph targets; eyes, teeth, scalp stay rigid with the head (none)."""
+    rec, _ = make_stream(tmp_path / "take.npz", T=12)
+    out = tmp_path / "out"
+    rc, text, err = run_cli(["--recording", str(rec), "--target", str(ASSETS / "ict_character.glb"),
+                             "--correspondences", str(ASSETS / "ict_character.correspondences.json"),
+                             "--formats", "glb", "--out", str(out), "--no-filter", "--quiet"], capsys)
+    assert rc == 0, err
+    doc = load_scene(out / "ict_character" / "ict_character.glb").extra["document"]
+    animated = {m["name"] for m in doc["meshes"] if any("targets" in p for p in m["primitives"])}
+    assert animated == {"face", "gums_and_tongue", "eyelashes_left", "eyelashes_right"}
+    summary = json.loads((out / "run.json").read_text())
+    assert set(summary["targets"]["ict_character"]["glb"]["error_mm"]) == animated
+
+
+def test_part_followers_move_the_tongue_rigidly_with_the_jaw():
+    from o3dface.take.export import part_followers
+
+    scene = load_scene(ASSETS / "ict_character.glb")
+    H = scene.head
+    c = load_correspondences(ASSETS / "ict_character.correspondences.json", target=(H.V, H.F))
+    followers = part_followers(scene, (c.target_vertices, c.names))
+    names = {scene.parts[i].name: f for i, f in followers.items()}
+    assert set(names) == {"gums_and_tongue", "eyelashes_left", "eyelashes_right"}
+    jaw = np.isin(np.arange(len(H.V)), c.target_vertices[[c.names.index(n) for n in
+                                                            ("chin_bottom", "chin_boss", "chin_l", "chin_r", "jaw_l", "jaw_r")]])
+    V1 = H.V.copy()
+    V1[jaw, 1] -= 0.01                                        # the chin and jaw controls 10 mm down
+    tongue = scene.parts[[p.name for p in scene.parts].index("gums_and_tongue")].V
+    moved = names["gums_and_tongue"](V1)
+    assert np.allclose(moved - tongue, [0, -0.01, 0], atol=1e-6)
+    assert np.allclose(names["eyelashes_left"](H.V), scene.parts[[p.name for p in scene.parts].index("eyelashes_left")].V,
+                       atol=1e-9)
