@@ -20,6 +20,7 @@ import numpy as np
 
 from o3dface import correspondence as corr
 from o3dface.correspondence.session import PickingSession, autosave_path_for
+from o3dface.deform import DEFAULT
 
 from .sources import source_mesh
 
@@ -27,16 +28,17 @@ __all__ = ["METHODS", "METHOD_LABELS", "TargetState", "AppModel", "cache_dir", "
 
 # label -> (registry name, options); the app's method chooser lists these in order
 METHODS = {
+    # o3dface.deform.DEFAULT, measured best on every topology (o3dface evaluate quality --topology all)
+    "Default (Laplacian, fall-off)": (DEFAULT[0], dict(DEFAULT[1])),
     "RBF": ("rbf", {}),
     "Per-region RBF (hard split)": ("rbf-regions", {"blend": "none"}),
     "Per-region RBF (seam-free)": ("rbf-regions", {"blend": "smooth"}),
     "Laplacian (uniform)": ("laplacian", {"weights": "uniform"}),
     "Laplacian (convex)": ("laplacian", {"weights": "convex"}),
     "Laplacian (cotan)": ("laplacian", {"weights": "cotan"}),
-    # the most accurate on the sample (o3dface evaluate quality): the mesh's open rim held at rest
-    "Laplacian (convex, rim held)": ("laplacian", {"weights": "convex", "anchors": "boundary"}),
 }
 METHOD_LABELS = tuple(METHODS)
+DEFAULT_LABEL = METHOD_LABELS[0]
 
 
 def cache_dir():
@@ -138,7 +140,7 @@ class AppModel:
     METHODS.  sigma : RBF width (mm, None = the deformer's default).  neutral : (468, 3) or None.
     """
 
-    def __init__(self, targets, method="RBF"):
+    def __init__(self, targets, method=DEFAULT_LABEL):
         self.source = source_mesh()
         self.targets = targets
         self.method = method

@@ -46,7 +46,7 @@ def _parser():
                    help="correspondence JSON for each --target, in order (made if missing)")
     p.add_argument("--picks-dir", help="where edited sample-target correspondences are saved "
                                        "(default: <cache>/correspondences)")
-    p.add_argument("--method", default="RBF", help="starting method label (see the Method section)")
+    p.add_argument("--method", default=None, help="starting method label (see the Method section; default: the first, o3dface.deform.DEFAULT)")
     p.add_argument("--synthetic", action="store_true",
                    help="play the sample expressions on the canonical mesh instead of a tracked recording")
     p.add_argument("--out", default="o3dface-out", help="folder for exported sequences and screenshots")
@@ -71,8 +71,9 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     xvfb = ensure_screen(args, UserError)
-    from .model import METHODS, AppModel
+    from .model import DEFAULT_LABEL, METHODS, AppModel
 
+    args.method = args.method or DEFAULT_LABEL
     if args.method not in METHODS:
         raise UserError(f"unknown method {args.method!r}; known: {', '.join(METHODS)}")
     if args.correspondences and len(args.correspondences) > len(args.target):

@@ -123,7 +123,7 @@ class TargetRig:
     F: np.ndarray
     correspondences: object
     source_neutral: np.ndarray
-    method: str = "rbf"
+    method: str | None = None           # None: o3dface.deform.DEFAULT (its options under `options`)
     options: dict | None = None
     regions: np.ndarray | None = None   # (n,) int 0 top / 1 middle / 2 bottom, for rbf-regions
     controls: str = "38"                # "38" | "dense"
@@ -134,6 +134,10 @@ class TargetRig:
         c = self.correspondences
         if not c.complete:
             raise ValueError(f"{self.name}: correspondences are incomplete ({c.n_picked} / {len(c)} picked)")
+        if self.method is None:
+            from .deform import DEFAULT
+
+            self.method, self.options = DEFAULT[0], {**DEFAULT[1], **(self.options or {})}
         self.source_ids, self.target_ids = self._pairs(self.controls)
         self.set_soft(self.soft)
         self.set_source_neutral(self.source_neutral)

@@ -50,7 +50,8 @@ def _parser():
                        ("--forward", "where the target's face looks: +Z, -Y, ... (default: glTF's +Z, else guessed)")):
         ap.add_argument(flag, action="append", default=[], metavar=flag[2:].upper(),
                         help=text + "; once for all targets or once per --target")
-    ap.add_argument("--method", default="rbf", help="deformation method (default rbf)")
+    ap.add_argument("--method", help="deformation method (default: o3dface.deform.DEFAULT, the convex "
+                                         "Laplacian with surface fall-off)")
     ap.add_argument("--option", action="append", default=[], type=_parse_option, metavar="NAME=VALUE",
                     help="method option, e.g. affine=true, sigma=64, blend=smooth, weights=cotan")
     ap.add_argument("--controls", choices=("38", "dense"), default="38",
@@ -169,9 +170,11 @@ def main(argv=None):
                 return 130
             _print_summary(summary)
             return 0
-        defaults = {"method": args.method, "options": options, "formats": list(formats),
+        defaults = {"options": options, "formats": list(formats),
                     "neutral_frames": args.neutral_frames, "filter": not args.no_filter,
                     "glb_basis": args.glb_basis, "controls": args.controls}
+        if args.method is not None:
+            defaults["method"] = args.method
         if tspecs:
             defaults["targets"] = [dict(t.__dict__) for t in tspecs]
         m = Path(args.manifest)

@@ -58,7 +58,7 @@ def _take_from_doc(doc, where, base, out, defaults):
     formats = d.get("formats", DEFAULT_FORMATS)
     if isinstance(formats, str):
         formats = formats.split(",")
-    return TakeSpec(str(rec), tspecs, str(take_out), method=str(d.get("method", "rbf")),
+    return TakeSpec(str(rec), tspecs, str(take_out), method=str(d["method"]) if d.get("method") is not None else None,
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
                     glb_basis=str(d.get("glb_basis", "auto")), controls=str(d.get("controls", "38")))

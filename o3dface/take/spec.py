@@ -42,7 +42,7 @@ class TakeSpec:
     recording: str
     targets: list
     out: str
-    method: str = "rbf"
+    method: str | None = None       # None: o3dface.deform.DEFAULT (its options under `options`)
     options: dict = field(default_factory=dict)
     formats: tuple = DEFAULT_FORMATS
     name: str | None = None
@@ -134,6 +134,8 @@ def load_target_spec(spec, out=None, controls="38"):
 def check_method(method, options):
     from ..deform import DEFORMERS
 
+    if method is None:                 # o3dface.deform.DEFAULT
+        return
     if method not in DEFORMERS:
         _fail(f"unknown method {method!r}; known: {', '.join(sorted(DEFORMERS))}")
     if not isinstance(options, dict):
@@ -167,6 +169,10 @@ def prepare(spec):
 
     if spec.glb_basis not in BASES:
         _fail(f"unknown glTF basis {spec.glb_basis!r}; known: {', '.join(BASES)}")
+    if spec.method is None:
+        from ..deform import DEFAULT
+
+        spec.method, spec.options = DEFAULT[0], {**DEFAULT[1], **(spec.options or {})}
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
