@@ -102,7 +102,8 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
          "unknown method 'spline'; known: laplacian, rbf, rbf-regions"),
         (["--recording", str(rec), "--target", "target-a", "--formats", "fbx"],
          "unknown output format 'fbx'; known: obj, ply, npz, glb, usd, csv"),
-        (["--recording", str(rec), "--target", "target-a", "--option", "sigma=-3"], "method 'rbf' on target-a: "),
+        (["--recording", str(rec), "--target", "target-a", "--method", "rbf", "--option", "sigma=-3"],
+         "method 'rbf' on target-a: "),
         (["--recording", str(rec), "--target", "target-a", "--neutral-frames", "-1"],
          r"neutral frames must be an integer >= 0 \(--neutral-frames\), got -1"),
     ]
@@ -158,7 +159,7 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     with pytest.raises(KeyboardInterrupt):
         runner.run_take(spec_c, report=stop_at_21)
     with pytest.raises(take_spec.PipelineError, match="made with other settings"):
-        runner.run_take(take_spec.TakeSpec(**{**spec_c.__dict__, "resume": True, "method": "laplacian"}))
+        runner.run_take(take_spec.TakeSpec(**{**spec_c.__dict__, "resume": True, "method": "rbf", "options": {}}))
 
 
 def _manifest(tmp_path, n=2):
