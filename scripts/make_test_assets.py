@@ -321,11 +321,12 @@ def variant(glb, out, unit="cm", up="+Y", forward="+Z"):
         V = p.V @ R.T * scale
         N = p.normals @ R.T if p.normals is not None else vertex_normals(V, p.F)
         lines.append(f"o {p.name}")
-        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in V]
-        lines += [f"vt {u:.6f} {1.0 - v:.6f}" for u, v in p.uv]       # glTF's v runs down, OBJ's up
-        lines += [f"vn {x:.5f} {y:.5f} {z:.5f}" for x, y, z in N]
+        uv = np.stack([p.uv[:, 0], 1.0 - p.uv[:, 1]], axis=1)       # glTF's v runs down, OBJ's up
+        for fmt, A in (("v %.6f %.6f %.6f", V), ("vt %.6f %.6f", uv), ("vn %.5f %.5f %.5f", N)):
+            lines.append(((fmt + "\n") * len(A) % tuple(A.reshape(-1).tolist())).rstrip("\n"))
         lines.append(f"usemtl {p.material}")
-        lines += ["f " + " ".join(f"{i}/{i}/{i}" for i in t) for t in p.F + base + 1]
+        Fi = np.repeat(p.F + base + 1, 3, axis=1)
+        lines.append((("f %d/%d/%d %d/%d/%d %d/%d/%d\n") * len(Fi) % tuple(Fi.reshape(-1).tolist())).rstrip("\n"))
         base += len(V)
     out.write_text("\n".join(lines) + "\n")
     return out

@@ -65,6 +65,13 @@ def write_ply(path, V, F, comment=None):
     return atomic.write_bytes(path, ply_bytes(V, F, comment))
 
 
+def _rows(out, fmt, A):
+    """Write one formatted line per row of A (Python's % over the whole table: faster than savetxt)."""
+    A = np.asarray(A)
+    if len(A):
+        out.write(((fmt + "\n") * len(A)) % tuple(A.reshape(-1).tolist()))
+
+
 def scene_obj_bytes(parts, mtllib=(), comment=None):
     """OBJ text of several parts (an `o` each), with `vt` / `vn` and `usemtl` where they have them.
 
@@ -82,20 +89,20 @@ def scene_obj_bytes(parts, mtllib=(), comment=None):
     for p in parts:
         V, F = _check(p["V"], p["F"])
         out.write(f"o {p['name']}\n")
-        np.savetxt(out, V, fmt="v %.6f %.6f %.6f")
+        _rows(out, "v %.6f %.6f %.6f", V)
         Ft = None
         if p.get("corner_uv") is not None:
             UV, Ft = p["corner_uv"]
-            np.savetxt(out, UV, fmt="vt %.6f %.6f")
+            _rows(out, "vt %.6f %.6f", UV)
             Ft = np.asarray(Ft) + nt + 1
             nt += len(UV)
         elif p.get("uv") is not None:
-            np.savetxt(out, p["uv"], fmt="vt %.6f %.6f")
+            _rows(out, "vt %.6f %.6f", p["uv"])
             Ft = F + nt + 1
             nt += len(V)
         Fn = None
         if p.get("normals") is not None:
-            np.savetxt(out, p["normals"], fmt="vn %.5f %.5f %.5f")
+            _rows(out, "vn %.5f %.5f %.5f", p["normals"])
             Fn = F + nn + 1
             nn += len(V)
         Fv = F + nv + 1
@@ -119,7 +126,7 @@ def scene_obj_bytes(parts, mtllib=(), comment=None):
                 fmt, rows = "f %d//%d %d//%d %d//%d", np.stack(cols, axis=2).reshape(len(sel), 6)
             else:
                 fmt, rows = "f %d %d %d", Fv[sel]
-            np.savetxt(out, rows, fmt=fmt)
+            _rows(out, fmt, rows)
     return out.getvalue().encode("utf-8")
 
 

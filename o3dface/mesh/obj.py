@@ -41,7 +41,7 @@ def _lines(fh):
 def read_obj(path, name):
     """Scene of an OBJ file (see the module docstring); MeshError for a malformed one."""
     V, C, UV, N = [], [], [], []
-    faces = []          # (part key, material, [(v, vt, vn) per corner])
+    groups = {}         # (o name, g name) -> [(line, material, [(v, vt, vn) per corner])]
     mtllib, material, obj_name, group = [], None, None, None
     have_o = False
     lineno = 0
@@ -66,15 +66,22 @@ def read_obj(path, name):
                         raise ValueError
                 elif key == "f":
                     corners = []
+                    nv, nt, nn = len(V), len(UV), len(N)
                     for tok in toks[1:]:
                         bits = tok.split("/")
-                        v = _index(bits[0], len(V), lineno, name, "vertex")
-                        t = _index(bits[1], len(UV), lineno, name, "texture") if len(bits) > 1 and bits[1] else -1
-                        n = _index(bits[2], len(N), lineno, name, "normal") if len(bits) > 2 and bits[2] else -1
+                        v = int(bits[0])
+                        v = v - 1 if v > 0 else (nv + v if v < 0 else _index(bits[0], nv, lineno, name, "vertex"))
+                        t = n = -1
+                        if len(bits) > 1 and bits[1]:
+                            t = int(bits[1])
+                            t = t - 1 if t > 0 else (nt + t if t < 0 else _index(bits[1], nt, lineno, name, "texture"))
+                        if len(bits) > 2 and bits[2]:
+                            n = int(bits[2])
+                            n = n - 1 if n > 0 else (nn + n if n < 0 else _index(bits[2], nn, lineno, name, "normal"))
                         corners.append((v, t, n))
                     if len(corners) < 3:
                         raise MeshError(f"{name}: malformed OBJ at line {lineno}: a face needs 3 or more vertices")
-                    faces.append(((obj_name, group), material, corners))
+                    groups.setdefault((obj_name, group), []).append((lineno, material, corners))
                 elif key == "o":
                     obj_name, have_o = " ".join(toks[1:]) or "object", True
                 elif key == "g":
@@ -89,7 +96,7 @@ def read_obj(path, name):
         raise MeshError(f"{name}: malformed OBJ at line {lineno}") from None
     except OSError as exc:
         raise MeshError(f"{name}: cannot be read ({exc.strerror or exc})") from None
-    if not V or not faces:
+    if not V or not groups:
         raise MeshError(f"{name}: no triangles could be read (not a mesh, or a broken file)")
     V = np.array(V, np.float64)
     UV = np.array(UV, np.float64).reshape(-1, 2)
@@ -99,17 +106,20 @@ def read_obj(path, name):
         colors = np.array([c for _, c in C], np.float64)
         colors = colors / 255.0 if colors.max() > 1.0 else colors
     # parts: by `o` where the file has it, else by `g`
-    keyof = (lambda k: k[0]) if have_o else (lambda k: k[1])
-    order = list(dict.fromkeys(keyof(k) for k, _, _ in faces))
+    by_part = {}
+    for (o, g), faces in groups.items():
+        by_part.setdefault(o if have_o else g, []).extend(faces)
+    order = list(by_part)
+    for faces in by_part.values():
+        faces.sort(key=lambda f: f[0])           # file order, also where groups interleave
     parts = []
     for pk in order:
         tris, mats = [], []
-        for k, mat, corners in faces:
-            if keyof(k) != pk:
-                continue
+        for _, mat, corners in by_part[pk]:
+            c0 = corners[0]
             for j in range(1, len(corners) - 1):
-                tris.append((corners[0], corners[j], corners[j + 1]))
-                mats.append(mat)
+                tris.append((c0, corners[j], corners[j + 1]))
+            mats.extend([mat] * (len(corners) - 2))
         T = np.array(tris, np.int64)             # (m, 3 corners, (v, vt, vn))
         Fv = T[:, :, 0]
         if Fv.min() < 0 or Fv.max() >= len(V):

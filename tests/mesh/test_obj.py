@@ -48,3 +48,11 @@ def test_broken_obj_messages(tmp_path, text, message):
     p.write_text(text)
     with pytest.raises(MeshError, match=message):
         load_mesh(p)
+
+
+def test_faces_keep_file_order_where_groups_interleave(tmp_path):
+    p = tmp_path / "g.obj"
+    p.write_text("o one\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\ng a\nf 1 2 3\ng b\nusemtl m2\nf 2 4 3\ng a\nf 3 2 1\n")
+    s = load_scene(p)
+    assert len(s.parts) == 1 and s.head.F.tolist() == [[0, 1, 2], [1, 3, 2], [2, 1, 0]]
+    assert s.head.source["materials"] == [None, "m2"] and s.head.source["face_material"].tolist() == [0, 1, 1]

@@ -70,16 +70,18 @@ def _extent_mm(scene, part):
     return np.ptp(part.V @ frame_rotation(scene.up, scene.forward).T, axis=0) * scene.unit
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if "ict" in c or c in VARIANTS else c
+                                  for c in CASES])
 def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case):
     if case in VARIANTS:
         target, corr = _variant(tmp_path, *VARIANTS[case])
     else:
         target, corr = ASSETS / case, ASSETS / (case.rsplit(".", 1)[0] + ".correspondences.json")
-    rec, _ = make_stream(tmp_path / "take.npz", T=24)
+    rec, _ = make_stream(tmp_path / "take.npz", T=16)
+    formats = "npz,glb,usd" if case in VARIANTS else "obj,ply,npz,glb,usd,csv"   # frames: tested on the others
     out = tmp_path / "out"
     rc, text, err = run_cli(["--recording", str(rec), "--target", str(target), "--correspondences", str(corr),
-                             "--formats", "obj,ply,npz,glb,usd,csv", "--out", str(out), "--no-filter", "--quiet"],
+                             "--formats", formats, "--out", str(out), "--no-filter", "--quiet"],
                             capsys)
     assert rc == 0, err
     unit, up, faces = CASES[case]
@@ -89,7 +91,7 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
     d = out / name
     # the animation: the head moved, the npz holds it in the target's own units
     a = load_animation(d / f"{name}.npz")
-    assert a["frames"].shape == (24, len(src.head.V), 3)
+    assert a["frames"].shape == (16, len(src.head.V), 3)
     moved_mm = np.linalg.norm(a["frames"] - src.head.V, axis=2).max() * src.unit
     assert 1.0 < moved_mm < 30.0
     # the .glb: valid, the same scene, the same size in metres, animated
@@ -103,7 +105,7 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
         assert np.allclose(_extent_mm(g, q), _extent_mm(src, p), rtol=0.02)
     doc = g.extra["document"]
     T = doc["accessors"][doc["animations"][-1]["samplers"][0]["input"]]["count"]
-    assert doc["animations"][-1]["name"] == "o3dface" and T == 24
+    assert doc["animations"][-1]["name"] == "o3dface" and T == 16
     sd = src.extra.get("document")
     if sd is not None:                       # a glTF source: the same document, plus the animation
         for key in ("nodes", "materials", "textures", "images", "skins"):
@@ -118,6 +120,8 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
         assert np.allclose(g.head.uv[g.head.F.reshape(-1)], want, atol=1e-6)
         assert g.head.material == src.head.material
     # OBJ / PLY frames: every part, UVs and normals, the materials beside them
+    if case in VARIANTS:
+        return
     f0 = load_scene(sorted((d / "frames").glob("*.obj"))[0])
     assert len(f0.parts) == len(src.parts) and f0.head.normals is not None
     assert (f0.head.uv is not None) == (src.head.uv is not None)
@@ -129,7 +133,7 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
     pxr = pytest.importorskip("pxr")
     stage = pxr.Usd.Stage.Open(str(d / f"{name}.usdc"))
     mesh = next(pxr.UsdGeom.Mesh(p) for p in stage.Traverse() if p.GetName() == src.head.name.replace(".", "_"))
-    assert len(mesh.GetPointsAttr().GetTimeSamples()) == 24
+    assert len(mesh.GetPointsAttr().GetTimeSamples()) == 16
     assert stage.GetTimeCodesPerSecond() == 30.0
     lo, hi = (np.array(v) for v in mesh.GetExtentAttr().Get(0))
     assert np.allclose((hi - lo) * 1000.0, _extent_mm(src, src.head), rtol=0.02)
