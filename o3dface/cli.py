@@ -16,6 +16,7 @@ COMMANDS = {
     ("retarget",): ("o3dface.take.cli", "main", "headless retargeting of recordings onto targets, with export"),
     ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
     ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),
+    ("bench", "export"): ("o3dface.bench.export", "main", "export benchmark: seconds, peak memory, file size per writer"),
     ("evaluate", "tracking"): ("o3dface.evaluate.tracking", "main", "tracking accuracy on a recording with ground truth"),
     ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
 }
