@@ -3,7 +3,7 @@
 Targets: the sample target-b (3,324 vertices) and target-b Loop-subdivided three times then
 decimated to about 134k vertices (a scan-sized face). Motion: T frames of smooth control
 displacements (sums of sines, up to 5 mm) on 38 farthest-point controls, deformed by 'rbf'.
-Each cell runs in its own process (so its peak RSS is its own) and streams its frames to one
+Each cell runs in its own process with one BLAS thread (so its peak RSS is its own) and streams its frames to one
 writer: the .glb of the scene (--glb-basis auto, and 'frames' for comparison), the NPZ
 animation, USD, OBJ frames; 'legacy-glb' is the writer before streaming (every frame in
 memory, o3dface.export.write_glb). `rss_before_mb` is the process before the writer runs
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -157,10 +158,13 @@ def main(argv=None):
     if args.cell:
         print(json.dumps(cell(args.cell[0], int(args.cell[1]), args.cell[2], out)))
         return 0
+    # one BLAS thread per cell, as `bench deform`: on a shared machine a threaded BLAS spins
+    # (the 3k pca cell took 9.6 s threaded, 2.2 s on one thread)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     rows = []
     for m, T, w in QUICK if args.quick else CELLS:
         r = subprocess.run([sys.executable, "-m", "o3dface", "bench", "export", "--out", str(out), "--cell", m, str(T), w],
-                           capture_output=True, text=True)
+                           capture_output=True, text=True, env=env)
         if r.returncode != 0:
             raise UserError(f"bench cell {m} {T} {w} failed: {r.stderr.strip().splitlines()[-1:]}")
         rows.append(json.loads(r.stdout.strip().splitlines()[-1]))

@@ -63,12 +63,14 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
             if chosen == "frames":
                 weights = np.eye(T)
-                K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
+                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
                 err = {"max": 0.0, "mean": 0.0}
             else:
                 targets, weights, err = pca_basis(offsets, T, len(part.V), n_basis)
-                K = _add_targets(b, doc, g, iter(targets), "pc_")
+                old, K = _add_targets(b, doc, g, iter(targets), "pc_")
                 weights = weights[:, :K]
+            # the channel drives every target of the mesh: its old ones stay at 0
+            weights = np.concatenate([np.zeros((T, old)), weights], axis=1)
             samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
                                                                   "SCALAR"), "interpolation": "LINEAR"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": g["node"], "path": "weights"}})
@@ -88,7 +90,8 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 # ------------------------------------------------------------------------- morph targets
 
 def _add_targets(b, doc, g, target_iter, prefix):
-    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh; returns K."""
+    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh;
+    returns (targets it had, targets added)."""
     mesh = doc["meshes"][g["mesh"]]
     prims = mesh["primitives"]
     old = len(prims[0].get("targets", [])) if prims else 0
@@ -123,7 +126,7 @@ def _add_targets(b, doc, g, target_iter, prefix):
                                          for i in range(K)]
     if old:
         _pad_old_weight_animations(b, doc, g, old, K)
-    return K
+    return old, K
 
 
 def _pad_old_weight_animations(b, doc, g, old, K):

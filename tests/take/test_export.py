@@ -96,7 +96,7 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
     assert 1.0 < moved_mm < 30.0
     # the .glb: valid, the same scene, the same size in metres, animated
     report = validate(d / f"{name}.glb")
-    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"][:5]
+    assert report["issues"]["numErrors"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 0]
     assert report["info"]["hasMorphTargets"] and report["info"]["hasTextures"] == bool(
         src.format == "gltf" or src.extra.get("mtllib"))
     g = load_scene(d / f"{name}.glb")

@@ -1,0 +1,58 @@
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from o3dface.mesh import MeshError, load_scene
+
+from .gltf_fixtures import QUAD, make_gltf
+
+def test_node_transforms_shared_positions_and_local_map(tmp_path):
+    s = load_scene(make_gltf(tmp_path))
+    h = s.head
+    assert s.describe().startswith("target: metres (glTF), Y-up, faces +Z (glTF), head part 'Head' (of 1")
+    want = QUAD[:, [1, 0, 2]] * [-2, 2, 2] + [10, 0, 0]         # rotate 90 about z, scale 2, move
+    assert np.allclose(h.V, want, atol=1e-6) and len(h.V) == 4
+    assert h.F.tolist() == [[0, 1, 2], [0, 2, 3]] and np.allclose(h.uv, QUAD[:, :2])
+    D = np.array([[1.0, 0, 0]])
+    assert np.allclose(D @ h.source["to_local"].T, [[0, -0.5, 0]], atol=1e-9)   # back into mesh space
+
+
+def _glb(doc, binary):
+    js = json.dumps(doc).encode()
+    js += b" " * ((-len(js)) % 4)
+    return (struct.pack("<4sII", b"glTF", 2, 28 + len(js) + len(binary)) + struct.pack("<I4s", len(js), b"JSON") + js
+            + struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+
+
+def test_glb_chunk_lengths_and_accessor_bounds_are_checked(tmp_path):
+    doc = json.loads(make_gltf(tmp_path).read_text())
+    binary = (tmp_path / "m.bin").read_bytes()
+    del doc["buffers"][0]["uri"]
+    del doc["images"]
+    p = tmp_path / "a.glb"
+    data = _glb(doc, binary)
+    p.write_bytes(data)
+    assert len(load_scene(p).head.V) == 4
+    p.write_bytes(data[:-40])
+    with pytest.raises(MeshError, match="GLB header claims .* bytes, the file has"):
+        load_scene(p)
+    bad = bytearray(data)
+    n = struct.unpack_from("<I", data, 12)[0]
+    struct.pack_into("<I", bad, 20 + n, 10 ** 6)
+    struct.pack_into("<I", bad, 8, len(bad))
+    p.write_bytes(bytes(bad))
+    with pytest.raises(MeshError, match="GLB chunk b'BIN\\\\x00' claims 1000000 bytes past the end"):
+        load_scene(p)
+    doc["accessors"][0]["count"] = 4000
+    p.write_bytes(_glb(doc, binary))
+    with pytest.raises(MeshError, match="accessor 0 reads 4000 items past the end of buffer view 0"):
+        load_scene(p)
+
+
+def test_compressed_meshes_are_refused_by_name(tmp_path):
+    p = tmp_path / "d.gltf"
+    p.write_text(json.dumps({"asset": {"version": "2.0"}, "extensionsRequired": ["KHR_draco_mesh_compression"]}))
+    with pytest.raises(MeshError, match="uses KHR_draco_mesh_compression, which o3dface does not read"):
+        load_scene(p)
