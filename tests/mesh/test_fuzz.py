@@ -108,4 +108,39 @@ def test_corrupted_files_give_mesh_error_only(tmp_path, ending):
 
 @pytest.mark.parametrize("path", sorted(CASES.glob("*")) if CASES.is_dir() else [], ids=lambda p: p.name)
 def test_found_cases_stay_fixed(tmp_path, path):
-    _load(tmp_path, path.suffix, path.read_bytes())
+    """Each kept case is a broken file: one MeshError, no crash, no huge allocation."""
+    assert _load(tmp_path, path.suffix, path.read_bytes()) is None
+
+
+def _paths(obj, at=()):
+    """Every (path, value) inside a JSON document."""
+    yield at, obj
+    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
+    for k, v in items:
+        yield from _paths(v, at + (k,))
+
+
+def test_gltf_documents_with_wrong_values_give_mesh_error_only(tmp_path):
+    """Values of the wrong kind or size anywhere in a glTF document (what a JSON fuzzer finds)."""
+    import json
+
+    doc = json.loads(SEEDS[".gltf"])
+    places = [p for p, _ in _paths(doc) if p and p[0] != "buffers"]
+    junk = [-1, 0, 2 ** 31, 10 ** 12, 1.5, float("nan"), "x", None, [], {}, [1, 2], {"a": 1}, True]
+
+    @settings(max_examples=int(os.environ.get("O3DFACE_FUZZ_EXAMPLES", 150)), deadline=None, derandomize=True,
+              database=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(st.lists(st.tuples(st.sampled_from(places), st.sampled_from(junk)), min_size=1, max_size=3))
+    def run(edits):
+        d = json.loads(SEEDS[".gltf"])
+        for path, value in edits:
+            node = d
+            try:
+                for k in path[:-1]:
+                    node = node[k]
+                node[path[-1]] = value
+            except (KeyError, IndexError, TypeError):
+                continue
+        _load(tmp_path, ".gltf", json.dumps(d).encode())
+
+    run()
