@@ -50,26 +50,28 @@ def pca_basis(frames, T, n, n_basis=114, oversample=16, seed=0):
         t += len(c)
     del omega
     Q, _ = np.linalg.qr(Y)                               # (T, L)
-    B = np.zeros((L, 3 * n), np.float64)
+    B = np.zeros((L, 3 * n), np.float32)              # float32: the basis is stored in float32 anyway
+    Q32 = Q.astype(np.float32)
     t = 0
     for c in frames():
-        X = np.asarray(c, np.float64).reshape(len(c), -1)
-        B += Q[t:t + len(c)].T @ X
+        X = np.asarray(c, np.float32).reshape(len(c), -1)
+        B += Q32[t:t + len(c)].T @ X
         t += len(c)
-    Ub, s2, _ = np.linalg.svd(B @ B.T)                   # B = Ub S Vt, without the (L, 3n) Vt
+    G = np.zeros((L, L))
+    for s in range(0, 3 * n, 1 << 16):                  # B B^T in float64, a block of columns at a time
+        b = B[:, s:s + (1 << 16)].astype(np.float64)
+        G += b @ b.T
+    Ub, s2, _ = np.linalg.svd(G)                        # B = Ub S Vt, without the (L, 3n) Vt
     S = np.sqrt(np.maximum(s2, 0.0))
     K = int(min(n_basis, L))
     keep = S[:K] > (S[0] * 1e-7 if len(S) and S[0] > 0 else np.inf)
     K = max(1, int(keep.sum()))
-    targets = Ub[:, :K].T @ B                            # (K, 3n) = S Vt
-    del B
     weights = Q @ Ub[:, :K]                              # (T, K)
     peak = np.abs(weights).max(axis=0)
     peak[peak == 0] = 1.0
     weights /= peak
-    targets *= peak[:, None]
-    targets32 = targets.astype(np.float32)
-    del targets
+    targets32 = (Ub[:, :K] * peak).T.astype(np.float32) @ B       # (K, 3n) = S Vt, scaled by the peaks
+    del B
     err_max, err_sum, count, t = 0.0, 0.0, 0, 0
     for c in frames():
         X = np.asarray(c, np.float32).reshape(len(c), n, 3)

@@ -129,8 +129,9 @@ def vertex_normals(V, F, zero=None):
     F = np.asarray(F, np.int64)
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     N = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(N, F[:, k], fn)
+    for k in range(3):          # bincount: 5-10x faster than np.add.at on big meshes
+        for c in range(3):
+            N[:, c] += np.bincount(F[:, k], weights=fn[:, c], minlength=len(V))
     length = np.linalg.norm(N, axis=1, keepdims=True)
     N = N / np.maximum(length, 1e-12)
     if zero is not None:

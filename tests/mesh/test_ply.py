@@ -71,3 +71,19 @@ def test_a_huge_claimed_count_is_one_message(tmp_path):
     with pytest.raises(MeshError, match="h.ply: PLY element 'vertex' claims 4000000000 items of 24 bytes, "
                                         "the file has 48 bytes left"):
         load_scene(p)
+
+
+def test_the_strips_asset_keeps_target_b_triangles_and_winding():
+    from pathlib import Path
+
+    from o3dface.sample import load_target
+
+    t = load_target("target-b")
+    h = load_scene(Path(__file__).parents[1] / "assets" / "target_b_strips.ply").head
+
+    def canon(F):                       # each triangle rotated to start at its smallest id
+        k = F.argmin(axis=1)
+        return {tuple(np.roll(f, -i)) for f, i in zip(F.tolist(), k)}
+
+    assert np.array_equal(h.V, t.V.astype(np.float32)) and canon(h.F) == canon(t.F)
+    assert h.colors is not None and h.colors.shape == (len(h.V), 3)
