@@ -37,7 +37,7 @@ def _parser():
                     help="correspondence JSON per --target, in order (sample targets: optional)")
     for flag, text in (("--part", "the head part's name (default: found: the largest skin-like part near the top)"),
                        ("--unit", "mm per target unit, or mm, cm, m, in (default: glTF's metres, else guessed)"),
-                       ("--up", "the target's up axis: +Y, -Z, ... (default: glTF's +Y, else guessed)"),
+                       ("--up", "the target's up axis: +Y, -Z, ... (write --up=-Z for a minus) (default: glTF's +Y, else guessed)"),
                        ("--forward", "where the target's face looks: +Z, -Y, ... (default: glTF's +Z, else guessed)")):
         ap.add_argument(flag, action="append", default=[], metavar=flag[2:].upper(),
                         help=text + "; once for all targets or once per --target")

@@ -150,3 +150,18 @@ def test_a_long_take_gets_the_pca_basis_and_its_error(tmp_path, capsys):
     assert s["basis"] == "pca" and s["targets"]["face"] <= 114
     assert s["error_mm"]["face"]["max"] < 0.01             # linear deformers: rank <= 114, exact
     assert "mediapipe_face.glb: pca basis" in text and "error left (mm): face" in text
+
+
+def test_part_unit_and_axes_can_be_given(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=14)
+    base = ["--recording", str(rec), "--target", str(ASSETS / "mediapipe_face.obj"), "--correspondences",
+            str(ASSETS / "mediapipe_face.correspondences.json"), "--formats", "npz", "--no-filter", "--quiet"]
+    rc, text, err = run_cli(base + ["--out", str(tmp_path / "a"), "--unit", "mm", "--up=+Y", "--forward=-X"], capsys)
+    assert rc == 0, err
+    assert "target: millimetres (given), Y-up, faces -X (given), head part 'face' (of 1, found)" in err
+    rc, text, err = run_cli(base + ["--out", str(tmp_path / "b"), "--part", "nose"], capsys)
+    assert rc == 2 and err.strip().splitlines() == [
+        f"o3dface retarget: error: target {ASSETS / 'mediapipe_face.obj'}: no part named 'nose'; parts: face"]
+    rc, text, err = run_cli(base + ["--out", str(tmp_path / "c"), "--up", "W"], capsys)
+    assert rc == 2 and "up must be one of +X, -X, +Y, -Y, +Z, -Z, got 'W'" in err
+    assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
