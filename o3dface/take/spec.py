@@ -94,6 +94,8 @@ def load_target_spec(spec):
         scene = Scene(spec.target, "npz", [Part("face", V, F, ids=np.arange(len(V)))], unit=1.0,
                       how={"unit": "sample", "up": "sample", "head": "sample"})
     else:
+        if given["part"] is None and spec.correspondences:
+            given["points"] = _picked_positions(spec.correspondences)   # the head is where they were picked
         try:
             scene = load_scene(spec.target, **given)
         except MeshError as exc:
@@ -111,6 +113,23 @@ def load_target_spec(spec):
     if not c.complete:
         _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
     return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, scene)
+
+
+def _picked_positions(path):
+    """(k, 3) target positions saved in a correspondence file, or None (the file's own problems
+    are reported when it is loaded against the head part)."""
+    import json
+    import os
+
+    try:
+        if os.path.getsize(path) > (16 << 20):
+            return None
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        P = np.array([p["target_position"] for p in doc.get("points", []) if p.get("target_position")], np.float64)
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    return P if P.ndim == 2 and P.shape[1:] == (3,) and len(P) and np.isfinite(P).all() else None
 
 
 def check_method(method, options):
