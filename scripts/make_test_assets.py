@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from o3dface.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT8, UINT16, GlbBuilder  # noqa: E402
-from o3dface.mesh import axis_vector, frame_rotation, vertex_normals  # noqa: E402
+from o3dface.mesh import frame_rotation, vertex_normals  # noqa: E402
 
 # iBUG-68 landmark (0-based) -> MediaPipe 468 vertex (as scripts/derive_sample_data.py)
 IBUG_TO_MEDIAPIPE = {36: 33, 39: 133, 42: 362, 45: 263, 30: 4, 48: 61, 54: 291, 8: 152,

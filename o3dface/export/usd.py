@@ -170,5 +170,4 @@ def write_usd(path, scene, frames, times, fps=30.0, root="Target"):
                     ext.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]), tc)
                     j += 1
         stage.GetRootLayer().Save()
-        del stage
     return path

@@ -55,8 +55,9 @@ def part_frames(scene, head):
     return moving
 
 
-def _frame_parts(scene, chunk_by_part, j):
-    """The parts of frame j of a chunk as dicts for the scene writers (normals of the frame)."""
+def _frame_parts(scene, chunk_by_part, j, rest_normals):
+    """The parts of frame j of a chunk as dicts for the scene writers (normals of the frame;
+    `rest_normals` {part: (n, 3)} for the parts that do not move)."""
     from ..mesh import vertex_normals
 
     parts = []
@@ -66,7 +67,8 @@ def _frame_parts(scene, chunk_by_part, j):
         if uv is not None and scene.format == "gltf":          # glTF's v runs down, OBJ's and PLY's up
             uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
         parts.append({"name": p.name, "V": V, "F": p.F, "uv": uv, "corner_uv": p.corner_uv,
-                      "colors": p.colors, "normals": vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
+                      "colors": p.colors, "normals": rest_normals[i] if i not in chunk_by_part else
+                      vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
                       "materials": p.source.get("materials") or [p.material],
                       "face_material": p.source.get("face_material")})
     return parts
@@ -113,6 +115,10 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     scene = t.scene
     moving = part_frames(scene, head)
     files, info = [], {"scene": scene.describe()}
+    from ..mesh import vertex_normals
+
+    rest_normals = {i: vertex_normals(p.V, p.F, zero=(0.0, 0.0, 1.0)) for i, p in enumerate(scene.parts)
+                    if i not in moving and ("obj" in formats or "ply" in formats)}
     for ending in ("obj", "ply"):
         if ending not in formats:
             continue
@@ -127,7 +133,7 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
                 k = idx[j]
                 p = tdir / "frames" / f"frame_{k:06d}.{ending}"
                 if not (resume and p.is_file()):
-                    SCENE_WRITERS[f".{ending}"](p, _frame_parts(scene, by_part, c), mtllib)
+                    SCENE_WRITERS[f".{ending}"](p, _frame_parts(scene, by_part, c, rest_normals), mtllib)
                 j += 1
                 if report and (j % 25 == 0 or j == len(idx)):
                     report(j, len(idx), time.perf_counter() - t2, f"{t.name} .{ending}")
