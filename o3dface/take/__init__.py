@@ -13,9 +13,10 @@ Many takes, from a manifest (data_schema/manifest.schema.json) or a folder of re
 
 Output of a take (DIR, or DIR/<take> for many):
     frames.csv                  per frame: tracking status and reason, head pose, ms per stage
-    <target>/frames/frame_NNNNNN.obj|.ply   one mesh per tracked frame (N = recording frame)
-    <target>/<target>.npz       all frames (o3dface.export.save_animation)
-    <target>/<target>.glb       glTF 2.0: the target with morph targets and an animation
+    <target>/frames/frame_NNNNNN.obj|.ply   the whole target per tracked frame (N = recording frame)
+    <target>/<target>.npz       the head part, all frames (o3dface.export.save_animation)
+    <target>/<target>.glb       glTF 2.0: the target's own scene plus morph targets and an animation
+    <target>/<target>.usdc      USD with time-sampled points (--formats usd; usd-core)
     run.json                    the summary, written last: its presence means "complete"
     .o3dface-partial/           tracking state in chunks while running (removed at the end)
 
@@ -33,6 +34,7 @@ GUI and shares no state. Only `main` prints.
 
     spec.py      TakeSpec / TargetSpec, loading targets, correspondences and the recording
     runner.py    run_take: one take, chunked tracking state, frames.csv
+    export.py    a target's outputs, frames streamed in chunks
     manifest.py  many takes: manifests, folders of recordings, local pool or Dask
     cli.py       the `o3dface retarget` command
 """
