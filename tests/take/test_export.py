@@ -150,6 +150,8 @@ def test_a_long_take_gets_the_pca_basis_and_its_error(tmp_path, capsys):
     assert s["basis"] == "pca" and s["targets"]["face"] <= 114
     assert s["error_mm"]["face"]["max"] < 0.01             # linear deformers: rank <= 114, exact
     assert "mediapipe_face.glb: pca basis" in text and "error left (mm): face" in text
+    report = validate(out / "mediapipe_face" / "mediapipe_face.glb")
+    assert report["issues"]["numErrors"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 0]
 
 
 def test_part_unit_and_axes_can_be_given(tmp_path, capsys):
