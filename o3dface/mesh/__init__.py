@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from .core import MeshError, check_mesh, mesh_identity, same_mesh, save_mesh, snap_to_vertices, vertex_normals
-from .scene import (Part, Scene, axis_vector, find_head, frame_rotation, guess_axes, guess_unit, parse_axis,
-                    parse_unit)
+from .scene import (Part, Scene, axis_vector, find_head, frame_rotation, guess_axes, guess_unit, nearest_axis,
+                    parse_axis, parse_unit)
 
 __all__ = ["MeshError", "check_mesh", "load_mesh", "load_scene", "save_mesh", "mesh_identity", "same_mesh",
            "snap_to_vertices", "vertex_normals", "MESH_ENDINGS", "READERS", "Part", "Scene", "parse_axis",
-           "parse_unit", "guess_unit", "axis_vector", "frame_rotation"]
+           "parse_unit", "guess_unit", "axis_vector", "nearest_axis", "frame_rotation"]
 
 
 def _read_npz(path, name):
@@ -74,7 +74,8 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
     part : name of the head part (None: found, see `scene.find_head`).
     unit : mm per file unit, or 'mm' | 'cm' | 'm' | 'in' (None: glTF's metres, else guessed
       from the head's size as `o3dface.deform.units` does).
-    up, forward : signed axis names '+Y', '-Z', ... (None: glTF's +Y / +Z, else guessed).
+    up, forward : signed axis names '+Y', '-Z', ... (None: glTF's +Y / +Z, else guessed; a
+      fitted direction vector becomes one with `nearest_axis(v)`).
     points : (k, 3) float positions (picked or fitted) on the head: the part they lie on is the head.
     """
     name = name or str(path)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .core import MeshError
 
-__all__ = ["Part", "Scene", "parse_axis", "parse_unit", "axis_vector", "find_head", "guess_axes",
+__all__ = ["Part", "Scene", "parse_axis", "parse_unit", "axis_vector", "nearest_axis", "find_head", "guess_axes",
            "UNIT_NAMES", "frame_rotation", "guess_unit"]
 
 UNIT_NAMES = {"mm": 1.0, "millimetres": 1.0, "millimeters": 1.0, "cm": 10.0, "centimetres": 10.0,
@@ -138,6 +138,13 @@ def axis_vector(axis):
     v = np.zeros(3)
     v["XYZ".index(axis[1])] = 1.0 if axis[0] == "+" else -1.0
     return v
+
+
+def nearest_axis(v):
+    """The signed axis name ('+Y', '-Z', ...) nearest a direction v (3,), e.g. a fitted `up`."""
+    v = np.asarray(v, np.float64).reshape(3)
+    a = int(np.argmax(np.abs(v)))
+    return ("+" if v[a] >= 0 else "-") + "XYZ"[a]
 
 
 def frame_rotation(up, forward):

@@ -47,3 +47,9 @@ def test_the_head_is_where_the_points_are_else_found_else_named(tmp_path):
     assert s.head.name == "mask" and "(of 2, given)" in s.describe()
     with pytest.raises(MeshError, match="up \\+Y and forward \\+Y must be different axes"):
         load_scene(p, up="+Y", forward="+Y")
+
+
+def test_a_fitted_direction_snaps_to_the_nearest_axis():
+    from o3dface.mesh import nearest_axis
+
+    assert nearest_axis([0.1, -0.9, 0.2]) == "-Y" and nearest_axis([0.3, 0.2, 0.93]) == "+Z"
