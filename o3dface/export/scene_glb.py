@@ -133,14 +133,14 @@ def _pad_old_weight_animations(b, doc, g, old, K):
     """Existing animations of this mesh's old targets: K zero weights appended to each key."""
     acc = g["accessors"]
     nodes = {i for i, n in enumerate(doc.get("nodes", [])) if n.get("mesh") == g["mesh"]}
-    for anim in doc.get("animations", []):
+    done = set()
+    for ai, anim in enumerate(doc.get("animations", [])):
         for ch in anim.get("channels", []):
             tgt = ch.get("target", {})
-            if tgt.get("path") != "weights" or tgt.get("node") not in nodes:
+            if tgt.get("path") != "weights" or tgt.get("node") not in nodes or (ai, ch["sampler"]) in done:
                 continue
+            done.add((ai, ch["sampler"]))             # a sampler two channels share is padded once
             s = anim["samplers"][ch["sampler"]]
-            if s.get("_o3dface_padded"):
-                continue
             W = acc(s["output"]).reshape(-1, old)
             s["output"] = b.accessor(np.concatenate([W, np.zeros((len(W), K))], axis=1).astype(np.float32).reshape(-1),
                                      FLOAT, "SCALAR")
@@ -150,7 +150,6 @@ def _pad_old_weight_animations(b, doc, g, old, K):
 
 def _from_gltf(scene, folder):
     doc = copy.deepcopy(scene.extra["document"])
-    doc.pop("extras", None) if not isinstance(doc.get("extras", {}), dict) else None
     buffers = scene.extra["buffers"]
     declared = doc.get("buffers") or []
     if len(declared) == 1 and "uri" not in declared[0]:
