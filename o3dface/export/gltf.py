@@ -12,8 +12,10 @@ Bases (`basis=`):
   [-1, 1]). Much smaller for long takes; for the linear deformers the offsets have rank at
   most 3 * 38 = 114, so K = 114 is exact up to float32.
 
-glTF units are metres and +y up, +z towards the viewer: vertices in mm are scaled by `unit`
-(0.001). Blender and three.js read the morph target names from `mesh.extras.targetNames`.
+glTF units are metres and +y up, +z towards the viewer: vertices are scaled by `unit`
+(metres per input unit; None, the default: guessed from the face's size as
+o3dface.mesh.guess_unit does, so mm data gets 0.001, cm 0.01, metres 1). This writes one mesh
+in its own axes; `o3dface.export.scene_glb.write_scene_glb` writes a whole target scene. Blender and three.js read the morph target names from `mesh.extras.targetNames`.
 """
 
 from __future__ import annotations
@@ -88,7 +90,7 @@ def _basis(offsets, basis, n_basis):
     return targets.reshape(K, *offsets.shape[1:]), weights
 
 
-def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, normals=True, unit=0.001,
+def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, normals=True, unit=None,
               color=(0.8, 0.62, 0.52)):
     """The bytes of a .glb; see `write_glb` for the arguments."""
     from .meshes import _check
@@ -106,6 +108,10 @@ def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, no
         raise ValueError("vertices, frames and times must be finite (no NaN or infinite values)")
     if len(times) > 1 and not np.all(np.diff(times) > 0):
         raise ValueError("frame times must increase strictly")
+    if unit is None:
+        from ..mesh import guess_unit
+
+        unit = guess_unit(V) / 1000.0
     targets, weights = _basis(frames - V, basis, n_basis)
     b = _Bin()
     index_type = _UINT16 if len(V) < 65535 else _UINT32
@@ -156,11 +162,12 @@ def glb_bytes(V, F, frames, times, name="face", basis="frames", n_basis=None, no
                      struct.pack("<I4s", len(binary), b"BIN\0"), binary])
 
 
-def write_glb(path, V, F, frames, times, name="face", basis="frames", n_basis=None, normals=True, unit=0.001):
+def write_glb(path, V, F, frames, times, name="face", basis="frames", n_basis=None, normals=True, unit=None):
     """Write an animated .glb atomically; returns the path.
 
     V : (n, 3) float64 rest vertices, mm.   F : (m, 3) int triangles.
     frames : (T, n, 3) float64 vertices per frame, mm.   times : (T,) float64 s, increasing.
-    basis : 'frames' | 'pca' (n_basis components, default 114).   unit : metres per input unit.
+    basis : 'frames' | 'pca' (n_basis components, default 114).
+    unit : metres per input unit (None: guessed from the face's size: mm, cm or m).
     """
     return atomic.write_bytes(path, glb_bytes(V, F, frames, times, name, basis, n_basis, normals, unit))

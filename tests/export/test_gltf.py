@@ -123,3 +123,16 @@ def test_glb_refuses_non_finite_values_and_bad_triangles(tmp_path):
         write_glb(tmp_path / "x.glb", t.V, F, frames, times)
     assert str(e.value) == f"triangle index out of range [0, {len(t.V)})"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_unit_is_guessed_so_a_metre_face_stays_metres(tmp_path):
+    t = load_target("target-a")
+    for scale, want in ((1.0, 0.001), (0.1, 0.01), (0.001, 1.0)):       # the face in mm, cm, m
+        V = t.V * scale
+        p = write_glb(tmp_path / "f.glb", V, t.F, V[None] + 0.0, [0.0])
+        data = p.read_bytes()
+        n = struct.unpack_from("<I", data, 12)[0]
+        doc = json.loads(data[20:20 + n])
+        assert doc["extras"]["o3dface"]["unit_m"] == want
+        size_m = max(b - a for a, b in zip(doc["accessors"][1]["min"], doc["accessors"][1]["max"]))
+        assert abs(size_m - np.ptp(t.V, axis=0).max() / 1000.0) < 1e-4        # ~0.28 m whatever the unit
