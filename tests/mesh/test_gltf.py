@@ -56,3 +56,22 @@ def test_compressed_meshes_are_refused_by_name(tmp_path):
     p.write_text(json.dumps({"asset": {"version": "2.0"}, "extensionsRequired": ["KHR_draco_mesh_compression"]}))
     with pytest.raises(MeshError, match="uses KHR_draco_mesh_compression, which o3dface does not read"):
         load_scene(p)
+
+
+def test_sparse_accessors_and_default_weights_shape_the_rest(tmp_path):
+    p = make_gltf(tmp_path)
+    doc = json.loads(p.read_text())
+    binary = (tmp_path / "m.bin").read_bytes()
+    extra = np.array([2], np.uint16).tobytes() + b"\0\0" + np.array([[0, 0, 0.25]], np.float32).tobytes()
+    doc["bufferViews"] += [{"buffer": 0, "byteOffset": len(binary), "byteLength": 4},
+                           {"buffer": 0, "byteOffset": len(binary) + 4, "byteLength": 12}]
+    (tmp_path / "m.bin").write_bytes(binary + extra)
+    doc["buffers"][0]["byteLength"] = len(binary) + len(extra)
+    n = len(doc["bufferViews"])
+    doc["accessors"][4] = {"componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [0, 0, 0.25],
+                           "sparse": {"count": 1, "indices": {"bufferView": n - 2, "componentType": 5123},
+                                      "values": {"bufferView": n - 1}}}
+    doc["meshes"][0]["weights"] = [1.0]                    # the target applied at rest
+    p.write_text(json.dumps(doc))
+    h = load_scene(p).head
+    assert np.allclose(h.V[2], [10 - 2, 2, 0.5]) and np.allclose(h.V[1], [10, 2, 0])
