@@ -91,7 +91,8 @@ def _config(spec, targets):
     return {"recording": str(Path(spec.recording).resolve()) if Path(spec.recording).exists() else spec.recording,
             "method": spec.method, "options": spec.options, "neutral_frames": spec.neutral_frames,
             "filter": spec.filter,
-            "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F)} for t in targets]}
+            "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F),
+                         "scene": t.scene.describe() if t.scene is not None else None} for t in targets]}
 
 
 def _median_ms(ms_list):
