@@ -33,7 +33,7 @@ CELLS = [  # (mesh, frames, writer)
     ("3k", 3000, "glb"), ("3k", 3000, "npz"), ("3k", 3000, "usd"),
     ("134k", 174, "glb"), ("134k", 174, "glb-frames"), ("134k", 174, "legacy-glb"), ("134k", 174, "npz"),
     ("134k", 174, "usd"),
-    ("134k", 3000, "glb"), ("134k", 3000, "npz"),
+    ("134k", 3000, "glb"), ("134k", 3000, "npz"), ("134k", 3000, "usd"),
 ]
 QUICK = [c for c in CELLS if c[0] == "3k" and c[1] == 174]
 
@@ -132,6 +132,8 @@ def cell(mesh_name, T, writer, out):
         raise ValueError(f"unknown writer {writer!r}")
     seconds = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in path.iterdir()) if path.is_dir() else path.stat().st_size
+    clips = path.parent / f"{path.stem}.clips"                # USD's value clips
+    size += sum(p.stat().st_size for p in clips.iterdir()) if clips.is_dir() else 0
     err = next(iter(info.get("error_mm", {}).values()), {}) if info else {}
     return {"mesh": mesh_name, "vertices": len(V), "frames": T, "writer": writer, "basis": info.get("basis", ""),
             "seconds": round(seconds, 2), "rss_before_mb": round(rss0), "peak_rss_mb":

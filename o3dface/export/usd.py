@@ -9,8 +9,10 @@ UsdPreviewSurface material per material (its base-colour texture written beside 
 bound through UsdUVTexture), and time-sampled `points` + `extent` for the moving parts at the
 recording's rate (time code = seconds from the first frame * fps).
 
-Memory: USD's layer holds the time samples until it is saved (float32 points, T * n * 12
-bytes); the frames themselves come in chunks.
+The moving parts' points are value clips (<name>.clips/<part>_NNNNN.usdc, one layer per chunk
+of frames, written and dropped at once; UsdClipsAPI on the mesh, with a clip manifest), so
+memory stays bounded by a chunk whatever the take's length; USD composes them back into one
+time-sampled attribute.
 """
 
 from __future__ import annotations
@@ -141,8 +143,12 @@ def write_usd(path, scene, frames, times, fps=30.0, root="Target"):
             m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(p.F), 3, np.int32)))
             m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(p.F.reshape(-1).astype(np.int32)))
             P = (p.V @ L.T).astype(np.float32)
-            m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(P))
-            m.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]))
+            if i in frames:          # a default here would hide the value clips (USD resolves it first)
+                m.CreatePointsAttr()
+                m.CreateExtentAttr()
+            else:
+                m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(P))
+                m.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]))
             st = None
             if p.corner_uv is not None:
                 UV, Fuv = p.corner_uv
@@ -158,16 +164,47 @@ def write_usd(path, scene, frames, times, fps=30.0, root="Target"):
             mname = p.material if scene.format != "npz" else None
             UsdShade.MaterialBindingAPI.Apply(m.GetPrim()).Bind(material(mname))
             meshes[i] = m
+        clip_dir = path.parent / f"{path.stem}.clips"
         for i, part_frames in frames.items():
-            m = meshes[i]
-            pts, ext = m.GetPointsAttr(), m.GetExtentAttr()
-            j = 0
-            for c in part_frames():
-                for V in np.asarray(c, np.float64):
-                    P = (V @ L.T).astype(np.float32)
-                    tc = Usd.TimeCode(float(codes[j]))
-                    pts.Set(Vt.Vec3fArray.FromNumpy(P), tc)
-                    ext.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]), tc)
-                    j += 1
+            _write_clips(meshes[i], part_frames, codes, L, clip_dir, path.parent)
         stage.GetRootLayer().Save()
     return path
+
+
+def _write_clips(mesh, part_frames, codes, L, clip_dir, base):
+    """The part's frames as value clips: one small layer per chunk of frames (points + extent
+    time samples), saved and dropped at once, then referenced from the mesh by UsdClipsAPI
+    (so a long take never sits in memory; USD composes the clips back into one animation)."""
+    Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _usd()
+    from .. import atomic
+
+    clip_dir.mkdir(parents=True, exist_ok=True)
+    prim_path = mesh.GetPath()
+    assets, active, j = [], [], 0
+    for k, c in enumerate(part_frames()):
+        name = f"{prim_path.name}_{k:05d}.usdc"
+        with atomic.atomic_path(clip_dir / name) as tmp:
+            layer = Sdf.Layer.CreateNew(str(tmp))
+            clip = Usd.Stage.Open(layer)
+            m = UsdGeom.Mesh.Define(clip, prim_path)
+            pts, ext = m.CreatePointsAttr(), m.CreateExtentAttr()
+            active.append((float(codes[j]), float(k)))
+            for V in np.asarray(c, np.float64):
+                P = (V @ L.T).astype(np.float32)
+                tc = Usd.TimeCode(float(codes[j]))
+                pts.Set(Vt.Vec3fArray.FromNumpy(P), tc)
+                ext.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, P.min(0))), Gf.Vec3f(*map(float, P.max(0)))]), tc)
+                j += 1
+            layer.Save()
+            del clip, layer
+        assets.append(Sdf.AssetPath(str((clip_dir / name).relative_to(base))))
+    clips = Usd.ClipsAPI(mesh.GetPrim())
+    clips.SetClipAssetPaths(assets)
+    clips.SetClipPrimPath(str(prim_path))
+    clips.SetClipActive(active)
+    clips.SetClipTimes([(float(t), float(t)) for t in codes[:j]])
+    manifest = clips.GenerateClipManifest()
+    mpath = clip_dir / f"{prim_path.name}_manifest.usda"
+    with atomic.atomic_path(mpath) as tmp:
+        manifest.Export(str(tmp))
+    clips.SetClipManifestAssetPath(Sdf.AssetPath(str(mpath.relative_to(base))))

@@ -151,4 +151,5 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
 
         fps = (meta or {}).get("fps", 30.0)
         files.append(str(write_usd(tdir / f"{t.name}.usdc", scene, moving, times, fps=fps).relative_to(out)))
+        files.append(str((tdir / f"{t.name}.clips").relative_to(out)) + "/")        # its value clips
     return files, info

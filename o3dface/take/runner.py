@@ -226,13 +226,14 @@ def _start_over(out, targets):
                 p.unlink()
         for ending in (".npz", ".glb", ".usdc"):
             (out / t.name / f"{t.name}{ending}").unlink(missing_ok=True)
+        shutil.rmtree(out / t.name / f"{t.name}.clips", ignore_errors=True)     # USD value clips
 
 
 def _drop_temp_files(out, targets):
     """Remove the temp files (o3dface.atomic's '.<name>.<random>.tmp<ending>') a killed writer
     left in the folders a take writes to; never a finished name, never another folder's files
     (--out may be a folder that holds other things)."""
-    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames")]
+    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames", f"{t.name}.clips")]
     for d in folders:
         for p in d.glob(".*.tmp*") if d.is_dir() else ():
             p.unlink(missing_ok=True)
