@@ -138,7 +138,7 @@ def correspondences_for_take(V, F, name, out, have=None, dense=False):
     """
     from dataclasses import replace
 
-    from .files import load_correspondences
+    from .files import CorrespondenceError, load_correspondences
 
     path = fitted_path(out, name)
     if path.is_file():

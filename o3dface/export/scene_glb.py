@@ -63,12 +63,14 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
             if chosen == "frames":
                 weights = np.eye(T)
-                K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
+                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
                 err = {"max": 0.0, "mean": 0.0}
             else:
                 targets, weights, err = pca_basis(offsets, T, len(part.V), n_basis)
-                K = _add_targets(b, doc, g, iter(targets), "pc_")
+                old, K = _add_targets(b, doc, g, iter(targets), "pc_")
                 weights = weights[:, :K]
+            # the channel drives every target of the mesh: its old ones stay at 0
+            weights = np.concatenate([np.zeros((T, old)), weights], axis=1)
             samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
                                                                   "SCALAR"), "interpolation": "LINEAR"})
             channels.append({"sampler": len(samplers) - 1, "target": {"node": g["node"], "path": "weights"}})
@@ -88,7 +90,8 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 # ------------------------------------------------------------------------- morph targets
 
 def _add_targets(b, doc, g, target_iter, prefix):
-    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh; returns K."""
+    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh;
+    returns (targets it had, targets added)."""
     mesh = doc["meshes"][g["mesh"]]
     prims = mesh["primitives"]
     old = len(prims[0].get("targets", [])) if prims else 0
@@ -123,21 +126,21 @@ def _add_targets(b, doc, g, target_iter, prefix):
                                          for i in range(K)]
     if old:
         _pad_old_weight_animations(b, doc, g, old, K)
-    return K
+    return old, K
 
 
 def _pad_old_weight_animations(b, doc, g, old, K):
     """Existing animations of this mesh's old targets: K zero weights appended to each key."""
     acc = g["accessors"]
     nodes = {i for i, n in enumerate(doc.get("nodes", [])) if n.get("mesh") == g["mesh"]}
-    for anim in doc.get("animations", []):
+    done = set()
+    for ai, anim in enumerate(doc.get("animations", [])):
         for ch in anim.get("channels", []):
             tgt = ch.get("target", {})
-            if tgt.get("path") != "weights" or tgt.get("node") not in nodes:
+            if tgt.get("path") != "weights" or tgt.get("node") not in nodes or (ai, ch["sampler"]) in done:
                 continue
+            done.add((ai, ch["sampler"]))             # a sampler two channels share is padded once
             s = anim["samplers"][ch["sampler"]]
-            if s.get("_o3dface_padded"):
-                continue
             W = acc(s["output"]).reshape(-1, old)
             s["output"] = b.accessor(np.concatenate([W, np.zeros((len(W), K))], axis=1).astype(np.float32).reshape(-1),
                                      FLOAT, "SCALAR")
@@ -147,7 +150,6 @@ def _pad_old_weight_animations(b, doc, g, old, K):
 
 def _from_gltf(scene, folder):
     doc = copy.deepcopy(scene.extra["document"])
-    doc.pop("extras", None) if not isinstance(doc.get("extras", {}), dict) else None
     buffers = scene.extra["buffers"]
     declared = doc.get("buffers") or []
     if len(declared) == 1 and "uri" not in declared[0]:

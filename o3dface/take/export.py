@@ -64,8 +64,9 @@ def part_frames(scene, head, followers=None):
     return moving
 
 
-def _frame_parts(scene, chunk_by_part, j):
-    """The parts of frame j of a chunk as dicts for the scene writers (normals of the frame)."""
+def _frame_parts(scene, chunk_by_part, j, rest_normals):
+    """The parts of frame j of a chunk as dicts for the scene writers (normals of the frame;
+    `rest_normals` {part: (n, 3)} for the parts that do not move)."""
     from ..mesh import vertex_normals
 
     parts = []
@@ -75,7 +76,8 @@ def _frame_parts(scene, chunk_by_part, j):
         if uv is not None and scene.format == "gltf":          # glTF's v runs down, OBJ's and PLY's up
             uv = np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
         parts.append({"name": p.name, "V": V, "F": p.F, "uv": uv, "corner_uv": p.corner_uv,
-                      "colors": p.colors, "normals": vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
+                      "colors": p.colors, "normals": rest_normals[i] if i not in chunk_by_part else
+                      vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
                       "materials": p.source.get("materials") or [p.material],
                       "face_material": p.source.get("face_material")})
     return parts
@@ -124,6 +126,10 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     followers = part_followers(scene, (c.target_vertices, c.names), getattr(t, "part_rules", None))
     moving = part_frames(scene, head, followers)
     files, info = [], {"scene": scene.describe()}
+    from ..mesh import vertex_normals
+
+    rest_normals = {i: vertex_normals(p.V, p.F, zero=(0.0, 0.0, 1.0)) for i, p in enumerate(scene.parts)
+                    if i not in moving and ("obj" in formats or "ply" in formats)}
     for ending in ("obj", "ply"):
         if ending not in formats:
             continue
@@ -138,7 +144,7 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
                 k = idx[j]
                 p = tdir / "frames" / f"frame_{k:06d}.{ending}"
                 if not (resume and p.is_file()):
-                    SCENE_WRITERS[f".{ending}"](p, _frame_parts(scene, by_part, c), mtllib)
+                    SCENE_WRITERS[f".{ending}"](p, _frame_parts(scene, by_part, c, rest_normals), mtllib)
                 j += 1
                 if report and (j % 25 == 0 or j == len(idx)):
                     report(j, len(idx), time.perf_counter() - t2, f"{t.name} .{ending}")
@@ -156,4 +162,5 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
 
         fps = (meta or {}).get("fps", 30.0)
         files.append(str(write_usd(tdir / f"{t.name}.usdc", scene, moving, times, fps=fps).relative_to(out)))
+        files.append(str((tdir / f"{t.name}.clips").relative_to(out)) + "/")        # its value clips
     return files, info

@@ -118,7 +118,8 @@ def _config(spec, targets):
     return {"recording": str(Path(spec.recording).resolve()) if Path(spec.recording).exists() else spec.recording,
             "method": spec.method, "options": spec.options, "neutral_frames": spec.neutral_frames,
             "filter": spec.filter, "face": spec.face, "shot_neutral": spec.shot_neutral,
-            "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F)} for t in targets]}
+            "targets": [{"name": t.name, "mesh": mesh_identity(t.V, t.F),
+                         "scene": t.scene.describe() if t.scene is not None else None} for t in targets]}
 
 
 def _median_ms(ms_list):
@@ -311,13 +312,14 @@ def _start_over(out, targets):
                 p.unlink()
         for ending in (".npz", ".glb", ".usdc"):
             (out / t.name / f"{t.name}{ending}").unlink(missing_ok=True)
+        shutil.rmtree(out / t.name / f"{t.name}.clips", ignore_errors=True)     # USD value clips
 
 
 def _drop_temp_files(out, targets):
     """Remove the temp files (o3dface.atomic's '.<name>.<random>.tmp<ending>') a killed writer
     left in the folders a take writes to; never a finished name, never another folder's files
     (--out may be a folder that holds other things)."""
-    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames")]
+    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames", f"{t.name}.clips")]
     for d in folders:
         for p in d.glob(".*.tmp*") if d.is_dir() else ():
             p.unlink(missing_ok=True)
