@@ -36,6 +36,14 @@ ANCHORED = (33, 133, 362, 263, 4, 61, 291, 152, 0, 17, 70, 107, 336, 300)
 SOFT = (1.0, 3.0)
 
 
+
+def _names(ids):
+    """Control names for ids in o3dface.retarget.control_pairs' order: the 38 named points
+    first, dense points (unnamed) after."""
+    from ..controls import names
+
+    return list(names()) + [None] * (len(ids) - 38)
+
 def fit_accuracy(name, fit_result, shipped):
     """Rows {target, region, points, median_mm, p90_mm, max_mm} of fitted vs shipped vertices."""
     from ..sample import load_target
@@ -75,7 +83,7 @@ def driving_rows(name, shipped, dense_c, methods=METHODS, log=None):
     variants = {"38": shipped.target_vertices, "dense": control_pairs(dense_c, "dense")[1]}
     rows = []
     for label, ids in variants.items():
-        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids)
+        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids, _names(ids))
         case = q.true_target_cases(t, ids)
         res, errors, failed = q.evaluate([case], {name: geo}, list(methods))
         for f in failed if log else ():
@@ -125,7 +133,7 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
         for label, src_ids, tgt_ids, r, S in variants:
             D = D_all if S is None else np.einsum("ij,tjc->tic", S, D_all)
             case = q.Case(name, "tracked", labels, Vt, r(D[:, src_ids]), frames=[int(i) for i in keep])
-            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids)
+            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids, _names(tgt_ids))
             _, errors, _ = q.evaluate([case], {name: geo}, list(methods))
             for m in list(methods) + ["rest"]:
                 if (name, "tracked", m) in errors:
