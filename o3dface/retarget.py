@@ -17,6 +17,12 @@ Controls: "38" drives the target with the 38 named points; "dense" with every so
 that has a target vertex (the correspondence file's `dense` list, made by `o3dface fit
 --dense`, plus the 38, whose own pairs win; one source point per target vertex). The
 similarity is fitted on the 38 either way, so the two differ only in what drives the deformer.
+Dense leaves out, by default, the source points within DENSE_RIM rings of the tracking mesh's
+outline (its boundary: MediaPipe's 36-point face oval, then their neighbours; the 38 always
+drive): the tracker slides those along the silhouette, and with them dense driving was worse
+than the 38 on the tracked sample (`o3dface evaluate fit --recording sample`). `dense_rim=0`
+keeps every point (clean sources: synthetic or captured ground truth). Dense driving also
+smooths the source displacements by DENSE_SOFT when no `soft` is given (soft=0).
 On a large target the dense controls are capped (`dense_limit`: n x k <= DENSE_BUDGET, the
 extra points farthest-point sampled) so a frame stays cheap; max_dense overrides the cap.
 `soft` > 0 smooths the source displacements over the 468-vertex tracking mesh first,
@@ -31,10 +37,17 @@ import numpy as np
 
 from .transform import similarity_fit
 
-__all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "dense_limit", "control_pairs", "smoothing_matrix"]
+__all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "DENSE_RIM", "DENSE_SOFT", "dense_limit",
+           "control_pairs", "rim_vertices", "smoothing_matrix"]
 
 CONTROLS = ("38", "dense")
 DENSE_BUDGET = 8_000_000   # n x k response entries for dense driving (32 MB float32 read per frame)
+# Tracked sample, odd hold frames, median of target-a/b, rbf / laplacian convex mean mm:
+# 38: 1.61 / 1.62; dense, every point: 1.84 / 1.98; rim 1: 1.64 / 1.71; rim 2: 1.59 / 1.67;
+# rim 3: 1.59 / 1.67; rim 2 + soft 1: 1.58 / 1.62. Perfect controls: 38 0.91 / 0.79, every
+# point 0.46 / 0.41, rim 2 0.60 / 0.56 (rim 3: 0.65 / 0.59).
+DENSE_RIM = 2              # rings of the tracking mesh's outline left out of dense driving
+DENSE_SOFT = 1.0           # dense driving's source smoothing when no soft is given
 
 
 def dense_limit(n):
@@ -44,11 +57,27 @@ def dense_limit(n):
     return max(38, DENSE_BUDGET // max(int(n), 1))
 
 
-def control_pairs(c, controls="38", V=None, max_k=None):
+def rim_vertices(rings=DENSE_RIM):
+    """(r,) int64 sorted source vertices within `rings` rings of the tracking mesh's outline:
+    ring 1 its boundary (MediaPipe's 36-point face oval), each further ring adds their
+    neighbours; rings=0: none."""
+    from .tracking import canonical_mesh
+
+    F = np.asarray(canonical_mesh()[1], np.int64)
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(E, axis=0, return_counts=True)
+    out = np.unique(edges[count == 1]) if rings > 0 else np.zeros(0, np.int64)
+    for _ in range(int(rings) - 1):
+        out = np.unique(edges[np.isin(edges, out).any(axis=1)])
+    return out.astype(np.int64)
+
+
+def control_pairs(c, controls="38", V=None, max_k=None, rim=DENSE_RIM):
     """(source ids (k,), target ids (k,)) int64 of a Correspondences for `controls`.
 
     "38": its named points, in preset order. "dense": those first, then every other pair of
-    its `dense` list by source vertex, skipping a pair whose target vertex is already used.
+    its `dense` list by source vertex, skipping a pair whose target vertex is already used
+    and (rim > 0) one whose source vertex is in rim_vertices(rim).
     max_k (with V (n, 3), the target's vertices): keep at most max_k pairs, the extra ones
     chosen by farthest-point sampling of their target positions from the 38 (well spread).
     """
@@ -57,9 +86,10 @@ def control_pairs(c, controls="38", V=None, max_k=None):
     if controls == "38":
         return src, dst
     used_s, used_t = set(src.tolist()), set(dst.tolist())
+    skip = set(rim_vertices(rim).tolist()) if rim else set()
     extra = []
     for a, b in sorted(c.dense or ()):
-        if a not in used_s and b not in used_t:
+        if a not in used_s and b not in used_t and a not in skip:
             extra.append((a, b))
             used_s.add(a)
             used_t.add(b)
@@ -129,6 +159,8 @@ class TargetRig:
     controls: str = "38"                # "38" | "dense"
     soft: float = 0.0                   # > 0: smooth source displacements first (see module doc)
     max_dense: int | None = None        # most dense controls; None = dense_limit(n)
+    dense_rim: int = DENSE_RIM          # dense: rings of the tracking mesh's outline left out
+    dense_soft: float = DENSE_SOFT      # dense: the source smoothing when soft is 0
 
     def __post_init__(self):
         c = self.correspondences
@@ -145,7 +177,8 @@ class TargetRig:
         if controls == "dense" and not self.correspondences.dense:
             raise ValueError(f"{self.name}: dense driving needs a correspondence file with a 'dense' list "
                              "(make one with `o3dface fit --dense`)")
-        return control_pairs(self.correspondences, controls, self.V, self.max_dense or dense_limit(len(self.V)))
+        return control_pairs(self.correspondences, controls, self.V, self.max_dense or dense_limit(len(self.V)),
+                             rim=int(self.dense_rim))
 
     def set_controls(self, controls):
         """Drive with "38" or "dense" controls: builds the new deformer first (the old one
@@ -153,14 +186,19 @@ class TargetRig:
         src, dst = self._pairs(controls)
         deformer = self._build(self.method, self.options or {}, dst)
         self.source_ids, self.target_ids, self.deformer, self.controls = src, dst, deformer, controls
+        self.set_soft(self.soft)
         return deformer
 
     def set_soft(self, soft):
-        """Smooth source displacements by (I + soft * L)^-1 on the tracking mesh (0 = off)."""
+        """Smooth source displacements by (I + soft * L)^-1 on the tracking mesh (0 = off; with
+        dense controls 0 means dense_soft)."""
         soft = float(soft)
         if not soft >= 0:
             raise ValueError(f"{self.name}: soft must be >= 0, got {soft!r}")
         self.soft = soft
+        if soft == 0 and self.controls == "dense":
+            soft = float(self.dense_soft)
+        self.soft_in_use = soft
         if soft > 0:
             from .tracking import canonical_mesh
 

@@ -72,7 +72,8 @@ def test_rig_region_labels_reach_rbf_regions():
 
 # ------------------------------------------------------------------------- dense driving
 
-def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, max_dense=None, **opts):
+def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, max_dense=None, rim=0, dense_soft=0.0,
+                   **opts):
     """The canonical face, 1.1x, as its own target: every source point has its own vertex."""
     from dataclasses import replace
 
@@ -84,7 +85,7 @@ def _canonical_rig(method="rbf", controls="dense", soft=0.0, dense=True, max_den
     c = replace(c, target_vertices=c.source_vertices.copy(),
                 dense=tuple((i, i) for i in range(468)) if dense else None)
     return V, c, TargetRig("face", V, F, c, Vs, method=method, options=opts, controls=controls, soft=soft,
-                           max_dense=max_dense)
+                           max_dense=max_dense, dense_rim=rim, dense_soft=dense_soft)
 
 
 @pytest.mark.parametrize("method", ["rbf", "rbf-regions", "laplacian"])
@@ -102,6 +103,36 @@ def test_dense_driving_reproduces_a_whole_field_through_every_deformer(method):
     err_38 = np.abs(rig.deform(D) - (V + 1.1 * D)).max()
     tol = 0.02 * np.abs(1.1 * D).max()        # laplacian's soft controls land within ~1%
     assert err_dense <= tol < err_38
+
+
+def test_dense_leaves_out_the_outline_by_default_and_smooths():
+    from o3dface.controls import source_vertices
+    from o3dface.retarget import DENSE_RIM, DENSE_SOFT, TargetRig, rim_vertices
+
+    Fs = canonical_mesh()[1]
+    oval = rim_vertices(1)
+    E = np.sort(np.concatenate([Fs[:, [0, 1]], Fs[:, [1, 2]], Fs[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(E, axis=0, return_counts=True)
+    assert len(oval) == 36 and {10, 152, 234, 454} <= set(oval.tolist())     # forehead, chin, sides
+    assert set(oval.tolist()) == set(edges[count == 1].ravel().tolist())
+    ring2 = rim_vertices(2)
+    nb = set(edges[np.isin(edges, oval).any(axis=1)].ravel().tolist())
+    assert set(ring2.tolist()) == nb and len(rim_vertices(0)) == 0
+    V, c, every = _canonical_rig(controls="38")
+    rig = TargetRig("face", V, Fs, c, canonical_mesh()[0], controls="dense")
+    assert (rig.dense_rim, rig.dense_soft) == (DENSE_RIM, DENSE_SOFT) and DENSE_RIM > 0
+    kept = set(rig.source_ids.tolist())
+    sv = set(source_vertices().tolist())
+    assert sv <= kept                                                       # the 38 (chin, jaw too)
+    assert not (kept - sv) & set(rim_vertices(DENSE_RIM).tolist())
+    assert len(kept) == 468 - len(set(rim_vertices(DENSE_RIM).tolist()) - sv)
+    assert rig.soft == 0 and rig.soft_in_use == DENSE_SOFT               # dense's own default
+    rig.set_soft(2.0)
+    assert rig.soft_in_use == 2.0
+    rig.set_controls("38")
+    assert rig.deformer.k == 38 and rig.soft_in_use == 2.0
+    rig.set_soft(0)
+    assert rig.soft_in_use == 0 and rig._smooth is None                  # the 38: no smoothing
 
 
 def test_dense_pairs_skip_a_target_vertex_already_used():
@@ -145,7 +176,7 @@ def test_dense_controls_are_capped_on_a_large_target_and_well_spread():
     assert dense_limit(10 ** 9) == 38
     V, c, rig = _canonical_rig(max_dense=100)
     assert rig.deformer.k == 100 and np.array_equal(rig.source_ids[:38], c.source_vertices)
-    src, dst = control_pairs(c, "dense", V, 100)
+    src, dst = control_pairs(c, "dense", V, 100, rim=0)
     assert np.array_equal(src, rig.source_ids)
     rng = np.random.default_rng(2)
     rand = rng.choice(np.setdiff1d(np.arange(468), c.source_vertices), 62, replace=False)

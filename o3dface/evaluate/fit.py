@@ -7,12 +7,15 @@ Three measurements on the sample targets (target-a, target-b):
              iBUG-68 landmark vertices; the other 24 shipped picks were auto-suggested from
              them); median, p90, max; and the fit's time.
   perfect    controls from the target's own true displacements (isolates the deformation):
-             38 named controls vs dense (the 38 + every fitted dense pair) per method; mean
+             38 named controls vs dense (the 38 + the fitted dense pairs, the outline rings
+             left out as by default) and dense with every point, per method; mean
              error over all vertices and over the held-out vertices (not a control of either).
   tracked    (--recording) the whole chain: FaceTracker on the sample recording, retargeted,
              deformed, on the frames that hold an expression; correspondences shipped-38,
-             fitted-38, dense (shipped 38 + fitted dense), and dense with soft source
-             displacements ((I + soft L)^-1 on the tracking mesh, o3dface.retarget).
+             fitted-38, dense as TargetRig drives it by default (shipped 38 + fitted dense,
+             without the tracking mesh's outline rings, soft source displacements: (I + soft
+             L)^-1 on the tracking mesh, o3dface.retarget), dense soft=0, dense with every
+             point, and the 38 with soft.
 
 Metrics and cases come from `o3dface.evaluate.quality` (frame_metrics, Case, evaluate).
 Writes fit.csv, driving.csv and fit-<target>.png (fitted dots, shipped picks as rings).
@@ -29,11 +32,11 @@ import numpy as np
 
 __all__ = ["fit_accuracy", "driving_rows", "tracked_rows", "main"]
 
-METHODS = ("rbf", "rbf-regions smooth", "laplacian convex anchored")
+METHODS = ("rbf", "rbf-regions smooth", "laplacian convex")
 # the 14 shipped picks that are ICT-FaceKit's own iBUG-68 landmark vertices (scripts/
 # derive_sample_data.py); the other 24 were proposed from them by auto-suggest
 ANCHORED = (33, 133, 362, 263, 4, 61, 291, 152, 0, 17, 70, 107, 336, 300)
-SOFT = (1.0, 3.0)
+SOFT = (1.0,)
 
 
 def fit_accuracy(name, fit_result, shipped):
@@ -57,6 +60,13 @@ def fit_accuracy(name, fit_result, shipped):
     return rows
 
 
+def _names(k):
+    """Control names for k controls laid out as control_pairs does: the 38 first, then unnamed."""
+    from ..controls import preset
+
+    return [p.name for p in preset()] + [None] * (k - 38)
+
+
 def _held_out_mean(err, controls_list, n):
     keep = np.ones(n, bool)
     for ids in controls_list:
@@ -72,10 +82,11 @@ def driving_rows(name, shipped, dense_c, methods=METHODS, log=None):
     from . import quality as q
 
     t = load_target(name)
-    variants = {"38": shipped.target_vertices, "dense": control_pairs(dense_c, "dense")[1]}
+    variants = {"38": shipped.target_vertices, "dense": control_pairs(dense_c, "dense")[1],
+                "dense, every point": control_pairs(dense_c, "dense", rim=0)[1]}
     rows = []
     for label, ids in variants.items():
-        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids)
+        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids, _names(len(ids)))
         case = q.true_target_cases(t, ids)
         res, errors, failed = q.evaluate([case], {name: geo}, list(methods))
         for f in failed if log else ():
@@ -94,14 +105,15 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
     """The whole chain on a recording: rows {target, source 'tracked', method, controls, k,
     mean_mm, held_out_mm} for shipped-38, fitted-38, dense, dense soft=S."""
     from ..controls import source_vertices
-    from ..retarget import Retargeter, control_pairs, smoothing_matrix
+    from ..retarget import DENSE_SOFT, Retargeter, control_pairs, smoothing_matrix
     from ..sample import load_target
     from ..sample import recording as srec
     from ..tracking import canonical_mesh
     from . import quality as q
+    from .quality import cases as qc
 
     rec = srec.load_recording(None if recording == "sample" else recording)
-    idx, _ = q._hold_frames(rec)
+    idx, _ = qc._hold_frames(rec)
     heads, neutral, ok = q.track_recording(rec, log)
     keep = idx[ok[idx]]
     D_all = heads[keep] - neutral                          # (T, 468, 3)
@@ -109,23 +121,25 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
     rows = []
     for name in names:
         t = load_target(name)
-        Vt = q._truth_from_weights(t, rec.expression_names, rec.weights[keep])
+        Vt = qc._truth_from_weights(t, rec.expression_names, rec.weights[keep])
         labels = [str(e) for e in rec.expression[keep]]
         sv = source_vertices()
         rt = Retargeter(neutral[sv], t.V[shipped[name].target_vertices])
         rt_fit = Retargeter(neutral[sv], t.V[fitted[name].target_vertices])
         ds, dt = control_pairs(dense_c[name], "dense")
+        ds0, dt0 = control_pairs(dense_c[name], "dense", rim=0)
         variants = [("shipped 38", sv, shipped[name].target_vertices, rt, None),
                     ("fitted 38", sv, fitted[name].target_vertices, rt_fit, None),
-                    ("dense", ds, dt, rt, None)]
-        variants += [(f"dense soft={s:g}", ds, dt, rt, smoothing_matrix(Fs, 468, s)) for s in soft]
+                    ("dense", ds, dt, rt, smoothing_matrix(Fs, 468, DENSE_SOFT)),     # TargetRig's default
+                    ("dense soft=0", ds, dt, rt, None),
+                    ("dense, every point", ds0, dt0, rt, None)]
         variants += [(f"shipped 38 soft={s:g}", sv, shipped[name].target_vertices, rt, smoothing_matrix(Fs, 468, s))
                      for s in soft]
         all_ids = [v[2] for v in variants]
         for label, src_ids, tgt_ids, r, S in variants:
             D = D_all if S is None else np.einsum("ij,tjc->tic", S, D_all)
             case = q.Case(name, "tracked", labels, Vt, r(D[:, src_ids]), frames=[int(i) for i in keep])
-            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids)
+            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids, _names(len(tgt_ids)))
             _, errors, _ = q.evaluate([case], {name: geo}, list(methods))
             for m in list(methods) + ["rest"]:
                 if (name, "tracked", m) in errors:

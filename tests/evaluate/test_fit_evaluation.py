@@ -35,6 +35,10 @@ def test_dense_driving_beats_38_with_perfect_controls():
     dense = tuple((free[k], int(v)) for k, v in enumerate(extra))           # source ids do not matter here
     rows = ef.driving_rows("target-a", c, replace(c, dense=dense), methods=("rbf",))
     by = {(r["method"], r["controls"]): r for r in rows}
-    assert by[("rbf", "dense")]["k"] == 338 and by[("rbf", "38")]["k"] == 38
+    from o3dface.retarget import rim_vertices
+
+    inside = sum(a not in set(rim_vertices().tolist()) for a, _ in dense)  # the outline rings: left out
+    assert by[("rbf", "dense, every point")]["k"] == 338 and by[("rbf", "38")]["k"] == 38
+    assert by[("rbf", "dense")]["k"] == 38 + inside < 338
     assert by[("rbf", "dense")]["held_out_mm"] < 0.8 * by[("rbf", "38")]["held_out_mm"]
     assert by[("rest", "dense")]["mean_mm"] == by[("rest", "38")]["mean_mm"] > by[("rbf", "38")]["mean_mm"]
