@@ -40,7 +40,9 @@ SOFT = (1.0,)
 
 
 def fit_accuracy(name, fit_result, shipped):
-    """Rows {target, region, points, median_mm, p90_mm, max_mm} of fitted vs shipped vertices."""
+    """Rows {target, region, points, median_mm, p90_mm, max_mm, surface_mm, fit_s} of fitted vs
+    shipped vertices; surface_mm: the median from the fit's surface points (before they were
+    snapped to a vertex; NaN when the result has none) to the shipped vertices."""
     from ..sample import load_target
 
     t = load_target(name)
@@ -48,6 +50,10 @@ def fit_accuracy(name, fit_result, shipped):
     ok = fv >= 0
     d = np.full(len(fv), np.nan)
     d[ok] = np.linalg.norm(t.V[fv[ok]] - t.V[shipped.target_vertices[ok]], axis=1)
+    pts = getattr(fit_result, "points", None)
+    s = np.full(len(fv), np.nan)
+    if pts is not None:
+        s = np.linalg.norm(pts[np.asarray(shipped.source_vertices)] - t.V[shipped.target_vertices], axis=1)
     regions = np.array(shipped.regions)
     anchored = np.isin(shipped.source_vertices, ANCHORED)
     rows = []
@@ -56,7 +62,9 @@ def fit_accuracy(name, fit_result, shipped):
         x = d[m]
         rows.append({"target": name, "region": reg, "points": int(m.sum()),
                      "median_mm": float(np.median(x)), "p90_mm": float(np.percentile(x, 90)),
-                     "max_mm": float(x.max()), "fit_s": fit_result.ms["total"] / 1e3})
+                     "max_mm": float(x.max()),
+                     "surface_mm": float(np.nanmedian(s[m])) if np.isfinite(s[m]).any() else float("nan"),
+                     "fit_s": fit_result.ms["total"] / 1e3})
     return rows
 
 
@@ -207,10 +215,11 @@ def main(argv=None):
                       [controls.REGION_COLORS[g] for g in shipped[name].regions], rings=t.V[sv])
         atomic.write_bytes(out / f"fit-{name}.png", _png(img))
     print("# o3dface evaluate fit: auto-fitted vs shipped control vertices, mm")
-    print(f"{'target':10s} {'region':8s} {'points':>6s} {'median':>7s} {'p90':>6s} {'max':>6s} {'fit s':>6s}")
+    print(f"{'target':10s} {'region':8s} {'points':>6s} {'median':>7s} {'p90':>6s} {'max':>6s} {'surface':>7s} "
+          f"{'fit s':>6s}")
     for r in acc:
         print(f"{r['target']:10s} {r['region']:8s} {r['points']:6d} {r['median_mm']:7.2f} {r['p90_mm']:6.2f} "
-              f"{r['max_mm']:6.2f} {r['fit_s']:6.2f}")
+              f"{r['max_mm']:6.2f} {r['surface_mm']:7.2f} {r['fit_s']:6.2f}")
     rows = []
     for name in TARGET_NAMES:
         rows += driving_rows(name, shipped[name], dense_c[name], args.methods, log)
@@ -222,7 +231,7 @@ def main(argv=None):
     for r in _medians(rows, ("source", "method", "controls")):
         print(f"{r['source']:12s} {r['method']:28s} {r['controls']:22s} {r['k']:4d} {r['mean_mm']:6.3f} "
               f"{r['held_out_mm']:8.3f}")
-    write_csv(out / "fit.csv", acc, ["target", "region", "points", "median_mm", "p90_mm", "max_mm", "fit_s"])
+    write_csv(out / "fit.csv", acc, ["target", "region", "points", "median_mm", "p90_mm", "max_mm", "surface_mm", "fit_s"])
     write_csv(out / "driving.csv", rows, ["target", "source", "method", "controls", "k", "mean_mm", "held_out_mm"])
     log(f"wrote {out / 'fit.csv'}, {out / 'driving.csv'}, " + ", ".join(str(out / f"fit-{n}.png") for n in TARGET_NAMES))
     return 0

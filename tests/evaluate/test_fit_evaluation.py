@@ -18,6 +18,11 @@ def test_fit_accuracy_of_the_shipped_picks_themselves_is_zero_and_a_shift_shows(
     assert [r["region"] for r in rows] == ["all", "top", "middle", "bottom", "anchored"]
     assert all(r["median_mm"] == 0.0 and r["max_mm"] == 0.0 for r in rows)
     assert rows[0]["points"] == 38 and rows[-1]["points"] == 14 and rows[0]["fit_s"] == 1.0
+    assert np.isnan(rows[0]["surface_mm"])                                  # no surface points given
+    P = np.zeros((468, 3))
+    P[c.source_vertices] = t.V[c.target_vertices] + [0.0, 0.0, 2.0]         # 2 mm in front of each
+    rows = ef.fit_accuracy("target-a", SimpleNamespace(correspondences=c, ms={"total": 0}, points=P), c)
+    assert np.allclose([r["surface_mm"] for r in rows], 2.0) and rows[0]["median_mm"] == 0.0
     i = c.index("nose_tip")
     moved = c.with_target(i, int(np.argsort(np.linalg.norm(t.V - t.V[c.target_vertices[i]], axis=1))[1]))
     rows = ef.fit_accuracy("target-a", SimpleNamespace(correspondences=moved.with_target(0, -1), ms={"total": 0}), c)
