@@ -39,21 +39,25 @@ ANCHORED = (33, 133, 362, 263, 4, 61, 291, 152, 0, 17, 70, 107, 336, 300)
 SOFT = (1.0,)
 
 
-def fit_accuracy(name, fit_result, shipped):
+def fit_accuracy(name, fit_result, shipped, V=None, unit=1.0):
     """Rows {target, region, points, median_mm, p90_mm, max_mm, surface_mm, fit_s} of fitted vs
     shipped vertices; surface_mm: the median from the fit's surface points (before they were
-    snapped to a vertex; NaN when the result has none) to the shipped vertices."""
-    from ..sample import load_target
+    snapped to a vertex; NaN when the result has none) to the shipped vertices.
+    V : (n, 3) float64 the target's vertices (default: the sample target `name`'s), in a unit
+    of `unit` mm."""
+    if V is None:
+        from ..sample import load_target
 
-    t = load_target(name)
+        V = load_target(name).V
+    V = np.asarray(V, np.float64) * float(unit)
     fv = fit_result.correspondences.target_vertices
     ok = fv >= 0
     d = np.full(len(fv), np.nan)
-    d[ok] = np.linalg.norm(t.V[fv[ok]] - t.V[shipped.target_vertices[ok]], axis=1)
+    d[ok] = np.linalg.norm(V[fv[ok]] - V[shipped.target_vertices[ok]], axis=1)
     pts = getattr(fit_result, "points", None)
     s = np.full(len(fv), np.nan)
     if pts is not None:
-        s = np.linalg.norm(pts[np.asarray(shipped.source_vertices)] - t.V[shipped.target_vertices], axis=1)
+        s = np.linalg.norm(pts[np.asarray(shipped.source_vertices)] * float(unit) - V[shipped.target_vertices], axis=1)
     regions = np.array(shipped.regions)
     anchored = np.isin(shipped.source_vertices, ANCHORED)
     rows = []
@@ -160,6 +164,42 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
     return rows
 
 
+def _load_extra(extra):
+    """[(mesh path, Scene, Correspondences)] for --extra's (mesh, reference) pairs, checked."""
+    from ..cli import UserError
+    from ..correspondence import load_correspondences
+    from ..mesh import load_scene, mesh_identity
+
+    out = []
+    for mesh, ref in extra:
+        try:
+            scene = load_scene(mesh)
+            c = load_correspondences(ref)
+        except (OSError, ValueError) as exc:
+            raise UserError(f"evaluate fit --extra: {exc}") from None
+        head = scene.head
+        if (not c.complete or int(np.max(c.target_vertices)) >= len(head.V)
+                or (c.target_identity and (c.target_identity.get("vertices"), c.target_identity.get("topology"))
+                    != (len(head.V), mesh_identity(head.V, head.F)["topology"]))):
+            raise UserError(f"evaluate fit --extra: {ref}: not a complete correspondence file for the head "
+                            f"part of {mesh} ({len(head.V)} vertices)")
+        out.append((mesh, scene, c))
+    return out
+
+
+def _extra_accuracy(extras, log):
+    """fit_accuracy rows for each (mesh path, Scene, reference Correspondences) of _load_extra."""
+    from ..correspondence.fit import fit_correspondences
+
+    rows = []
+    for mesh, scene, c in extras:
+        head = scene.head
+        r = fit_correspondences(head.V, head.F)
+        log(f"{Path(mesh).name}: fitted in {r.ms['total'] / 1e3:.2f} s ({r.correspondences.n_picked} / 38)")
+        rows += fit_accuracy(Path(mesh).stem, r, c, V=head.V, unit=scene.unit)
+    return rows
+
+
 def _medians(rows, keys):
     out = {}
     for r in rows:
@@ -175,6 +215,10 @@ def _parser():
                                         "('sample' = the embedded one)")
     ap.add_argument("--methods", nargs="+", default=list(METHODS), metavar="LABEL",
                     help=f"rows of `evaluate quality` (default: {', '.join(METHODS)})")
+    ap.add_argument("--extra", nargs=2, action="append", default=[], metavar=("MESH", "REFERENCE"),
+                    help="also measure fit accuracy on MESH (its head part) against the correspondence "
+                         "file REFERENCE, e.g. tests/assets/ict_character.glb "
+                         "tests/assets/ict_character.correspondences.json (repeatable)")
     ap.add_argument("--out", default="out/fit", help="folder for CSV and PNG (default out/fit)")
     return ap
 
@@ -196,6 +240,7 @@ def main(argv=None):
         raise UserError(f"unknown method {bad[0]!r}; known: {', '.join(sorted(known))}")
     out = Path(args.out)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    extras = _load_extra(args.extra)                     # bad input: one line before any work
     shipped, fitted, dense_c, acc = {}, {}, {}, []
     from dataclasses import replace
 
@@ -214,6 +259,7 @@ def main(argv=None):
         img = preview(t.V, t.F, r.forward, r.up, np.where((tv >= 0)[:, None], t.V[np.maximum(tv, 0)], np.nan),
                       [controls.REGION_COLORS[g] for g in shipped[name].regions], rings=t.V[sv])
         atomic.write_bytes(out / f"fit-{name}.png", _png(img))
+    acc += _extra_accuracy(extras, log)
     print("# o3dface evaluate fit: auto-fitted vs shipped control vertices, mm")
     print(f"{'target':10s} {'region':8s} {'points':>6s} {'median':>7s} {'p90':>6s} {'max':>6s} {'surface':>7s} "
           f"{'fit s':>6s}")

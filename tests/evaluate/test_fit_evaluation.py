@@ -4,6 +4,7 @@ from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from o3dface.evaluate import fit as ef
 from o3dface.evaluate.quality import sample_correspondences
@@ -28,6 +29,12 @@ def test_fit_accuracy_of_the_shipped_picks_themselves_is_zero_and_a_shift_shows(
     rows = ef.fit_accuracy("target-a", SimpleNamespace(correspondences=moved.with_target(0, -1), ms={"total": 0}), c)
     mid = next(r for r in rows if r["region"] == "middle")
     assert rows[0]["points"] == 37 and 0 < mid["max_mm"] < 10
+    metres = SimpleNamespace(correspondences=moved, ms={"total": 0}, points=P / 1000.0)  # the head in metres
+    rows_m = ef.fit_accuracy("head", metres, c, V=t.V / 1000.0, unit=1000.0)
+    rows_mm = ef.fit_accuracy("target-a", SimpleNamespace(correspondences=moved, ms={"total": 0}, points=P), c)
+    assert [r["median_mm"] for r in rows_m] == pytest.approx([r["median_mm"] for r in rows_mm])
+    assert [r["surface_mm"] for r in rows_m] == pytest.approx([r["surface_mm"] for r in rows_mm])
+    assert max(r["max_mm"] for r in rows_m) > 0
 
 
 def test_dense_driving_beats_38_with_perfect_controls():
@@ -47,3 +54,16 @@ def test_dense_driving_beats_38_with_perfect_controls():
     assert by[("rbf", "dense")]["k"] == 38 + inside < 338
     assert by[("rbf", "dense")]["held_out_mm"] < 0.8 * by[("rbf", "38")]["held_out_mm"]
     assert by[("rest", "dense")]["mean_mm"] == by[("rest", "38")]["mean_mm"] > by[("rbf", "38")]["mean_mm"]
+
+
+def test_extra_targets_are_checked_before_any_work(tmp_path):
+    from o3dface.cli import UserError
+
+    with pytest.raises(UserError, match=r"^evaluate fit --extra: .*nope\.glb"):
+        ef.main(["--extra", str(tmp_path / "nope.glb"), "x.json", "--out", str(tmp_path)])
+    mp = "tests/assets/mediapipe_face.correspondences.json"
+    with pytest.raises(UserError, match=r"^evaluate fit --extra: tests/assets/mediapipe_face.correspondences.json: "
+                                        r"not a complete correspondence file for the head part of "
+                                        r"tests/assets/ict_character.glb \(9409 vertices\)$"):
+        ef.main(["--extra", "tests/assets/ict_character.glb", mp, "--out", str(tmp_path)])
+    assert not any(tmp_path.iterdir())
