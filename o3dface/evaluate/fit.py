@@ -7,12 +7,15 @@ Three measurements on the sample targets (target-a, target-b):
              iBUG-68 landmark vertices; the other 24 shipped picks were auto-suggested from
              them); median, p90, max; and the fit's time.
   perfect    controls from the target's own true displacements (isolates the deformation):
-             38 named controls vs dense (the 38 + every fitted dense pair) per method; mean
+             38 named controls vs dense (the 38 + the fitted dense pairs, the outline rings
+             left out as by default) and dense with every point, per method; mean
              error over all vertices and over the held-out vertices (not a control of either).
   tracked    (--recording) the whole chain: FaceTracker on the sample recording, retargeted,
              deformed, on the frames that hold an expression; correspondences shipped-38,
-             fitted-38, dense (shipped 38 + fitted dense), and dense with soft source
-             displacements ((I + soft L)^-1 on the tracking mesh, o3dface.retarget).
+             fitted-38, dense as TargetRig drives it by default (shipped 38 + fitted dense,
+             without the tracking mesh's outline rings, soft source displacements: (I + soft
+             L)^-1 on the tracking mesh, o3dface.retarget), dense soft=0, dense with every
+             point, and the 38 with soft.
 
 Metrics and cases come from `o3dface.evaluate.quality` (frame_metrics, Case, evaluate).
 Writes fit.csv, driving.csv and fit-<target>.png (fitted dots, shipped picks as rings).
@@ -29,30 +32,32 @@ import numpy as np
 
 __all__ = ["fit_accuracy", "driving_rows", "tracked_rows", "main"]
 
-METHODS = ("rbf", "rbf-regions smooth", "laplacian convex anchored")
+METHODS = ("rbf", "rbf-regions smooth", "laplacian convex")
 # the 14 shipped picks that are ICT-FaceKit's own iBUG-68 landmark vertices (scripts/
 # derive_sample_data.py); the other 24 were proposed from them by auto-suggest
 ANCHORED = (33, 133, 362, 263, 4, 61, 291, 152, 0, 17, 70, 107, 336, 300)
-SOFT = (1.0, 3.0)
+SOFT = (1.0,)
 
 
+def fit_accuracy(name, fit_result, shipped, V=None, unit=1.0):
+    """Rows {target, region, points, median_mm, p90_mm, max_mm, surface_mm, fit_s} of fitted vs
+    shipped vertices; surface_mm: the median from the fit's surface points (before they were
+    snapped to a vertex; NaN when the result has none) to the shipped vertices.
+    V : (n, 3) float64 the target's vertices (default: the sample target `name`'s), in a unit
+    of `unit` mm."""
+    if V is None:
+        from ..sample import load_target
 
-def _names(ids):
-    """Control names for ids in o3dface.retarget.control_pairs' order: the 38 named points
-    first, dense points (unnamed) after."""
-    from ..controls import names
-
-    return list(names()) + [None] * (len(ids) - 38)
-
-def fit_accuracy(name, fit_result, shipped):
-    """Rows {target, region, points, median_mm, p90_mm, max_mm} of fitted vs shipped vertices."""
-    from ..sample import load_target
-
-    t = load_target(name)
+        V = load_target(name).V
+    V = np.asarray(V, np.float64) * float(unit)
     fv = fit_result.correspondences.target_vertices
     ok = fv >= 0
     d = np.full(len(fv), np.nan)
-    d[ok] = np.linalg.norm(t.V[fv[ok]] - t.V[shipped.target_vertices[ok]], axis=1)
+    d[ok] = np.linalg.norm(V[fv[ok]] - V[shipped.target_vertices[ok]], axis=1)
+    pts = getattr(fit_result, "points", None)
+    s = np.full(len(fv), np.nan)
+    if pts is not None:
+        s = np.linalg.norm(pts[np.asarray(shipped.source_vertices)] * float(unit) - V[shipped.target_vertices], axis=1)
     regions = np.array(shipped.regions)
     anchored = np.isin(shipped.source_vertices, ANCHORED)
     rows = []
@@ -61,8 +66,17 @@ def fit_accuracy(name, fit_result, shipped):
         x = d[m]
         rows.append({"target": name, "region": reg, "points": int(m.sum()),
                      "median_mm": float(np.median(x)), "p90_mm": float(np.percentile(x, 90)),
-                     "max_mm": float(x.max()), "fit_s": fit_result.ms["total"] / 1e3})
+                     "max_mm": float(x.max()),
+                     "surface_mm": float(np.nanmedian(s[m])) if np.isfinite(s[m]).any() else float("nan"),
+                     "fit_s": fit_result.ms["total"] / 1e3})
     return rows
+
+
+def _names(k):
+    """Control names for k controls laid out as control_pairs does: the 38 first, then unnamed."""
+    from ..controls import preset
+
+    return [p.name for p in preset()] + [None] * (k - 38)
 
 
 def _held_out_mean(err, controls_list, n):
@@ -80,10 +94,11 @@ def driving_rows(name, shipped, dense_c, methods=METHODS, log=None):
     from . import quality as q
 
     t = load_target(name)
-    variants = {"38": shipped.target_vertices, "dense": control_pairs(dense_c, "dense")[1]}
+    variants = {"38": shipped.target_vertices, "dense": control_pairs(dense_c, "dense")[1],
+                "dense, every point": control_pairs(dense_c, "dense", rim=0)[1]}
     rows = []
     for label, ids in variants.items():
-        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids, _names(ids))
+        geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, ids, _names(len(ids)))
         case = q.true_target_cases(t, ids)
         res, errors, failed = q.evaluate([case], {name: geo}, list(methods))
         for f in failed if log else ():
@@ -102,14 +117,15 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
     """The whole chain on a recording: rows {target, source 'tracked', method, controls, k,
     mean_mm, held_out_mm} for shipped-38, fitted-38, dense, dense soft=S."""
     from ..controls import source_vertices
-    from ..retarget import Retargeter, control_pairs, smoothing_matrix
+    from ..retarget import DENSE_SOFT, Retargeter, control_pairs, smoothing_matrix
     from ..sample import load_target
     from ..sample import recording as srec
     from ..tracking import canonical_mesh
     from . import quality as q
+    from .quality import cases as qc
 
     rec = srec.load_recording(None if recording == "sample" else recording)
-    idx, _ = q._hold_frames(rec)
+    idx, _ = qc._hold_frames(rec)
     heads, neutral, ok = q.track_recording(rec, log)
     keep = idx[ok[idx]]
     D_all = heads[keep] - neutral                          # (T, 468, 3)
@@ -117,23 +133,25 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
     rows = []
     for name in names:
         t = load_target(name)
-        Vt = q._truth_from_weights(t, rec.expression_names, rec.weights[keep])
+        Vt = qc._truth_from_weights(t, rec.expression_names, rec.weights[keep])
         labels = [str(e) for e in rec.expression[keep]]
         sv = source_vertices()
         rt = Retargeter(neutral[sv], t.V[shipped[name].target_vertices])
         rt_fit = Retargeter(neutral[sv], t.V[fitted[name].target_vertices])
         ds, dt = control_pairs(dense_c[name], "dense")
+        ds0, dt0 = control_pairs(dense_c[name], "dense", rim=0)
         variants = [("shipped 38", sv, shipped[name].target_vertices, rt, None),
                     ("fitted 38", sv, fitted[name].target_vertices, rt_fit, None),
-                    ("dense", ds, dt, rt, None)]
-        variants += [(f"dense soft={s:g}", ds, dt, rt, smoothing_matrix(Fs, 468, s)) for s in soft]
+                    ("dense", ds, dt, rt, smoothing_matrix(Fs, 468, DENSE_SOFT)),     # TargetRig's default
+                    ("dense soft=0", ds, dt, rt, None),
+                    ("dense, every point", ds0, dt0, rt, None)]
         variants += [(f"shipped 38 soft={s:g}", sv, shipped[name].target_vertices, rt, smoothing_matrix(Fs, 468, s))
                      for s in soft]
         all_ids = [v[2] for v in variants]
         for label, src_ids, tgt_ids, r, S in variants:
             D = D_all if S is None else np.einsum("ij,tjc->tic", S, D_all)
             case = q.Case(name, "tracked", labels, Vt, r(D[:, src_ids]), frames=[int(i) for i in keep])
-            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids, _names(tgt_ids))
+            geo = q.TargetGeometry.build(name, t.V, t.F, t.regions, tgt_ids, _names(len(tgt_ids)))
             _, errors, _ = q.evaluate([case], {name: geo}, list(methods))
             for m in list(methods) + ["rest"]:
                 if (name, "tracked", m) in errors:
@@ -143,6 +161,42 @@ def tracked_rows(recording, names, shipped, fitted, dense_c, methods=METHODS, so
                                  "held_out_mm": _held_out_mean(err, all_ids, len(t.V))})
         if log:
             log(f"{name}: tracked chain evaluated on {len(keep)} frames")
+    return rows
+
+
+def _load_extra(extra):
+    """[(mesh path, Scene, Correspondences)] for --extra's (mesh, reference) pairs, checked."""
+    from ..cli import UserError
+    from ..correspondence import load_correspondences
+    from ..mesh import load_scene, mesh_identity
+
+    out = []
+    for mesh, ref in extra:
+        try:
+            scene = load_scene(mesh)
+            c = load_correspondences(ref)
+        except (OSError, ValueError) as exc:
+            raise UserError(f"evaluate fit --extra: {exc}") from None
+        head = scene.head
+        if (not c.complete or int(np.max(c.target_vertices)) >= len(head.V)
+                or (c.target_identity and (c.target_identity.get("vertices"), c.target_identity.get("topology"))
+                    != (len(head.V), mesh_identity(head.V, head.F)["topology"]))):
+            raise UserError(f"evaluate fit --extra: {ref}: not a complete correspondence file for the head "
+                            f"part of {mesh} ({len(head.V)} vertices)")
+        out.append((mesh, scene, c))
+    return out
+
+
+def _extra_accuracy(extras, log):
+    """fit_accuracy rows for each (mesh path, Scene, reference Correspondences) of _load_extra."""
+    from ..correspondence.fit import fit_correspondences
+
+    rows = []
+    for mesh, scene, c in extras:
+        head = scene.head
+        r = fit_correspondences(head.V, head.F)
+        log(f"{Path(mesh).name}: fitted in {r.ms['total'] / 1e3:.2f} s ({r.correspondences.n_picked} / 38)")
+        rows += fit_accuracy(Path(mesh).stem, r, c, V=head.V, unit=scene.unit)
     return rows
 
 
@@ -161,6 +215,10 @@ def _parser():
                                         "('sample' = the embedded one)")
     ap.add_argument("--methods", nargs="+", default=list(METHODS), metavar="LABEL",
                     help=f"rows of `evaluate quality` (default: {', '.join(METHODS)})")
+    ap.add_argument("--extra", nargs=2, action="append", default=[], metavar=("MESH", "REFERENCE"),
+                    help="also measure fit accuracy on MESH (its head part) against the correspondence "
+                         "file REFERENCE, e.g. tests/assets/ict_character.glb "
+                         "tests/assets/ict_character.correspondences.json (repeatable)")
     ap.add_argument("--out", default="out/fit", help="folder for CSV and PNG (default out/fit)")
     return ap
 
@@ -182,6 +240,7 @@ def main(argv=None):
         raise UserError(f"unknown method {bad[0]!r}; known: {', '.join(sorted(known))}")
     out = Path(args.out)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    extras = _load_extra(args.extra)                     # bad input: one line before any work
     shipped, fitted, dense_c, acc = {}, {}, {}, []
     from dataclasses import replace
 
@@ -200,11 +259,13 @@ def main(argv=None):
         img = preview(t.V, t.F, r.forward, r.up, np.where((tv >= 0)[:, None], t.V[np.maximum(tv, 0)], np.nan),
                       [controls.REGION_COLORS[g] for g in shipped[name].regions], rings=t.V[sv])
         atomic.write_bytes(out / f"fit-{name}.png", _png(img))
+    acc += _extra_accuracy(extras, log)
     print("# o3dface evaluate fit: auto-fitted vs shipped control vertices, mm")
-    print(f"{'target':10s} {'region':8s} {'points':>6s} {'median':>7s} {'p90':>6s} {'max':>6s} {'fit s':>6s}")
+    print(f"{'target':10s} {'region':8s} {'points':>6s} {'median':>7s} {'p90':>6s} {'max':>6s} {'surface':>7s} "
+          f"{'fit s':>6s}")
     for r in acc:
         print(f"{r['target']:10s} {r['region']:8s} {r['points']:6d} {r['median_mm']:7.2f} {r['p90_mm']:6.2f} "
-              f"{r['max_mm']:6.2f} {r['fit_s']:6.2f}")
+              f"{r['max_mm']:6.2f} {r['surface_mm']:7.2f} {r['fit_s']:6.2f}")
     rows = []
     for name in TARGET_NAMES:
         rows += driving_rows(name, shipped[name], dense_c[name], args.methods, log)
@@ -216,7 +277,7 @@ def main(argv=None):
     for r in _medians(rows, ("source", "method", "controls")):
         print(f"{r['source']:12s} {r['method']:28s} {r['controls']:22s} {r['k']:4d} {r['mean_mm']:6.3f} "
               f"{r['held_out_mm']:8.3f}")
-    write_csv(out / "fit.csv", acc, ["target", "region", "points", "median_mm", "p90_mm", "max_mm", "fit_s"])
+    write_csv(out / "fit.csv", acc, ["target", "region", "points", "median_mm", "p90_mm", "max_mm", "surface_mm", "fit_s"])
     write_csv(out / "driving.csv", rows, ["target", "source", "method", "controls", "k", "mean_mm", "held_out_mm"])
     log(f"wrote {out / 'fit.csv'}, {out / 'driving.csv'}, " + ", ".join(str(out / f"fit-{n}.png") for n in TARGET_NAMES))
     return 0
