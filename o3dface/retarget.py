@@ -22,7 +22,7 @@ outline (its boundary: MediaPipe's 36-point face oval, then their neighbours; th
 drive): the tracker slides those along the silhouette, and with them dense driving was worse
 than the 38 on the tracked sample (`o3dface evaluate fit --recording sample`). `dense_rim=0`
 keeps every point (clean sources: synthetic or captured ground truth). Dense driving also
-smooths the source displacements by DENSE_SOFT when no `soft` is given (soft=0).
+smooths the source displacements by DENSE_SOFT when no `soft` is given (soft=None; 0 is off).
 On a large target the dense controls are capped (`dense_limit`: n x k <= DENSE_BUDGET, the
 extra points farthest-point sampled) so a frame stays cheap; max_dense overrides the cap.
 `soft` > 0 smooths the source displacements over the 468-vertex tracking mesh first,
@@ -157,10 +157,10 @@ class TargetRig:
     options: dict | None = None
     regions: np.ndarray | None = None   # (n,) int 0 top / 1 middle / 2 bottom, for rbf-regions
     controls: str = "38"                # "38" | "dense"
-    soft: float = 0.0                   # > 0: smooth source displacements first (see module doc)
+    soft: float | None = None           # > 0: smooth source displacements first; None: the default
     max_dense: int | None = None        # most dense controls; None = dense_limit(n)
     dense_rim: int = DENSE_RIM          # dense: rings of the tracking mesh's outline left out
-    dense_soft: float = DENSE_SOFT      # dense: the source smoothing when soft is 0
+    dense_soft: float = DENSE_SOFT      # dense: the source smoothing when soft is None
 
     def __post_init__(self):
         c = self.correspondences
@@ -194,14 +194,16 @@ class TargetRig:
         return deformer
 
     def set_soft(self, soft):
-        """Smooth source displacements by (I + soft * L)^-1 on the tracking mesh (0 = off; with
-        dense controls 0 means dense_soft)."""
-        soft = float(soft)
-        if not soft >= 0:
-            raise ValueError(f"{self.name}: soft must be >= 0, got {soft!r}")
-        self.soft = soft
-        if soft == 0 and self.controls == "dense":
-            soft = float(self.dense_soft)
+        """Smooth source displacements by (I + soft * L)^-1 on the tracking mesh (0 = off;
+        None = the default: off with the 38, dense_soft with dense controls)."""
+        if soft is None:
+            self.soft = None
+            soft = float(self.dense_soft) if self.controls == "dense" else 0.0
+        else:
+            soft = float(soft)
+            if not soft >= 0:
+                raise ValueError(f"{self.name}: soft must be >= 0, got {soft!r}")
+            self.soft = soft
         self.soft_in_use = soft
         if soft > 0:
             from .tracking import canonical_mesh

@@ -126,13 +126,15 @@ def test_dense_leaves_out_the_outline_by_default_and_smooths():
     assert sv <= kept                                                       # the 38 (chin, jaw too)
     assert not (kept - sv) & set(rim_vertices(DENSE_RIM).tolist())
     assert len(kept) == 468 - len(set(rim_vertices(DENSE_RIM).tolist()) - sv)
-    assert rig.soft == 0 and rig.soft_in_use == DENSE_SOFT               # dense's own default
+    assert rig.soft is None and rig.soft_in_use == DENSE_SOFT            # dense's own default
+    rig.set_soft(0)
+    assert rig.soft_in_use == 0 and rig._smooth is None                  # an explicit 0 is off, dense too
     rig.set_soft(2.0)
     assert rig.soft_in_use == 2.0
     rig.set_controls("38")
     assert rig.deformer.k == 38 and rig.soft_in_use == 2.0
-    rig.set_soft(0)
-    assert rig.soft_in_use == 0 and rig._smooth is None                  # the 38: no smoothing
+    rig.set_soft(None)
+    assert rig.soft_in_use == 0 and rig._smooth is None                  # the 38's default: no smoothing
 
 
 def test_dense_pairs_skip_a_target_vertex_already_used():

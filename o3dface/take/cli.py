@@ -57,9 +57,10 @@ def _parser():
     ap.add_argument("--controls", choices=("38", "dense"), default="38",
                     help="drive each target with the 38 named points (default) or with every source point "
                          "that has a correspondence (dense; fitted when the file has no dense list)")
-    ap.add_argument("--soft", type=float, default=0.0, metavar="S",
+    ap.add_argument("--soft", type=float, default=None, metavar="S",
                     help="smooth the tracked displacements over the tracking mesh first, (I + S L)^-1 "
-                         "(0 = off, default; 1-3 averages tracker noise: `o3dface evaluate fit`)")
+                         "(0 = off; default off with the 38, 1 with --controls dense; 1-3 averages "
+                         "tracker noise: `o3dface evaluate fit`)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--formats", default=",".join(DEFAULT_FORMATS),
                     help=f"comma-separated, of {', '.join(FORMATS)} (default {','.join(DEFAULT_FORMATS)})")

@@ -252,10 +252,11 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     # -- retarget + deform + export per target -----------------------------------------
     from .export import export_target, head_frames
 
-    outputs, deform_ms, scales, exports = {}, {}, {}, {}
+    outputs, deform_ms, scales, exports, soft_used = {}, {}, {}, {}, {}
     for t, rig in zip(targets, rigs):
         rig.set_source_neutral(neutral)
         scales[t.name] = round(float(rig.retargeter.scale), 5)
+        soft_used[t.name] = rig.soft_in_use
         head = head_frames(rig, disp)
         t1 = time.perf_counter()
         for _ in head():               # one timed pass (the writers deform again as they stream)
@@ -277,7 +278,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         "targets": {t.name: {"source": t.source, "vertices": len(t.V), "read_as": t.scene.describe(),
                              "outputs": outputs[t.name],
                              **exports[t.name]} for t in targets},
-        "retarget_scale": scales,
+        "retarget_scale": scales, "soft": soft_used,
         "video": _video_summary(log),
     }
     atomic.write_json(out / "run.json", summary)

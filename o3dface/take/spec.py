@@ -51,7 +51,7 @@ class TakeSpec:
     resume: bool = False
     glb_basis: str = "auto"
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
-    soft: float = 0.0               # smooth source displacements first (TargetRig.soft)
+    soft: float | None = None       # smooth source displacements first (TargetRig.soft; None: its default)
     face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
                                    # video file, largest for the rest
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
@@ -204,7 +204,8 @@ def prepare(spec):
         _fail("no target given (--target)")
     if spec.controls not in ("38", "dense"):
         _fail(f"unknown controls {spec.controls!r}; known: 38, dense")
-    if isinstance(spec.soft, bool) or not isinstance(spec.soft, (int, float)) or not spec.soft >= 0:
+    if spec.soft is not None and (isinstance(spec.soft, bool) or not isinstance(spec.soft, (int, float))
+                                  or not spec.soft >= 0):
         _fail(f"soft must be a number >= 0 (--soft), got {spec.soft!r}")
     targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
     names = [t.name for t in targets]
@@ -234,7 +235,7 @@ def _with_unit(options, t):
     return {**options, "unit": float(t.scene.unit)}
 
 
-def _rig(t, source_neutral, method, options, controls="38", soft=0.0):
+def _rig(t, source_neutral, method, options, controls="38", soft=None):
     from ..retarget import TargetRig
 
     try:
