@@ -210,7 +210,7 @@ class RetargetApp:
         notes = [t.note for t in self.model.targets if t.note]
         self._message = "; ".join(notes)
         self._refresh_picking()
-        if not self.start_paused or self.measure:
+        if not self.start_paused:            # --measure --paused: an idle window
             self.clock.play()
         self._t_start = time.perf_counter()
         win.set_on_tick_event(self._on_tick_event)

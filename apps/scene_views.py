@@ -198,8 +198,29 @@ class SceneFaceView:
         self._changed()
 
     def set_wireframe(self, on):
+        """Edges only (as the CPU path draws them). In 0.20 `update_geometry` on a LineSet
+        crashes, so the edges are thin ribbons (two triangles each, turned to the camera, about
+        a pixel wide) in one triangle mesh added once and updated in place like the face."""
         self.wireframe = bool(on)
+        sc = self.widget.scene
+        if self.wireframe and not sc.has_geometry("wire"):
+            k = len(self.edges)
+            F = (np.array([[0, 1, 2], [2, 1, 3]]) + 4 * np.arange(k)[:, None, None]).reshape(-1, 3)
+            self._add("wire", self._ribbons(self.V), F, np.tile(np.float32(self.color), (4 * k, 1)))
+        if sc.has_geometry("wire"):
+            sc.show_geometry("wire", self.wireframe)
+        sc.show_geometry("face", not self.wireframe)
         self._changed()
+
+    def _ribbons(self, V):
+        """(4 k, 3) corners of one camera-facing ribbon per edge of V (n, 3)."""
+        a, b = V[self.edges[:, 0]], V[self.edges[:, 1]]
+        side = np.cross(b - a, self.cam.eye() - (a + b) / 2)
+        side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-12)
+        f = self.widget.frame.height or 500
+        w = 0.6 * self.cam.distance * 2 * np.tan(np.radians(self.cam.fov / 2)) / f   # ~1.2 px wide
+        side *= w
+        return np.stack([a - side, b - side, a + side, b + side], axis=1).reshape(-1, 3)
 
     def set_show_cloud(self, on):
         self.show_cloud = bool(on)
@@ -219,8 +240,10 @@ class SceneFaceView:
         self.V = np.asarray(V, np.float64)
         C = shade(self.V, self.F, self.cam, self.color) if colors is None else colors
         if self.wireframe:
-            C = _wire_colors(C)
-        self._update("face", self.V, C)
+            P = self._ribbons(self.V)
+            self._update("wire", P, np.tile(np.float32(self.color), (len(P), 1)))
+        else:
+            self._update("face", self.V, C)
         self._draw_markers()
         self._show_cloud(cloud)
 
@@ -326,8 +349,3 @@ class SceneFaceView:
                 if v is not None:
                     self.on_pick(self, v)
         return gui.Widget.EventCallbackResult.CONSUMED
-
-
-def _wire_colors(C):
-    """The wireframe look on the scene path: flat, brighter colours (edges are not drawn)."""
-    return np.clip(np.asarray(C) * 0.6 + 0.25, 0, 1).astype(np.float32)
