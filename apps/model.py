@@ -169,12 +169,14 @@ class AppModel:
             correspondences = list(correspondences) + [None] * (len(targets) - len(correspondences))
             for path, cpath in zip(targets, correspondences):
                 try:
-                    V, F = load_mesh(path)          # its errors already name the file
+                    V, F, forward, up = _load_head(path)   # its errors already name the file
                 except OSError as exc:
                     raise ValueError(f"{path}: cannot be read ({exc})") from None
                 name = Path(path).stem
                 work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
-                out.append(_open_target(name, V, F, None, work, work if work.exists() else None, src, on_change))
+                t = _open_target(name, V, F, None, work, work if work.exists() else None, src, on_change)
+                t.forward, t.up = forward, up
+                out.append(t)
         return cls(out)
 
     # ---- methods -------------------------------------------------------------------------
@@ -204,6 +206,35 @@ class AppModel:
 
     def errors(self):
         return [t.rig_error for t in self.targets if t.rig_error]
+
+
+def _load_head(path):
+    """(V, F, forward, up) of a target's head part: issue 8's `load_scene` where this build has
+    it (its axes, when known, aim the initial view), else `load_mesh` (axes None: guessed)."""
+    from o3dface import mesh
+
+    if not hasattr(mesh, "load_scene"):
+        V, F = mesh.load_mesh(path)
+        return V, F, None, None
+    scene = mesh.load_scene(path)
+    return scene.head.V, scene.head.F, _axis(getattr(scene, "forward", None)), _axis(getattr(scene, "up", None))
+
+
+def _axis(a):
+    """A (3,) unit vector from a vector or an axis name such as "+Z" / "-y"; None if unknown."""
+    if a is None:
+        return None
+    if isinstance(a, str):
+        t = a.strip().upper()
+        sign = -1.0 if t.startswith("-") else 1.0
+        k = "XYZ".find(t.lstrip("+-")[:1]) if t.lstrip("+-") else -1
+        if k < 0:
+            return None
+        v = np.zeros(3)
+        v[k] = sign
+        return v
+    v = np.asarray(a, np.float64).reshape(-1)
+    return v / np.linalg.norm(v) if v.shape == (3,) and np.linalg.norm(v) > 0 else None
 
 
 def _open_target(name, V, F, regions, work, shipped, src, on_change):
