@@ -103,3 +103,24 @@ def test_export_sequence_writes_an_animation_per_target(model, tmp_path):
         np.testing.assert_allclose(d["frames"][8], t.deform(frames[8].head - m.neutral), atol=0.05)
         assert (tmp_path / "out" / f"{t.name}.glb").stat().st_size > 10000
     assert export_sequence(m, [], m.neutral, 30, tmp_path) == "nothing to export yet: no frames have been read"
+
+
+def test_scene_mode_shades_each_view_on_the_cpu(model):
+    """--renderer scene: the worker gives Gouraud vertex colours per view, no pictures."""
+    from apps.scene_views import shade
+    from apps.views import OrbitCamera, Snapshot
+
+    m, src = model
+    m.rebuild_rigs()
+    meshes = [m.source, *[(t.V, t.F) for t in m.targets]]
+    snaps = [Snapshot(V, F, None, OrbitCamera.framing(V, 0.6), (300, 500), (0.8, 0.7, 0.6), False,
+                      (None, None, None, None), False, 3.0) for V, F in meshes]
+    res = RetargetWorker(m, deliver=None, draw="scene").compute(src.frame(25), snaps)
+    assert res.images is None and len(res.colors) == 3
+    for C, V, s in zip(res.colors, [res.source, *res.targets], snaps):
+        assert C.shape == V.shape and C.dtype == np.float32 and 0 <= C.min() and C.max() <= 1
+        assert np.allclose(C, shade(V, s.F, s.cam, s.color))
+    front = int(np.argmax(meshes[1][0][:, 2]))                  # the nose tip faces the key light
+    assert res.colors[1][front].sum() > np.percentile(res.colors[1].sum(axis=1), 50)
+    with pytest.raises(ValueError, match="unknown draw mode 'gl'; known: cpu, scene"):
+        RetargetWorker(m, deliver=None, draw="gl")
