@@ -22,7 +22,6 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 __all__ = ["main", "run_app"]
 
@@ -36,13 +35,42 @@ def _parser():
     p.add_argument("--synthetic", action="store_true", help="the sample expressions, no tracking")
     p.add_argument("--paused", action="store_true", help="open paused (an idle window)")
     p.add_argument("--json", help="also write the app's full report here (atomically)")
+    p.add_argument("--max-rss-mb", type=float, help="stop the app early when its RSS passes this")
+    p.add_argument("--min-available-mb", type=float, default=3000.0,
+                   help="stop the app early when the machine has less memory available (default 3000)")
     return p
 
 
-def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=False, extra=()):
+def _rss_mb(pid):
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _available_mb():
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=False, extra=(),
+            max_rss_mb=None, min_available_mb=None, every_s=5.0):
     """Run `o3dface app --measure` in a subprocess; returns its summary dict (the JSON line).
 
-    Starts Xvfb (screen a little larger than `size`) when there is no DISPLAY.
+    Starts Xvfb (screen a little larger than `size`) when there is no DISPLAY. Samples the
+    app's RSS itself every `every_s` (`watch`: [(s, MB)]), and stops it early (`stopped`: why)
+    when its RSS passes max_rss_mb or the machine's available memory falls below
+    min_available_mb, so a leaking driver cannot take the machine down.
     """
     from o3dface.cli import UserError
 
@@ -58,19 +86,52 @@ def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=F
         env["DISPLAY"] = display
     cmd = [sys.executable, "-m", "o3dface", "app", "--measure", str(seconds), "--report-memory", "--size", size,
            "--renderer", renderer, *(["--synthetic"] if synthetic else []), *(["--paused"] if paused else []), *extra]
-    try:
-        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=seconds + 600)
-    finally:
-        if xvfb is not None:
-            xvfb.terminate()
-            xvfb.wait(10)
-    lines = [x for x in r.stdout.splitlines() if x.startswith("{")]
-    if r.returncode != 0 or not lines:
-        tail = (r.stderr.strip().splitlines() or ["no output"])[-1]
-        raise UserError(f"the app exited with code {r.returncode} and no report: {tail}")
-    out = json.loads(lines[-1])
-    out["exit_code"] = r.returncode
-    return out
+    import tempfile
+
+    watch, stopped = [], None
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=err, text=True)
+        t0 = time.time()
+        try:
+            while proc.poll() is None:
+                time.sleep(min(every_s, 1.0))
+                now = time.time() - t0
+                if watch and now - watch[-1][0] < every_s:
+                    continue
+                rss, avail = _rss_mb(proc.pid), _available_mb()
+                if rss is not None:
+                    watch.append((round(now, 1), round(rss, 1)))
+                if max_rss_mb and rss and rss > max_rss_mb:
+                    stopped = f"stopped after {now:.0f} s: the app's RSS reached {rss:.0f} MB (--max-rss-mb {max_rss_mb})"
+                elif min_available_mb and avail is not None and avail < min_available_mb:
+                    stopped = (f"stopped after {now:.0f} s: the machine had {avail:.0f} MB available "
+                               f"(--min-available-mb {min_available_mb})")
+                if stopped:
+                    proc.terminate()
+                    proc.wait(30)
+                    break
+                if now > seconds + 600:
+                    stopped = "stopped: the app did not finish"
+                    proc.kill()
+                    break
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            if xvfb is not None:
+                xvfb.terminate()
+                xvfb.wait(10)
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    lines = [x for x in stdout.splitlines() if x.startswith("{")]
+    if not lines and stopped is None:
+        tail = (stderr.strip().splitlines() or ["no output"])[-1]
+        raise UserError(f"the app exited with code {proc.returncode} and no report: {tail}")
+    summary = json.loads(lines[-1]) if lines else {"renderer": renderer, "frames_shown": None, "fps": None,
+                                                   "median_frame_interval_ms": None, "targets": [],
+                                                   "memory": {"samples": []}}
+    summary.update(exit_code=proc.returncode, watch=watch, stopped=stopped)
+    return summary
 
 
 def main(argv=None):
@@ -81,15 +142,20 @@ def main(argv=None):
     if args.seconds <= 0:
         raise UserError(f"--seconds must be > 0, got {args.seconds}")
     t0 = time.time()
-    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused)
-    mem = memory_report([tuple(x) for x in s["memory"]["samples"]], warmup_s=args.warmup)
+    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused,
+                max_rss_mb=args.max_rss_mb, min_available_mb=args.min_available_mb)
+    samples = s["memory"]["samples"] or s["watch"]          # the app's own, or ours if it was stopped
+    mem = memory_report([tuple(x) for x in samples], warmup_s=args.warmup)
     s["memory"] = mem
+    if s["stopped"]:
+        print(f"o3dface bench app: {s['stopped']}; memory below is from {len(samples)} samples up to then")
     what = "sample expressions (synthetic)" if args.synthetic else "sample recording, tracked live"
     print(f"o3dface bench app: {args.seconds:.0f} s, {args.size}, renderer {s['renderer']}, {what}, "
           f"targets: {', '.join(s['targets'])}{' (paused)' if args.paused else ''}")
-    print(f"  frames shown {s['frames_shown']}, {s['fps']} fps (median frame interval "
-          f"{s['median_frame_interval_ms']} ms); deform {s['median_deform_ms_all_targets']} ms, "
-          f"shade/draw {s['median_render_ms_all_views']} ms, tracking {s['median_tracking_ms']} ms")
+    if s["frames_shown"] is not None:
+        print(f"  frames shown {s['frames_shown']}, {s['fps']} fps (median frame interval "
+              f"{s['median_frame_interval_ms']} ms); deform {s['median_deform_ms_all_targets']} ms, "
+              f"shade/draw {s['median_render_ms_all_views']} ms, tracking {s['median_tracking_ms']} ms")
     if mem.get("samples"):
         print(f"  memory (RSS): {mem['samples'][0][1]:.0f} MB at start, {mem['after_warmup_mb']:.0f} MB at "
               f"{mem['warmup_s']:.0f} s, {mem['end_mb']:.0f} MB at the end: growth {mem['growth_mb']} MB after "
