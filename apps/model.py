@@ -113,7 +113,7 @@ class TargetState:
         return self._rig_for != (self.session.c, method, tuple(sorted(options.items())), self.controls)
 
 
-CONTROLS = {"38 named points": "38", "every tracked point (dense)": "dense"}
+CONTROLS = {"38 points": "38", "dense": "dense"}     # chooser label -> TargetRig controls
 
 
 def set_rig_controls(rig, controls, name="target"):
@@ -155,7 +155,6 @@ class AppModel:
         or the two sample targets with their sample files when `targets` is empty (their edited
         copies live in `picks_dir`, default <cache>/correspondences)."""
         from o3dface import sample
-        from o3dface.mesh import load_mesh
 
         out = []
         src = source_mesh()

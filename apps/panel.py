@@ -79,20 +79,19 @@ def _method(gui, app, em, w):
     for label in METHOD_LABELS:
         w["method"].add_item(label)
     w["method"].set_on_selection_changed(app.later(app._on_method))
-    s.add_child(w["method"])
     w["sigma"] = gui.NumberEdit(gui.NumberEdit.DOUBLE)
     w["sigma"].set_limits(5.0, 400.0)
     w["sigma"].double_value = 64.0
     w["sigma"].decimal_precision = 0
     w["sigma"].set_on_value_changed(app.later(app._on_sigma))
-    s.add_child(_row(gui, em, gui.Label("RBF sigma (mm)"), w["sigma"]))
     from .model import CONTROLS
 
-    w["controls"] = gui.Combobox()
+    w["controls"] = gui.Combobox()         # one row with the method: the panel must fit 640 px
     for label in CONTROLS:
         w["controls"].add_item(label)
     w["controls"].set_on_selection_changed(app.later(app._on_controls))
-    s.add_child(_row(gui, em, gui.Label("Controls"), w["controls"]))
+    s.add_child(_row(gui, em, w["method"], w["controls"]))
+    s.add_child(_row(gui, em, gui.Label("RBF sigma (mm)"), w["sigma"]))
     return s
 
 

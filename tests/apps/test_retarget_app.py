@@ -29,6 +29,12 @@ ART = ROOT / "artifacts" / "gui"
 TOOLS = ("Xvfb", "xdotool", "import")
 
 
+def _pythonpath():
+    """This checkout first: the app runs in a subprocess from a temporary folder, where
+    `python -m o3dface` would otherwise import whichever o3dface is installed."""
+    return os.pathsep.join([str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+
+
 def _missing():
     return [t for t in TOOLS if shutil.which(t) is None]
 
@@ -217,7 +223,7 @@ def test_pick_a_pair_save_and_play(display, tmp_path):
     from o3dface import correspondence as corr, sample
 
     state = tmp_path / "state.json"
-    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     log = open(tmp_path / "app.log", "w")
     app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1000x640",
@@ -340,7 +346,7 @@ def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path
     """`o3dface app` with no arguments: the embedded sample recording, tracked live, drives both
     targets; the colour frame shows as an inset. (Makes the recording on first use: ~1 min.)"""
     state = tmp_path / "state.json"
-    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     log = open(tmp_path / "app.log", "w")
     app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--size", "1000x640", "--render-scale", "0.5",
@@ -370,7 +376,7 @@ def test_the_default_app_tracks_and_plays_the_sample_recording(display, tmp_path
 
 @pytest.mark.parametrize("renderer", ["scene", "cpu"])
 def test_measure_reports_and_exits_with_code_0(display, tmp_path, renderer):
-    env = {**os.environ, "DISPLAY": display, "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
     r = subprocess.run([sys.executable, "-m", "o3dface", "app", "--synthetic", "--measure", "6", "--report-memory",
                         "--size", "900x560", "--renderer", renderer, "--picks-dir", str(tmp_path / "picks")],
                        env=env, cwd=tmp_path, capture_output=True, text=True, timeout=180)
@@ -382,7 +388,7 @@ def test_measure_reports_and_exits_with_code_0(display, tmp_path, renderer):
 
 def test_closing_the_window_exits_with_code_0(display, tmp_path):
     state = tmp_path / "state.json"
-    env = {**os.environ, "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state), "O3DFACE_CACHE": str(tmp_path / "cache"),
            "OMP_NUM_THREADS": "1"}
     log = open(tmp_path / "app.log", "w")
     app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--size", "900x560",
