@@ -48,7 +48,7 @@ def test_every_enabled_button_can_act(session):
     b = button_states(session)
     assert not any(b[k] for k in ("undo", "redo", "clear", "clear_all", "suggest", "accept", "accept_all"))
     assert b["autofit"] and not button_states(session, autofit_running=True)["autofit"]
-    for i, v in enumerate((10, 500, 1000, 1500)):
+    for i, v in zip((0, 10, 24, 29), (10, 500, 1000, 1500)):   # bottom, top, middle, bottom: spread
         session.pick_target(v, i=i)
     session.select(0)
     b = button_states(session)
