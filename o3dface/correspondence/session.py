@@ -187,7 +187,8 @@ class PickingSession:
     def apply_fit(self, fitted):
         """Take an automatic fit's target vertices as suggestions for every point that is not
         picked by hand (points the fit could not place, target -1, stay as they are); one
-        undoable step. fitted : Correspondences for this target. Returns how many were suggested.
+        undoable step; a dense list in the fit (where Correspondences has one) comes along.
+        fitted : Correspondences for this target. Returns how many were suggested.
         """
         if fitted.names != self.c.names:
             raise corr.CorrespondenceError(f"the fit has other control points ({len(fitted)}) than this session "
@@ -210,7 +211,12 @@ class PickingSession:
                 new.discard(i)
             else:
                 used[tv[i]] = i
-        self._push(_with_targets(self.c, tv), (self.suggested - hand) | new)
+        c = _with_targets(self.c, tv)
+        if getattr(fitted, "dense", None) and hasattr(c, "dense"):     # dense driving (issue 9)
+            from dataclasses import replace
+
+            c = replace(c, dense=fitted.dense)
+        self._push(c, (self.suggested - hand) | new)
         return len(new)
 
     def accept(self, i=None):
