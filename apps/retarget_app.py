@@ -637,8 +637,8 @@ class RetargetApp(FileActions):
                  "active_target": self.target.name, "selected": int(s.selected),
                  "selected_name": s.names[s.selected], "progress": s.progress,
                  "last_pick": self._last_pick, "saved": self._saved, "message": self._message,
-                 "method": self.model.method, "views": views,
-                 "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target")},
+                 "method": self.model.method, "views": views, "wireframe": self.source_view.wireframe,
+                 "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit")},
                  "summary": self.summary()}
         atomic.write_json(self.state_path, state)
 

@@ -403,3 +403,42 @@ def test_closing_the_window_exits_with_code_0(display, tmp_path):
         if app.poll() is None:
             app.kill()
         log.close()
+
+
+def test_source_wireframe_draws_edges_over_the_background(display, tmp_path):
+    """Tick "Source wireframe": the shaded source face becomes lines with background between.
+    (A full-screen window: the View section is the panel's last.)"""
+    state = tmp_path / "state.json"
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
+           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
+                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    try:
+        _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
+        origin = _window_origin(display)
+        time.sleep(2.0)
+        s = _on_screen(_state(state), origin)
+        x, y, w, h = s["views"]["source"]["rect"]
+        box = (slice(y + h // 3, y + 2 * h // 3), slice(x + w // 4, x + 3 * w // 4))   # the middle of the face
+
+        def background(img):
+            patch = img[box].reshape(-1, 3)
+            return float((patch.sum(axis=1) < 60).mean())
+        shaded = _shot(display, "07-shaded.png")
+        assert background(shaded) < 0.15, f"the source face is not drawn filled ({background(shaded):.2f})"
+        bx, by, bw, bh = s["widgets"]["wire"]
+        _click_until(display, bx + 8, by + bh / 2, state, lambda s: s["wireframe"], "the wireframe tick")
+        _x(display, "mousemove", x + w // 2, y + 20)         # away from the panel, as a user would
+        deadline = time.time() + 30
+        while True:
+            wire = _shot(display, "08-wireframe.png")
+            if background(wire) > 0.3 or time.time() > deadline:
+                break
+            time.sleep(1.0)
+        assert background(wire) > 0.3, f"no background between the edges ({background(wire):.2f})"
+        lines = wire[box].reshape(-1, 3)
+        assert ((lines[:, 2] > 150) & (lines[:, 0] > 100)).mean() > 0.05, "no light-blue edges"
+        assert app.poll() is None, "the app died"
+    finally:
+        _stop(app, log)
