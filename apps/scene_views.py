@@ -147,6 +147,7 @@ class SceneFaceView:
         pc.point.colors = o3d.core.Tensor(C)
         self._ring.append((P, C, pc))
         self.widget.scene.scene.update_geometry(name, pc, self._flags)
+        self.widget.force_redraw()   # an in-place update does not mark the widget's cached scene dirty
 
     # ---- the interface the app uses (as views.FaceView) -------------------------------------
     def image_size(self):
@@ -188,6 +189,7 @@ class SceneFaceView:
         cam = self.widget.scene.camera
         cam.set_projection(self.cam.fov, aspect, near, self.cam.distance + 2 * size, rendering.Camera.FovType.Vertical)
         cam.look_at(c, self.cam.eye().astype(np.float32), self.cam.up().astype(np.float32))
+        self.widget.force_redraw()
 
     def set_markers(self, ids, colors, selected=None, labels=None):
         """ids : (k,) int (-1 = none).  colors : (k, 3) in [0, 1].  selected : index or None.
@@ -210,6 +212,7 @@ class SceneFaceView:
         if sc.has_geometry("wire"):
             sc.show_geometry("wire", self.wireframe)
         sc.show_geometry("face", not self.wireframe)
+        self.widget.force_redraw()
         self._changed()
 
     def _ribbons(self, V):

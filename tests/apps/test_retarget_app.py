@@ -429,7 +429,9 @@ def test_source_wireframe_draws_edges_over_the_background(display, tmp_path):
         assert background(shaded) < 0.15, f"the source face is not drawn filled ({background(shaded):.2f})"
         bx, by, bw, bh = s["widgets"]["wire"]
         _click_until(display, bx + 8, by + bh / 2, state, lambda s: s["wireframe"], "the wireframe tick")
-        _x(display, "mousemove", x + w // 2, y + 20)         # away from the panel, as a user would
+        # seen here: while the pointer rests on the panel right after the click, a paused view's
+        # in-place update was not always presented (until the pointer moved); a user moves on
+        _x(display, "mousemove", x + w // 2, y + 20)
         deadline = time.time() + 30
         while True:
             wire = _shot(display, "08-wireframe.png")
