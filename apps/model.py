@@ -69,6 +69,7 @@ class TargetState:
     up: np.ndarray | None = None          # coordinates), from a fit or the asset; None = guess
     dense: list | None = None             # (source_vertex, target_vertex) pairs from a dense fit
     controls: str = "38"                  # "38" | "dense": what drives the rig (issue 9)
+    scene: object = None                  # the whole target file (o3dface.mesh.Scene); None: a sample
     _rig_for: object = field(default=None, repr=False)
     _axes: tuple | None = field(default=None, repr=False)
 
@@ -119,13 +120,8 @@ CONTROLS = {"38 points": "38", "dense": "dense"}     # chooser label -> TargetRi
 
 
 def set_rig_controls(rig, controls, name="target"):
-    """Drive `rig` with "38" or "dense" controls (issue 9's `TargetRig.set_controls`); returns
-    None, or a line saying why not (a build without dense driving)."""
-    if controls == "38" and not hasattr(rig, "set_controls"):
-        return None
-    if not hasattr(rig, "set_controls"):
-        return f"{name}: dense controls need a TargetRig with " \
-               "set_controls (not in this build); driving with the 38 points"
+    """Drive `rig` with "38" or "dense" controls (`TargetRig.set_controls`); returns None, or a
+    line saying why not (e.g. a method whose conditioning check refuses dense controls)."""
     try:
         rig.set_controls(controls)
     except ValueError as exc:
@@ -152,10 +148,11 @@ class AppModel:
 
     # ---- construction --------------------------------------------------------------------
     @classmethod
-    def from_args(cls, targets=(), correspondences=(), on_change=None, picks_dir=None):
+    def from_args(cls, targets=(), correspondences=(), on_change=None, picks_dir=None, part=None):
         """Targets from mesh paths with their correspondence files (None: start unpicked),
         or the two sample targets with their sample files when `targets` is empty (their edited
-        copies live in `picks_dir`, default <cache>/correspondences)."""
+        copies live in `picks_dir`, default <cache>/correspondences). `part` names the head
+        part of multi-part targets (default: found)."""
         from o3dface import sample
 
         out = []
@@ -170,13 +167,14 @@ class AppModel:
             correspondences = list(correspondences) + [None] * (len(targets) - len(correspondences))
             for path, cpath in zip(targets, correspondences):
                 try:
-                    V, F, forward, up = _load_head(path)   # its errors already name the file
+                    scene, forward, up = _load_head(path, part)   # its errors already name the file
                 except OSError as exc:
                     raise ValueError(f"{path}: cannot be read ({exc})") from None
                 name = Path(path).stem
                 work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
-                t = _open_target(name, V, F, None, work, work if work.exists() else None, src, on_change)
-                t.forward, t.up = forward, up
+                t = _open_target(name, scene.head.V, scene.head.F, None, work, work if work.exists() else None,
+                                 src, on_change)
+                t.forward, t.up, t.scene = forward, up, scene
                 out.append(t)
         return cls(out)
 
@@ -209,16 +207,13 @@ class AppModel:
         return [t.rig_error for t in self.targets if t.rig_error]
 
 
-def _load_head(path):
-    """(V, F, forward, up) of a target's head part: issue 8's `load_scene` where this build has
-    it (its axes, when known, aim the initial view), else `load_mesh` (axes None: guessed)."""
+def _load_head(path, part=None):
+    """(scene, forward, up) of a target file (`o3dface.mesh.load_scene`; `part` names the head
+    part): its head part is what is picked and deformed, its axes aim the initial view."""
     from o3dface import mesh
 
-    if not hasattr(mesh, "load_scene"):
-        V, F = mesh.load_mesh(path)
-        return V, F, None, None
-    scene = mesh.load_scene(path)
-    return scene.head.V, scene.head.F, _axis(getattr(scene, "forward", None)), _axis(getattr(scene, "up", None))
+    scene = mesh.load_scene(path, part=part)
+    return scene, _axis(getattr(scene, "forward", None)), _axis(getattr(scene, "up", None))
 
 
 def _axis(a):
@@ -267,6 +262,16 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
                        regions=regions, note=note)
 
 
+def _write_scene(path, t, seq, times):
+    """The target's own scene animated (as `retarget` writes it): seq (T, n, 3) head frames."""
+    from o3dface.export.scene_glb import write_scene_glb
+    from o3dface.take.export import part_followers, part_frames
+
+    c = t.session.c
+    followers = part_followers(t.scene, (c.target_vertices, c.names))
+    write_scene_glb(path, t.scene, part_frames(t.scene, lambda: iter([seq]), followers), times)
+
+
 def export_sequence(model, frames, neutral, fps, out):
     """Deform `frames` (FrameData list) for every target; write <out>/<target>.npz and .glb.
 
@@ -283,7 +288,10 @@ def export_sequence(model, frames, neutral, fps, out):
             seq = np.stack([t.deform(None if f.head is None or neutral is None else f.head - neutral) for f in frames])
             meta = {"method": model.method, "frames": [int(f.index) for f in frames]}
             save_animation(out / f"{t.name}.npz", t.V, t.F, seq, times, meta=meta)
-            write_glb(out / f"{t.name}.glb", t.V, t.F, seq, times, name=t.name)
+            if t.scene is None:
+                write_glb(out / f"{t.name}.glb", t.V, t.F, seq, times, name=t.name)
+            else:                       # the whole character, its other parts following the face
+                _write_scene(out / f"{t.name}.glb", t, seq, times)
     except (OSError, ValueError) as exc:
         return f"export failed: {exc}"
     return f"exported {len(frames)} frames per target to {out}/"

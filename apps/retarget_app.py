@@ -42,6 +42,8 @@ def _parser():
                                        "landmark file); default: the embedded sample recording")
     p.add_argument("--target", action="append", default=[], help="a target mesh (repeatable); default: "
                                                                  "the two sample targets")
+    p.add_argument("--part", help="the head part of multi-part targets (default: found: the part the "
+                                  "points lie on, else the largest skin-like part near the top)")
     p.add_argument("--correspondences", action="append", default=[],
                    help="correspondence JSON for each --target, in order (made if missing)")
     p.add_argument("--picks-dir", help="where edited sample-target correspondences are saved "
@@ -83,7 +85,7 @@ def main(argv=None):
     except ValueError:
         raise UserError(f"--size must look like 1280x800, got {args.size!r}") from None
     try:
-        model = AppModel.from_args(args.target, args.correspondences, picks_dir=args.picks_dir)
+        model = AppModel.from_args(args.target, args.correspondences, picks_dir=args.picks_dir, part=args.part)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     model.method = args.method
