@@ -31,7 +31,7 @@ import numpy as np
 from o3dface.mesh import vertex_normals
 
 from .framing import face_axes, marker_radius
-from .views import BACKGROUND, SELECTED, OrbitCamera, Snapshot, _edges, pick_vertex
+from .views import BACKGROUND, SELECTED, OrbitCamera, OrbitMouse, Snapshot, _edges
 
 __all__ = ["shade", "SceneFaceView", "RING", "sphere"]
 
@@ -66,7 +66,7 @@ def sphere(subdivisions=1):
     return np.asarray(m.vertices, np.float64), np.asarray(m.triangles, np.int64)
 
 
-class SceneFaceView:
+class SceneFaceView(OrbitMouse):
     """One face in a SceneWidget; the same interface as views.FaceView (the CPU path).
 
     V : (n, 3) float rest vertices.  F : (m, 3) int.  color : RGB in [0, 1].
@@ -315,40 +315,3 @@ class SceneFaceView:
             else:
                 self._label.position = pos
         self._applied = text
-
-    def matrices(self):
-        """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
-        f = self.widget.frame
-        return self.cam.intrinsic(f.width, f.height), self.cam.extrinsic()
-
-    # ---- mouse ---------------------------------------------------------------------------
-    def pick(self, x, y):
-        """Vertex under window pixel (x, y), or None."""
-        f = self.widget.frame
-        o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
-        return pick_vertex(self.V, self.F, o, d)
-
-    def _on_mouse(self, event):
-        import open3d.visualization.gui as gui
-
-        T = gui.MouseEvent.Type
-        if event.type == T.BUTTON_DOWN:
-            self._press = self._last = (event.x, event.y)
-        elif event.type == T.DRAG and self._last is not None:
-            dx, dy = event.x - self._last[0], event.y - self._last[1]
-            self._last = (event.x, event.y)
-            self.set_camera(self.cam.orbit(-0.01 * dx, 0.01 * dy))
-            if self.on_camera:
-                self.on_camera(self)
-        elif event.type == T.WHEEL:
-            self.set_camera(self.cam.zoom(1.1 ** event.wheel_dy))
-            if self.on_camera:
-                self.on_camera(self)
-        elif event.type == T.BUTTON_UP and self._press is not None:
-            px, py = self._press
-            self._press = self._last = None
-            if abs(event.x - px) <= 3 and abs(event.y - py) <= 3 and self.on_pick is not None:
-                v = self.pick(event.x, event.y)
-                if v is not None:
-                    self.on_pick(self, v)
-        return gui.Widget.EventCallbackResult.CONSUMED

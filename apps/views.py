@@ -25,7 +25,7 @@ import numpy as np
 
 from o3dface.mesh import vertex_normals  # noqa: F401  (re-exported)
 
-__all__ = ["OrbitCamera", "render", "render_snapshot", "project", "pick_vertex", "vertex_normals",
+__all__ = ["OrbitCamera", "OrbitMouse", "render", "render_snapshot", "project", "pick_vertex", "vertex_normals",
            "FaceView", "BACKGROUND"]
 
 BACKGROUND = (33, 36, 41)
@@ -265,7 +265,51 @@ def render_snapshot(s, V=None, cloud=None):
     return img
 
 
-class FaceView:
+class OrbitMouse:
+    """Camera matrices, picking and mouse handling shared by both view kinds (FaceView and
+    scene_views.SceneFaceView): drag orbits, the wheel zooms, a click (moved <= 3 px) picks.
+    Needs self.widget, self.cam, self.V, self.F, self.set_camera, self.on_camera, self.on_pick,
+    self._press, self._last. Main thread (widget callbacks)."""
+
+    def matrices(self):
+        """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
+        f = self.widget.frame
+        return self.cam.intrinsic(f.width, f.height), self.cam.extrinsic()
+
+    # ---- mouse ---------------------------------------------------------------------------
+    def pick(self, x, y):
+        """Vertex under window pixel (x, y), or None."""
+        f = self.widget.frame
+        o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
+        return pick_vertex(self.V, self.F, o, d)
+
+    def _on_mouse(self, event):
+        import open3d.visualization.gui as gui
+
+        T = gui.MouseEvent.Type
+        if event.type == T.BUTTON_DOWN:
+            self._press = self._last = (event.x, event.y)
+        elif event.type == T.DRAG and self._last is not None:
+            dx, dy = event.x - self._last[0], event.y - self._last[1]
+            self._last = (event.x, event.y)
+            self.set_camera(self.cam.orbit(-0.01 * dx, 0.01 * dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.WHEEL:
+            self.set_camera(self.cam.zoom(1.1 ** event.wheel_dy))
+            if self.on_camera:
+                self.on_camera(self)
+        elif event.type == T.BUTTON_UP and self._press is not None:
+            px, py = self._press
+            self._press = self._last = None
+            if abs(event.x - px) <= 3 and abs(event.y - py) <= 3 and self.on_pick is not None:
+                v = self.pick(event.x, event.y)
+                if v is not None:
+                    self.on_pick(self, v)
+        return gui.Widget.EventCallbackResult.CONSUMED
+
+
+class FaceView(OrbitMouse):
     """One face in an ImageWidget: camera, markers, options, picking, orbit/zoom with the mouse.
 
     V : (n, 3) float rest vertices.  F : (m, 3) int.  color : RGB in [0, 1].
@@ -359,43 +403,6 @@ class FaceView:
         self.V = np.asarray(V, np.float64)
         self.last_image = np.ascontiguousarray(image)
         self.widget.update_image(o3d.geometry.Image(self.last_image))
-
-    def matrices(self):
-        """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
-        f = self.widget.frame
-        return self.cam.intrinsic(f.width, f.height), self.cam.extrinsic()
-
-    # ---- mouse ---------------------------------------------------------------------------
-    def pick(self, x, y):
-        """Vertex under window pixel (x, y), or None."""
-        f = self.widget.frame
-        o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
-        return pick_vertex(self.V, self.F, o, d)
-
-    def _on_mouse(self, event):
-        import open3d.visualization.gui as gui
-
-        T = gui.MouseEvent.Type
-        if event.type == T.BUTTON_DOWN:
-            self._press = self._last = (event.x, event.y)
-        elif event.type == T.DRAG and self._last is not None:
-            dx, dy = event.x - self._last[0], event.y - self._last[1]
-            self._last = (event.x, event.y)
-            self.set_camera(self.cam.orbit(-0.01 * dx, 0.01 * dy))
-            if self.on_camera:
-                self.on_camera(self)
-        elif event.type == T.WHEEL:
-            self.set_camera(self.cam.zoom(1.1 ** event.wheel_dy))
-            if self.on_camera:
-                self.on_camera(self)
-        elif event.type == T.BUTTON_UP and self._press is not None:
-            px, py = self._press
-            self._press = self._last = None
-            if abs(event.x - px) <= 3 and abs(event.y - py) <= 3 and self.on_pick is not None:
-                v = self.pick(event.x, event.y)
-                if v is not None:
-                    self.on_pick(self, v)
-        return gui.Widget.EventCallbackResult.CONSUMED
 
 
 def _edges(F):
