@@ -14,11 +14,23 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MeshError", "check_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals"]
+__all__ = ["MeshError", "read_mesh_bytes", "MAX_MESH_BYTES", "check_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals"]
 
 
 class MeshError(ValueError):
     """A mesh that cannot be used, with a message that says why."""
+
+
+MAX_MESH_BYTES = 4 << 30      # 4 GiB: a 50M-triangle binary PLY; larger is refused, not read
+
+
+def read_mesh_bytes(path, name=None):
+    """The bytes of mesh file `path` (regular files only: a pipe cannot block; at most
+    MAX_MESH_BYTES), else one MeshError naming it (o3dface.safeio.read_regular). `name` is
+    accepted for the readers' signature; messages name the path."""
+    from ..safeio import read_regular
+
+    return read_regular(path, MAX_MESH_BYTES, MeshError, what="mesh file")
 
 
 def check_mesh(V, F, name="mesh"):

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import MeshError
+from .core import MeshError, read_mesh_bytes
 from .scene import Part, Scene
 
 __all__ = ["read_gltf", "read_container", "Accessors", "READERS"]
@@ -97,9 +97,10 @@ def _buffers(gltf, binary, base, name):
         else:
             p = Path(base) / str(uri)
             try:
-                data = p.read_bytes()
-            except OSError:
-                raise MeshError(f"{name}: buffer {i}'s file {uri!r} cannot be read next to the glTF") from None
+                data = read_mesh_bytes(p)
+            except MeshError as exc:
+                raise MeshError(f"{name}: buffer {i}'s file {uri!r} cannot be read next to the glTF "
+                                f"({str(exc).split(': ', 1)[-1]})") from None
         if not isinstance(b.byteLength, int) or b.byteLength > len(data):
             raise MeshError(f"{name}: buffer {i} claims {b.byteLength} bytes, holds {len(data)}")
         out.append(data)
@@ -287,10 +288,7 @@ def _material_name(gltf, m):
 
 def read_gltf(path, name):
     """Scene of a .gltf / .glb file (see the module docstring)."""
-    try:
-        data = open(path, "rb").read()
-    except OSError as exc:
-        raise MeshError(f"{name}: cannot be read ({exc.strerror or exc})") from None
+    data = read_mesh_bytes(path, name)
     doc, binary = read_container(data, name)
     required = [e for e in doc.get("extensionsRequired") or [] if e in _UNSUPPORTED]
     if required:

@@ -9,17 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import MeshError
+from .core import MeshError, read_mesh_bytes
 from .scene import Part, Scene
 
 __all__ = ["read_off", "read_stl", "READERS"]
 
 
 def _read(path, name):
-    try:
-        return open(path, "rb").read()
-    except OSError as exc:
-        raise MeshError(f"{name}: cannot be read ({exc.strerror or exc})") from None
+    return read_mesh_bytes(path, name)
 
 
 def read_off(path, name):

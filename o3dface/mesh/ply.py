@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .core import MeshError
+from .core import MeshError, read_mesh_bytes
 from .scene import Part, Scene
 
 __all__ = ["read_ply", "READERS"]
@@ -208,10 +208,7 @@ def _pick(cols, *names):
 
 def read_ply(path, name):
     """Scene of one part from a PLY file (see the module docstring)."""
-    try:
-        data = open(path, "rb").read()
-    except OSError as exc:
-        raise MeshError(f"{name}: cannot be read ({exc.strerror or exc})") from None
+    data = read_mesh_bytes(path, name)
     fmt, elements, body = _header(data, name)
     if fmt == "ascii":
         els = _ascii(data, body, elements, name)
