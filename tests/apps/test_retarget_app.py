@@ -43,24 +43,13 @@ def _missing():
 def display():
     if _missing():
         pytest.skip(f"needs {', '.join(_missing())} (apt-get install xvfb xdotool imagemagick)")
-    r, w = os.pipe()
-    xvfb = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
-                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    os.close(w)
-    num = b""
-    deadline = time.time() + 20
-    while not num.endswith(b"\n") and time.time() < deadline:
-        chunk = os.read(r, 16)
-        if not chunk:
-            break
-        num += chunk
-    os.close(r)
-    if not num.strip():
-        xvfb.kill()
+    from apps.launch import start_xvfb, stop_xvfb
+
+    xvfb, display = start_xvfb("1280x800x24")
+    if xvfb is None:
         pytest.skip("Xvfb did not start")
-    yield f":{num.decode().strip()}"
-    xvfb.send_signal(signal.SIGTERM)
-    xvfb.wait(10)
+    yield display
+    stop_xvfb(xvfb)
 
 
 def _x(display, *args):
