@@ -81,6 +81,10 @@ def resolve_falloff(name, value):
 
 
 def falloff_distances(V, F, controls, falloff):
-    """(d (n,) surface distance to the nearest control, d1) for a resolved `falloff` factor."""
+    """(d (n,) surface distance to the nearest control, d1) for a resolved `falloff` factor.
+
+    Dijkstra stops at the fade end: d is exact up to d1 and inf beyond (where every fade
+    weight is 0 anyway); a shortest path's prefixes are shorter than it, so the limit does not
+    change any distance it keeps."""
     d1 = falloff * control_spread(V, controls)
-    return surface_distance(V, F, controls), d1
+    return surface_distance(V, F, controls, limit=d1 * (1.0 + 1e-9)), d1

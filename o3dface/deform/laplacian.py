@@ -48,6 +48,8 @@ moves by its own displacement.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
@@ -180,9 +182,12 @@ class LaplacianDeformer(LinearDeformer):
             w = check_positive(self.name, "w", w)
         unit = resolve_unit(self.name, V, options.get("unit"))
         n, k = len(V), len(controls)
+        t0 = time.perf_counter()
         surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
+        t_surface = time.perf_counter() - t0
         Fc = surf.F_cut
 
+        t0 = time.perf_counter()
         L = laplacian_matrix(V, Fc, weights)
         E = unique_edges(Fc, n)
         A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
@@ -202,19 +207,11 @@ class LaplacianDeformer(LinearDeformer):
         if surf.falloff is not None:
             is_anchor |= ~(surf.dist <= surf.d1)
         free = np.flatnonzero(movable & ~is_ctrl & ~is_anchor)
-        K = (L.T @ L).tocsr()
-        Rh = np.zeros((n, k))
-        Rh[controls, np.arange(k)] = 1.0
-        if len(free):
-            K_F = K[free]
-            K_FF = K_F[:, free].tocsc()
-            K_FC = K_F[:, controls].toarray()
-            solve, solver = spd_solver(K_FF, self.name)
-            Rh[free] = -solve(K_FC)
-        Kc = (K[controls] @ Rh)  # (k, k) = K_CC + K_CF X: the Schur complement
+        Rh, Kc, solver, times = hard_response(L, free, controls, self.name)
+        times = {"surface_s": t_surface, "assembly_s": time.perf_counter() - t0 - sum(times.values()), **times}
         info = {"free": int(len(free)), "fixed": int(n - len(free) - k),
                 "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl)),
-                "solver": solver if len(free) else None, **surf.info()}
+                "solver": solver, "setup_times": times, **surf.info()}
         if hard:
             R, tol, self.exact_controls = Rh, 0.0, True
             w_used = None
@@ -228,6 +225,37 @@ class LaplacianDeformer(LinearDeformer):
         super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
+
+
+def hard_response(L, free, controls, name="laplacian"):
+    """(Rh (n, k) float64, Kc (k, k) float64, solver name or None, {step: seconds}): the
+    hard-constraint response
+    [I; -K_FF^-1 K_FC] of min |L U|^2 with the controls given and every vertex neither free nor
+    a control held at rest (K = L^T L), and Kc = K_CC + K_CF X, the k x k Schur complement.
+
+    L : (n, n) sparse.  free : (f,) int vertex ids solved for.  controls : (k,) int.
+    Only L's columns of the free vertices and the controls are used: K_FF = L_F^T L_F and
+    K_FC = L_F^T L_C, with L_F = L[:, free] (the held vertices are eliminated, never assembled).
+    """
+    n, k = L.shape[0], len(controls)
+    times = {"factor_s": 0.0, "solve_s": 0.0}
+    Rh = np.zeros((n, k))
+    Rh[controls, np.arange(k)] = 1.0
+    Lc = L.tocsc()
+    L_C = Lc[:, controls]
+    solver = None
+    if len(free):
+        L_F = Lc[:, free]
+        K_FF = (L_F.T @ L_F).tocsc()
+        K_FC = (L_F.T @ L_C).toarray()
+        t0 = time.perf_counter()
+        solve, solver = spd_solver(K_FF, name)
+        times["factor_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        Rh[free] = -solve(K_FC)
+        times["solve_s"] = time.perf_counter() - t0
+    Kc = np.asarray(L_C.T @ (L @ Rh))  # (k, k) = (L^T L)[C] Rh: the Schur complement
+    return Rh, Kc, solver, times
 
 
 def spd_solver(A, name="laplacian"):

@@ -169,3 +169,33 @@ def test_superlu_fallback_gives_the_cholmod_response(face, monkeypatch):
     fallback = make_deformer("laplacian", t.V, t.F, c)
     assert fallback.info["solver"] == "superlu"
     np.testing.assert_allclose(fallback.response, first.response, atol=1e-5)
+
+
+def test_eliminated_setup_gives_the_full_systems_response(face):
+    """The fast set-up (held vertices never assembled, L's free columns only) gives the response
+    of the full n x n system K = L^T L sliced afterwards, to 1e-9 relative, and the DEFAULT's
+    stored response is that one's soft response (float32)."""
+    from o3dface.deform import DEFAULT
+    from o3dface.deform.falloff import control_spread, surface_distance
+    from o3dface.deform.laplacian import hard_response
+
+    t, c = face
+    n, k = len(t.V), len(c)
+    L = laplacian_matrix(t.V, t.F, "convex")
+    far = ~(surface_distance(t.V, t.F, c) <= control_spread(t.V, c))   # beyond the fade end: held
+    assert far.sum() > 100
+    free = np.setdiff1d(np.flatnonzero(~far), c)
+    K = (L.T @ L).toarray()
+    X = -np.linalg.solve(K[np.ix_(free, free)], K[np.ix_(free, c)])
+    Rh_ref = np.zeros((n, k))
+    Rh_ref[c, np.arange(k)] = 1.0
+    Rh_ref[free] = X
+    Kc_ref = K[c] @ Rh_ref
+    Rh, Kc, _, _ = hard_response(L, free, c)
+    assert np.abs(Rh - Rh_ref).max() <= 1e-9 * np.abs(Rh_ref).max()
+    assert np.abs(Kc - Kc_ref).max() <= 1e-9 * np.abs(Kc_ref).max()
+    d = make_deformer(DEFAULT[0], t.V, t.F, c, **DEFAULT[1])
+    w2 = d.options["w"] ** 2
+    R_ref = Rh_ref @ (w2 * np.linalg.inv(Kc_ref + w2 * np.eye(k)))
+    assert d.info["free"] == len(free)
+    np.testing.assert_allclose(d.response, R_ref, rtol=0, atol=2e-6 * np.abs(R_ref).max())
