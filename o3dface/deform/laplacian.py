@@ -85,15 +85,15 @@ def edge_weights(V, F, weights="convex"):
         return uniform()
     rows, cols, vals = [], [], []
     P = V[F]  # (m, 3 corners, 3)
+    Ed = [P[:, (c + 1) % 3] - P[:, c] for c in range(3)]      # edge c: corner c -> c + 1
+    le = [np.sqrt(np.einsum("ij,ij->i", e, e)) for e in Ed]
+    cross = np.linalg.norm(np.cross(Ed[0], -Ed[2]), axis=1)   # 2 x area: the same at every corner
+    lmax = np.maximum(np.maximum(le[0], le[1]), le[2])
+    ok = cross > DEGENERATE * lmax * lmax
     for c in range(3):
         i, j, l = F[:, c], F[:, (c + 1) % 3], F[:, (c + 2) % 3]
-        a = P[:, (c + 1) % 3] - P[:, c]
-        b = P[:, (c + 2) % 3] - P[:, c]
-        la, lb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-        cross = np.linalg.norm(np.cross(a, b), axis=1)
-        dot = np.einsum("ij,ij->i", a, b)
-        lmax = np.maximum(np.maximum(la, lb), np.linalg.norm(a - b, axis=1))
-        ok = cross > DEGENERATE * lmax * lmax
+        la, lb = le[c], le[(c + 2) % 3]                       # |v_j - v_i|, |v_l - v_i|
+        dot = -np.einsum("ij,ij->i", Ed[c], Ed[(c + 2) % 3])   # (v_j - v_i) . (v_l - v_i)
         with np.errstate(divide="ignore", invalid="ignore"):
             if weights == "convex":
                 th = np.where(ok, cross / (la * lb + dot), 0.0)  # tan(angle at i / 2)
@@ -189,8 +189,8 @@ class LaplacianDeformer(LinearDeformer):
 
         t0 = time.perf_counter()
         L = laplacian_matrix(V, Fc, weights)
-        E = unique_edges(Fc, n)
-        A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+        # the triangles' own edges (duplicates are harmless here): no unique_edges sort needed
+        A = sp.coo_matrix((np.ones(Fc.size), (Fc.ravel(), Fc[:, [1, 2, 0]].ravel())), shape=(n, n))
         _, comp = connected_components(A, directed=False)
         movable = np.isin(comp, comp[controls])
         is_ctrl = np.zeros(n, bool)
