@@ -46,6 +46,12 @@ def _parser():
     p.add_argument("--scale", action="store_true",
                    help="instead: setup and frame time with 38 and 468 controls at 3k, 47k and 186k vertices "
                         "(--quick: 3k and 12k), o3dface.bench.deform_scale")
+    p.add_argument("--controls", type=int, nargs="+", choices=(38, 468), default=None,
+                   help="--scale: only these control counts (default both)")
+    p.add_argument("--methods", nargs="+", choices=("default", "rbf"), default=None,
+                   help="--scale: only these methods (default both)")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="--scale: set each deformer up this many times, report the median (default 1)")
     p.add_argument("--budget", type=float, default=None,
                    help="seconds per (mesh, method) before a slow cell stops early (default 3, --quick 0.5)")
     return p
@@ -65,7 +71,8 @@ def main(argv=None):
     if args.scale:
         from o3dface.bench import deform_scale
 
-        return deform_scale.main(args.quick, args.out, args.frames)
+        return deform_scale.main(args.quick, args.out, args.frames, controls=args.controls,
+                                 methods=args.methods, repeat=args.repeat)
     frames = args.frames if args.frames is not None else (20 if args.quick else 100)
     subdiv = args.max_subdiv if args.max_subdiv is not None else (1 if args.quick else 3)
     budget = args.budget if args.budget is not None else (0.5 if args.quick else 3.0)

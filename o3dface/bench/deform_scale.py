@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-FIELDS = ("mesh", "vertices", "k", "method", "setup_s", "frame_ms", "frames", "solver", "sparse_fill",
-          "sparse_error")
+FIELDS = ("mesh", "vertices", "k", "method", "setup_s", "setup_runs", "setup_steps", "frame_ms", "frames",
+          "solver", "sparse_fill", "sparse_error")
 
 
 def _meshes(max_subdiv, quick):
@@ -28,8 +28,11 @@ def _meshes(max_subdiv, quick):
     return [m for m in ms if m["mesh"] in keep]
 
 
-def run(quick=False, frames=None, log=print):
-    """Rows (dicts with FIELDS), one per (mesh, k, method)."""
+def run(quick=False, frames=None, log=print, controls=None, methods=None, repeat=1):
+    """Rows (dicts with FIELDS), one per (mesh, k, method). controls : control counts to run
+    (default 38 and 468); methods : 'default' and / or 'rbf'; repeat : setups per cell (median).
+    setup_steps: the Laplacian's own breakdown (info['setup_times']: surface distance,
+    assembly, factorisation, solve), seconds, of the last setup."""
     from scipy.spatial import cKDTree
 
     from o3dface.bench.deform import _time_frames, motion
@@ -44,33 +47,56 @@ def run(quick=False, frames=None, log=print):
     for m in ms:
         tree = cKDTree(m["V"])
         for k, ids0, nm in ((38, base["controls"], None), (468, dense, names)):
+            if controls and k not in controls:
+                continue
             ids = tree.query(base["V"][ids0])[1].astype(np.int64)
             Ds = motion(base["target"], ids0, frames)
-            for label, (name, opts) in (("default: " + DEFAULT[0], DEFAULT), ("rbf", ("rbf", {}))):
+            for key, label, (name, opts) in (("default", "default: " + DEFAULT[0], DEFAULT), ("rbf", "rbf", ("rbf", {}))):
+                if methods and key not in methods:
+                    continue
                 kw = dict(opts)
                 if nm is not None:
                     kw["control_names"] = nm
-                t0 = time.perf_counter()
-                d = make_deformer(name, m["V"], m["F"], ids, **kw)
-                setup = time.perf_counter() - t0
+                runs = []
+                for _ in range(max(1, repeat)):
+                    d = None
+                    t0 = time.perf_counter()
+                    d = make_deformer(name, m["V"], m["F"], ids, **kw)
+                    runs.append(time.perf_counter() - t0)
+                setup = float(np.median(runs))
+                steps = " ".join(f"{s[:-2]}={v:.2f}" for s, v in d.info.get("setup_times", {}).items())
                 t = _time_frames(d, Ds, 3.0)
                 rows.append(dict(mesh=m["mesh"], vertices=len(m["V"]), k=k, method=label, setup_s=setup,
+                                 setup_runs=" ".join(f"{r:.2f}" for r in runs), setup_steps=steps,
                                  frame_ms=float(np.median(t)) * 1e3, frames=len(t),
                                  solver=d.info.get("solver", "-"), sparse_fill=d.info.get("sparse_fill", 1.0),
                                  sparse_error=d.info.get("sparse_error", 0.0)))
                 r = rows[-1]
                 log(f"{r['mesh']:<14} {r['vertices']:>7} k={k:<3} {label:<20} setup {setup:8.2f} s  frame "
-                    f"{r['frame_ms']:9.3f} ms  {r['solver']}  fill {r['sparse_fill']:.3f}")
+                    f"{r['frame_ms']:9.3f} ms  {r['solver']}  fill {r['sparse_fill']:.3f}  {steps}")
                 del d
     return rows
 
 
-def main(quick, out, frames=None):
+def system_blas():
+    """The BLAS library this process loaded for CHOLMOD (from /proc/self/maps; '?' elsewhere):
+    the reference BLAS makes CHOLMOD's factorisation 2-3x slower than OpenBLAS (measured)."""
+    try:
+        with open("/proc/self/maps") as f:
+            libs = {ln.split()[-1] for ln in f if "blas" in ln.lower() and "/" in ln}
+    except OSError:
+        return "?"
+    libs = sorted(x for x in libs if "numpy" not in x and "scipy" not in x)
+    return ", ".join(libs) or "none loaded"
+
+
+def main(quick, out, frames=None, controls=None, methods=None, repeat=1):
     from pathlib import Path
 
     from o3dface.export import write_csv
 
-    rows = run(quick, frames)
+    rows = run(quick, frames, controls=controls, methods=methods, repeat=repeat)
+    print(f"system BLAS (CHOLMOD's): {system_blas()}")
     path = Path(out) / "bench-deform-scale.csv"
     write_csv(path, rows, list(FIELDS))
     print(f"wrote {path}")
