@@ -116,3 +116,38 @@ def test_command_with_topologies(tmp_path, capsys):
                    "--out", str(tmp_path / "q")])
     err = capsys.readouterr().err
     assert rc == 2 and "drives the 38 controls only; use --controls 38" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["target-a", "target-b"])
+def test_default_turns_over_only_slivers_near_the_mouth(name):
+    """The DEFAULT turns no well-shaped mouth triangle over on any topology, at any of the six
+    expressions; the one it does turn (head-a, smile, at the right mouth corner) is a sliver the
+    head's triangulation made: 0.40 mm high, 162 degrees at the mouth-corner control."""
+    from o3dface.deform import make_default
+    from o3dface.evaluate.quality.cases import true_target_cases
+    from o3dface.evaluate.quality.figures import FigureSets, turned_triangles
+
+    for kind in TOPOLOGIES:
+        top = load_topology(name, kind)
+        t, c = top.target, top.controls
+        d, sets, case = make_default(t.V, t.F, c), FigureSets.build(t.V, t.F, c), true_target_cases(t, c)
+        for label, D, Vt in zip(case.labels, case.displacements, case.V_true):
+            for tri in turned_triangles(sets, t.V, d(D), Vt):
+                P = t.V[t.F[tri]]
+                E = P[[1, 2, 0]] - P
+                height = np.linalg.norm(np.cross(E[0], E[2])) / np.linalg.norm(E, axis=1).max()
+                quality = height / np.linalg.norm(E, axis=1).max()
+                assert quality < 0.1, f"{name} {kind} {label}: triangle {tri} (quality {quality:.2f}) turned over"
+
+
+def test_a_zero_area_triangle_is_never_counted_as_turned():
+    """A triangle of (near) zero rest area has no normal to turn: a mirror turns both of these
+    over, only the well-shaped one counts."""
+    from o3dface.evaluate.quality.figures import FigureSets, turned_triangles
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0], [0.5, 1e-9, 0]], float)
+    F = np.array([[0, 1, 2], [0, 3, 4]])            # the second: 1e-9 high
+    e = np.zeros(0, np.int64)
+    sets = FigureSets(F, np.array([0, 1]), e, e, e, 1.0)
+    assert list(turned_triangles(sets, V, V * [1, -1, 1], V)) == [0]
+    assert list(turned_triangles(sets, V, V, V)) == []

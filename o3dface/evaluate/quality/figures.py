@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FIGURES", "FigureSets", "frame_figures"]
+__all__ = ["FIGURES", "FigureSets", "frame_figures", "turned_triangles"]
 
 FIGURES = ("turned", "back_pct", "lip_open_mm", "lip_follow_pct")
 MOUTH_REACH = 1.5
@@ -74,15 +74,23 @@ def _face_normals(V, F):
     return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
 
 
-def frame_figures(sets, rest, V_pred, V_true):
-    """{figure: value} for one frame. rest, V_pred, V_true : (n, 3) float64."""
+def turned_triangles(sets, rest, V_pred, V_true):
+    """(t,) int64 ids (into sets.F) of the mouth triangles the deformation turns over: deformed
+    normal against the rest normal where the true one is not; triangles of (near) zero rest
+    area (2 area <= 1e-6 x the largest) have no normal to turn and are never counted.
+    rest, V_pred, V_true : (n, 3) float64."""
     T = sets.F[sets.mouth_tris]
     n0, npred, ntrue = _face_normals(rest, T), _face_normals(V_pred, T), _face_normals(V_true, T)
     area = np.linalg.norm(n0, axis=1)
-    ok = area > 1e-6 * max(float(area.max()), 1e-300)
+    ok = area > 1e-6 * max(float(area.max()), 1e-300) if len(area) else area > 0
     flipped = np.einsum("ij,ij->i", npred, n0) < 0
     truly = np.einsum("ij,ij->i", ntrue, n0) < 0
-    turned = int(np.count_nonzero(flipped & ~truly & ok))
+    return sets.mouth_tris[flipped & ~truly & ok]
+
+
+def frame_figures(sets, rest, V_pred, V_true):
+    """{figure: value} for one frame. rest, V_pred, V_true : (n, 3) float64."""
+    turned = len(turned_triangles(sets, rest, V_pred, V_true))
     if len(sets.back):
         back = float(np.percentile(np.linalg.norm(V_pred[sets.back] - rest[sets.back], axis=1), 95))
         back_pct = 100.0 * back / sets.eye_mm
