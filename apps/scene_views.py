@@ -225,19 +225,6 @@ class SceneFaceView(OrbitMouse):
         side *= w
         return np.stack([a - side, b - side, a + side, b + side], axis=1).reshape(-1, 3)
 
-    def set_show_cloud(self, on):
-        self.show_cloud = bool(on)
-        self._changed()
-
-    def follow(self, other):
-        """Linked cameras: take another view's angles and relative zoom."""
-        if self.base_distance is None or other.base_distance is None:
-            return
-        k = other.cam.distance / other.base_distance
-        from dataclasses import replace
-
-        self.set_camera(replace(self.cam, yaw=other.cam.yaw, pitch=other.cam.pitch, distance=self.base_distance * k))
-
     def show(self, V, colors=None, cloud=None):
         """Main thread: new vertices (n, 3) and their colours (n, 3) in [0, 1] (None: shade here)."""
         self.V = np.asarray(V, np.float64)

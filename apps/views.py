@@ -266,10 +266,11 @@ def render_snapshot(s, V=None, cloud=None):
 
 
 class OrbitMouse:
-    """Camera matrices, picking and mouse handling shared by both view kinds (FaceView and
-    scene_views.SceneFaceView): drag orbits, the wheel zooms, a click (moved <= 3 px) picks.
-    Needs self.widget, self.cam, self.V, self.F, self.set_camera, self.on_camera, self.on_pick,
-    self._press, self._last. Main thread (widget callbacks)."""
+    """Camera matrices, picking, mouse handling and linked cameras shared by both view kinds
+    (FaceView and scene_views.SceneFaceView): drag orbits, the wheel zooms, a click (moved
+    <= 3 px) picks. Needs self.widget, self.cam, self.V, self.F, self.set_camera,
+    self.on_camera, self.on_pick, self._press, self._last, self.base_distance, self._changed.
+    Main thread (widget callbacks)."""
 
     def matrices(self):
         """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
@@ -307,6 +308,17 @@ class OrbitMouse:
                 if v is not None:
                     self.on_pick(self, v)
         return gui.Widget.EventCallbackResult.CONSUMED
+
+    def set_show_cloud(self, on):
+        self.show_cloud = bool(on)
+        self._changed()
+
+    def follow(self, other):
+        """Linked cameras: take another view's angles and relative zoom."""
+        if self.base_distance is None or other.base_distance is None:
+            return
+        k = other.cam.distance / other.base_distance
+        self.set_camera(replace(self.cam, yaw=other.cam.yaw, pitch=other.cam.pitch, distance=self.base_distance * k))
 
 
 class FaceView(OrbitMouse):
@@ -384,17 +396,6 @@ class FaceView(OrbitMouse):
     def set_wireframe(self, on):
         self.wireframe = bool(on)
         self._changed()
-
-    def set_show_cloud(self, on):
-        self.show_cloud = bool(on)
-        self._changed()
-
-    def follow(self, other):
-        """Linked cameras: take another view's angles and relative zoom."""
-        if self.base_distance is None or other.base_distance is None:
-            return
-        k = other.cam.distance / other.base_distance
-        self.set_camera(replace(self.cam, yaw=other.cam.yaw, pitch=other.cam.pitch, distance=self.base_distance * k))
 
     def show(self, V, image):
         """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8."""
