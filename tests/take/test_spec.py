@@ -4,40 +4,13 @@ import json
 
 import numpy as np
 
-from o3dface import cli
 from o3dface.correspondence import load_correspondences
 from o3dface.export import load_animation
 from o3dface.mesh import save_mesh
-from o3dface.capture.landmarks import write_landmark_stream
 from o3dface.sample import correspondences_path, load_target
-from o3dface.tracking import canonical_mesh
 
 
-def jaw_amounts(T):
-    """mm of jaw drop per frame: 12 neutral frames, then a ramp to 8 mm and back."""
-    a = np.zeros(T)
-    k = np.arange(T - 12)
-    a[12:] = 8.0 * np.sin(np.pi * k / max(1, T - 13))
-    return a
-
-
-def make_stream(path, T):
-    """A landmark stream of the canonical face opening its jaw (as tests/take/test_take.py's)."""
-    V, _ = canonical_mesh()
-    low = np.clip((V[:, 1].max() - V[:, 1]) / np.ptp(V[:, 1]) - 0.55, 0, None) / 0.45
-    P = []
-    for a in jaw_amounts(T):
-        head = V.copy()
-        head[:, 1] -= a * low
-        P.append(head @ np.diag([1.0, -1.0, -1.0]) + [10.0, -5.0, 550.0])
-    write_landmark_stream(path, np.array(P), fps=30.0)
-    return path, low
-
-
-def _run(argv, capsys):
-    rc = cli.main(["retarget"] + argv)
-    out, err = capsys.readouterr()
-    return rc, out, err
+from test_take import jaw_amounts, make_stream, run_cli as _run  # noqa: E402  (tests/take is on sys.path)
 
 
 def test_a_new_target_with_no_correspondence_file_is_fitted_and_runs(tmp_path, capsys):
