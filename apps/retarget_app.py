@@ -29,7 +29,7 @@ import numpy as np
 
 from .actions import button_states, memory_report, rss_mb, wrap_status
 from .files_panel import FileActions
-from .launch import ensure_screen, leave, resolve_renderer, stop_xvfb
+from .launch import BACKENDS, ensure_screen, leave, resolve_renderer, select_backend, stop_xvfb, widget_image
 
 __all__ = ["main", "RetargetApp"]
 
@@ -60,6 +60,10 @@ def _parser():
                    help="scene: Open3D's renderer (SceneWidgets, meshes updated in place; the GPU on a "
                         "desktop); cpu: ray-cast on the CPU into image widgets; auto (default): scene "
                         "where this Open3D can update meshes in place, else cpu")
+    p.add_argument("--backend", default="auto", choices=BACKENDS,
+                   help="Filament's graphics API: auto (default): OpenGL where Vulkan has only a software "
+                        "device (Mesa's lavapipe before 23.1 grows about 1 MB per drawn frame), else "
+                        "Open3D's own choice (Vulkan)")
     p.add_argument("--report-memory", action="store_true",
                    help="with --measure: sample the process's memory (RSS) every 5 s and report it")
     p.add_argument("--render-scale", default="auto",
@@ -97,9 +101,10 @@ def main(argv=None):
             raise UserError(f"--render-scale must be 'auto' or a number, got {args.render_scale!r}") from None
         if not 0.1 <= args.render_scale <= 2.0:
             raise UserError(f"--render-scale must be between 0.1 and 2, got {args.render_scale}")
+    backend = select_backend(args.backend)
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
                       paused=args.paused, render_scale=args.render_scale, renderer=resolve_renderer(args.renderer),
-                      report_memory=args.report_memory, on_exit=lambda: stop_xvfb(xvfb))
+                      report_memory=args.report_memory, backend=backend, on_exit=lambda: stop_xvfb(xvfb))
     code = app.run()
     leave(code, xvfb)
 
@@ -132,7 +137,7 @@ class RetargetApp(FileActions):
     """The window. model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
     def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
-                 render_scale=1.0, renderer="scene", report_memory=False, on_exit=None):
+                 render_scale=1.0, renderer="scene", report_memory=False, backend=None, on_exit=None):
         self.model = model
         self.player = player
         self.source_title = source_title
@@ -141,6 +146,7 @@ class RetargetApp(FileActions):
         self.measure = float(measure)
         self.start_paused = paused
         self.renderer = renderer
+        self.backend = backend     # Filament's graphics API as chosen by launch.select_backend, in words
         self.report_memory = bool(report_memory)
         self.memory = []              # (seconds since start, RSS MB), every MEMORY_EVERY_S
         self.on_exit = on_exit
@@ -347,10 +353,8 @@ class RetargetApp(FileActions):
                 for k, (v, V, C) in enumerate(zip(self.views, shapes, res.colors)):
                     v.show(V, C, cloud if k == 0 else None)
             if getattr(fd, "color", None) is not None and fd.index != self._last_inset:
-                import open3d as o3d
-
                 self._last_inset = fd.index            # a new texture only for a new frame
-                self.inset.update_image(o3d.geometry.Image(np.ascontiguousarray(fd.color)))
+                self.inset.update_image(widget_image(fd.color))
                 self.inset.visible = True
             now = time.perf_counter()
             if self._last_shown is not None:
@@ -615,6 +619,7 @@ class RetargetApp(FileActions):
                 "median_tracking_ms": med(st["track"]), "recording_fps": self.player.fps,
                 "targets": [f"{t.name} ({len(t.V)} vertices)" for t in self.model.targets],
                 "method": self.model.method, "window": list(self.size), "renderer": self.renderer,
+                "backend": self.backend,
                 **({"memory": memory_report(self.memory)} if self.report_memory else {})}
 
     def _report_measure(self):

@@ -399,11 +399,11 @@ class FaceView(OrbitMouse):
 
     def show(self, V, image):
         """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8."""
-        import open3d as o3d
+        from .launch import widget_image
 
         self.V = np.asarray(V, np.float64)
         self.last_image = np.ascontiguousarray(image)
-        self.widget.update_image(o3d.geometry.Image(self.last_image))
+        self.widget.update_image(widget_image(self.last_image))
 
 
 def _edges(F):

@@ -32,6 +32,8 @@ def _parser():
     p.add_argument("--warmup", type=float, default=60.0, help="seconds before memory growth is counted (default 60)")
     p.add_argument("--size", default="1280x800", help="window size (default 1280x800)")
     p.add_argument("--renderer", default="auto", choices=("auto", "scene", "cpu"))
+    p.add_argument("--backend", default="auto", choices=("auto", "opengl", "vulkan"),
+                   help="Filament's graphics API, passed to the app (see o3dface app --help)")
     p.add_argument("--synthetic", action="store_true", help="the sample expressions, no tracking")
     p.add_argument("--paused", action="store_true", help="open paused (an idle window)")
     p.add_argument("--json", help="also write the app's full report here (atomically)")
@@ -63,7 +65,7 @@ def _available_mb():
     return None
 
 
-def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=False, extra=(),
+def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=False, extra=(), backend="auto",
             max_rss_mb=None, min_available_mb=None, every_s=5.0):
     """Run `o3dface app --measure` in a subprocess; returns its summary dict (the JSON line).
 
@@ -85,7 +87,7 @@ def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=F
             raise UserError("no screen (DISPLAY is not set) and Xvfb did not start: install xvfb, or run under xvfb-run -a")
         env["DISPLAY"] = display
     cmd = [sys.executable, "-m", "o3dface", "app", "--measure", str(seconds), "--report-memory", "--size", size,
-           "--renderer", renderer, *(["--synthetic"] if synthetic else []), *(["--paused"] if paused else []), *extra]
+           "--renderer", renderer, "--backend", backend, *(["--synthetic"] if synthetic else []), *(["--paused"] if paused else []), *extra]
     import tempfile
 
     watch, stopped = [], None
@@ -142,7 +144,7 @@ def main(argv=None):
     if args.seconds <= 0:
         raise UserError(f"--seconds must be > 0, got {args.seconds}")
     t0 = time.time()
-    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused,
+    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused, backend=args.backend,
                 max_rss_mb=args.max_rss_mb, min_available_mb=args.min_available_mb)
     samples = s["memory"]["samples"] or s["watch"]          # the app's own, or ours if it was stopped
     mem = memory_report([tuple(x) for x in samples], warmup_s=args.warmup)
@@ -150,7 +152,7 @@ def main(argv=None):
     if s["stopped"]:
         print(f"o3dface bench app: {s['stopped']}; memory below is from {len(samples)} samples up to then")
     what = "sample expressions (synthetic)" if args.synthetic else "sample recording, tracked live"
-    print(f"o3dface bench app: {args.seconds:.0f} s, {args.size}, renderer {s['renderer']}, {what}, "
+    print(f"o3dface bench app: {args.seconds:.0f} s, {args.size}, renderer {s['renderer']}, backend {s.get('backend')}, {what}, "
           f"targets: {', '.join(s['targets'])}{' (paused)' if args.paused else ''}")
     if s["frames_shown"] is not None:
         print(f"  frames shown {s['frames_shown']}, {s['fps']} fps (median frame interval "
