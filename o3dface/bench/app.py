@@ -9,6 +9,7 @@ warm-up and at the end, and writes everything as JSON.
 
     o3dface bench app --seconds 600                       # the 10-minute soak
     o3dface bench app --seconds 60 --renderer cpu --json out/bench-app.json
+    o3dface bench app --seconds 60 --subdivide 3           # target-a Loop-subdivided: 191k vertices
 
 Numbers: fps = 1000 / median interval between shown frames (after the first 5); growth = RSS
 at the end minus RSS at the first sample after `--warmup` seconds.
@@ -23,7 +24,30 @@ import subprocess
 import sys
 import time
 
-__all__ = ["main", "run_app"]
+from pathlib import Path
+
+__all__ = ["main", "run_app", "subdivided_target"]
+
+
+def subdivided_target(n, folder):
+    """App arguments for target-a Loop-subdivided n times, written to `folder` (a .ply and its
+    correspondences: the sample ones moved to the nearest vertices, so no fit is needed)."""
+    from dataclasses import replace
+
+    import open3d as o3d
+
+    from o3dface.bench.deform import meshes
+    from o3dface.correspondence import load_correspondences, save_correspondences
+    from o3dface.sample import correspondences_path
+
+    m = meshes(n)[-1]
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(m["V"]), o3d.utility.Vector3iVector(m["F"]))
+    ply, corr = folder / f"target-a-loop{n}.ply", folder / f"target-a-loop{n}.correspondences.json"
+    o3d.io.write_triangle_mesh(str(ply), mesh)
+    base = load_correspondences(Path(str(correspondences_path("target-a"))))
+    save_correspondences(corr, replace(base, target_vertices=m["controls"], target_identity=None, dense=None),
+                         target=(m["V"], m["F"]))
+    return ["--target", str(ply), "--correspondences", str(corr)]
 
 
 def _parser():
@@ -35,6 +59,11 @@ def _parser():
     p.add_argument("--backend", default="auto", choices=("auto", "opengl", "vulkan"),
                    help="Filament's graphics API, passed to the app (see o3dface app --help)")
     p.add_argument("--synthetic", action="store_true", help="the sample expressions, no tracking")
+    p.add_argument("--target", action="append", default=[], help="a target mesh for the app (repeatable; "
+                   "default: the two sample targets); its correspondences are fitted if it has none")
+    p.add_argument("--subdivide", type=int, default=0, metavar="N",
+                   help="instead: target-a Loop-subdivided N times (1: 12k, 2: 48k, 3: 191k vertices), "
+                        "with its sample correspondences moved to the nearest vertices")
     p.add_argument("--paused", action="store_true", help="open paused (an idle window)")
     p.add_argument("--json", help="also write the app's full report here (atomically)")
     p.add_argument("--max-rss-mb", type=float, help="stop the app early when its RSS passes this")
@@ -143,8 +172,16 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     if args.seconds <= 0:
         raise UserError(f"--seconds must be > 0, got {args.seconds}")
+    if not 0 <= args.subdivide <= 4:
+        raise UserError(f"--subdivide must be 0 to 4, got {args.subdivide}")
+    import tempfile
+
+    tmp = tempfile.TemporaryDirectory(prefix="o3dface-bench-app-")
+    extra = [a for t in args.target for a in ("--target", t)]
+    if args.subdivide:
+        extra = subdivided_target(args.subdivide, Path(tmp.name))
     t0 = time.time()
-    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused, backend=args.backend,
+    s = run_app(args.seconds, args.size, args.renderer, args.synthetic, args.paused, extra=extra, backend=args.backend,
                 max_rss_mb=args.max_rss_mb, min_available_mb=args.min_available_mb)
     samples = s["memory"]["samples"] or s["watch"]          # the app's own, or ours if it was stopped
     mem = memory_report([tuple(x) for x in samples], warmup_s=args.warmup)
