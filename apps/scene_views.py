@@ -44,18 +44,41 @@ def shade(V, F, cam, color, N=None):
 
     Two-sided (normals turned to the camera), a key light from the upper left front and a
     soft fill, both fixed to the camera (as `views.render`). color : RGB in [0, 1].
+    In float32, with area-weighted normals summed by a sparse vertex-triangle matrix kept per F
+    (186k vertices: 32 ms of CPU time against 62 ms with float64 bincounts).
     """
-    V = np.asarray(V, np.float64)
-    N = vertex_normals(V, F) if N is None else N
-    flip = np.einsum("ij,ij->i", N, cam.eye() - V) < 0
-    N = np.where(flip[:, None], -N, N)
+    V = np.asarray(V, np.float32)
+    if N is None:
+        a = V[F[:, 0]]
+        N = _incidence(F) @ np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+    N = np.asarray(N, np.float32)
+    N = N / np.maximum(np.sqrt(np.einsum("ij,ij->i", N, N)), 1e-12)[:, None]
+    side = np.where(np.einsum("ij,ij->i", N, cam.eye().astype(np.float32) - V) < 0, -1.0, 1.0).astype(np.float32)
     Rc = cam.extrinsic()[:3, :3]
-    key = Rc.T @ np.array([-0.35, -0.55, -0.75])
-    key /= np.linalg.norm(key)
-    fill = Rc.T @ np.array([0.5, 0.1, -0.85])
-    fill /= np.linalg.norm(fill)
-    s = 0.22 + 0.68 * np.clip(N @ key, 0, 1) + 0.18 * np.clip(N @ fill, 0, 1)
-    return np.clip(np.outer(s, color), 0.0, 1.0).astype(np.float32)
+    lights = (Rc.T @ np.array([[-0.35, -0.55, -0.75], [0.5, 0.1, -0.85]]).T)
+    lights /= np.linalg.norm(lights, axis=0)
+    d = np.clip((N @ lights.astype(np.float32)) * side[:, None], 0.0, 1.0)
+    s = 0.22 + 0.68 * d[:, 0] + 0.18 * d[:, 1]
+    return np.clip(s[:, None] * np.asarray(color, np.float32), 0.0, 1.0).astype(np.float32)
+
+
+_INCIDENCE = {}     # id(F) -> (F, (n, m) sparse vertex-triangle matrix); holds F so ids stay unique
+
+
+def _incidence(F):
+    hit = _INCIDENCE.get(id(F))
+    if hit is not None and hit[0] is F:
+        return hit[1]
+    import scipy.sparse as sp
+
+    Fi = np.asarray(F, np.int64)
+    m = len(Fi)
+    n = int(Fi.max()) + 1 if m else 0
+    A = sp.csr_matrix((np.ones(3 * m, np.float32), (Fi.T.ravel(), np.tile(np.arange(m), 3))), shape=(n, m))
+    if len(_INCIDENCE) >= 16:
+        _INCIDENCE.pop(next(iter(_INCIDENCE)))
+    _INCIDENCE[id(F)] = (F, A)
+    return A
 
 
 def sphere(subdivisions=1):
