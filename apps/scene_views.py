@@ -50,7 +50,7 @@ def shade(V, F, cam, color, N=None):
     V = np.asarray(V, np.float32)
     if N is None:
         a = V[F[:, 0]]
-        N = _incidence(F) @ np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
+        N = _incidence(F, len(V)) @ np.cross(V[F[:, 1]] - a, V[F[:, 2]] - a)
     N = np.asarray(N, np.float32)
     N = N / np.maximum(np.sqrt(np.einsum("ij,ij->i", N, N)), 1e-12)[:, None]
     side = np.where(np.einsum("ij,ij->i", N, cam.eye().astype(np.float32) - V) < 0, -1.0, 1.0).astype(np.float32)
@@ -62,22 +62,21 @@ def shade(V, F, cam, color, N=None):
     return np.clip(s[:, None] * np.asarray(color, np.float32), 0.0, 1.0).astype(np.float32)
 
 
-_INCIDENCE = {}     # id(F) -> (F, (n, m) sparse vertex-triangle matrix); holds F so ids stay unique
+_INCIDENCE = {}     # (id(F), n) -> (F, (n, m) sparse vertex-triangle matrix); holds F so ids stay unique
 
 
-def _incidence(F):
-    hit = _INCIDENCE.get(id(F))
+def _incidence(F, n):
+    hit = _INCIDENCE.get((id(F), n))
     if hit is not None and hit[0] is F:
         return hit[1]
     import scipy.sparse as sp
 
     Fi = np.asarray(F, np.int64)
     m = len(Fi)
-    n = int(Fi.max()) + 1 if m else 0
     A = sp.csr_matrix((np.ones(3 * m, np.float32), (Fi.T.ravel(), np.tile(np.arange(m), 3))), shape=(n, m))
     if len(_INCIDENCE) >= 16:
         _INCIDENCE.pop(next(iter(_INCIDENCE)))
-    _INCIDENCE[id(F)] = (F, A)
+    _INCIDENCE[(id(F), n)] = (F, A)
     return A
 
 
