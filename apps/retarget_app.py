@@ -27,9 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .actions import button_states, memory_report, rss_mb, wrap_status
+from .actions import memory_report
 from .files_panel import FileActions
 from .launch import ensure_screen, leave, resolve_renderer, stop_xvfb
+from .picking_actions import PickingActions
+from .playback import PlaybackLoop
 
 __all__ = ["main", "RetargetApp"]
 
@@ -128,8 +130,9 @@ def _open_player(args, UserError):
     return rec.start(), f"{Path(path).name} (tracked live)"
 
 
-class RetargetApp(FileActions):
-    """The window. model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
+class RetargetApp(PlaybackLoop, PickingActions, FileActions):
+    """The window (its frame loop in apps.playback, the picker in apps.picking_actions, the
+    Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
     def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
                  render_scale=1.0, renderer="scene", report_memory=False, on_exit=None):
@@ -288,148 +291,6 @@ class RetargetApp(FileActions):
         leave(0)
         return True
 
-    # ---- frames --------------------------------------------------------------------------
-    def _deliver(self, result):
-        """Worker thread: hand a result to the main thread."""
-        self.gui.Application.instance.post_to_main_thread(self.window, lambda: self._guard(self._apply, result))
-
-    def _guard(self, fn, *args):
-        """Run a main-thread callback; an unexpected error becomes one status line, not a dead view."""
-        try:
-            return fn(*args)
-        except Exception as exc:  # noqa: BLE001 - shown to the user and printed, never silent
-            import traceback
-
-            traceback.print_exc()
-            self._message = f"{type(exc).__name__}: {exc}"
-
-    def _tick(self):
-        p = self.player
-        n = len(p)
-        if n != self.clock.n_frames:
-            self.clock.set_available(n)
-            self.w["scrub"].set_limits(0, max(n - 1, 1))
-        if self.model.neutral is None and getattr(p, "neutral", None) is None and hasattr(p, "tracker"):
-            tr = p.tracker
-            if tr is not None and tr.neutral is not None:
-                self.model.neutral = np.asarray(tr.neutral, np.float64).copy()
-        if n:
-            i = self.clock.frame
-            key = (i, self.worker.version, id(self.model.neutral), tuple(v.version for v in self.views),
-                   tuple(v.image_size() for v in self.views))
-            if key != self._requested:
-                self._requested = key
-                self.worker.request(p.frame(i), [v.snapshot() for v in self.views])
-        now = time.perf_counter() - self._t_start
-        if self.report_memory and (not self.memory or now - self.memory[-1][0] >= self.MEMORY_EVERY_S):
-            self.memory.append((round(now, 1), round(rss_mb(), 1)))
-        if self.measure and now > self.measure:
-            self._report_measure()
-            self._shutdown()
-            leave(0)
-        if self._want_redraw:          # returning True is what reliably redraws the window here
-            self._want_redraw = False
-            return True
-        return False
-
-    def _apply(self, res):
-        """Main thread: show one FrameResult."""
-        t0 = time.perf_counter()
-        try:
-            self._current = res
-            fd = res.frame
-            shapes = [res.source if res.source is not None else self.source_view.V, *res.targets]
-            if res.images is not None:
-                for v, V, img in zip(self.views, shapes, res.images):
-                    v.show(V, img)
-            elif res.colors is not None:
-                cloud = getattr(fd, "cloud", None)
-                for k, (v, V, C) in enumerate(zip(self.views, shapes, res.colors)):
-                    v.show(V, C, cloud if k == 0 else None)
-            if getattr(fd, "color", None) is not None and fd.index != self._last_inset:
-                import open3d as o3d
-
-                self._last_inset = fd.index            # a new texture only for a new frame
-                self.inset.update_image(o3d.geometry.Image(np.ascontiguousarray(fd.color)))
-                self.inset.visible = True
-            now = time.perf_counter()
-            if self._last_shown is not None:
-                self.stats["interval"].append((now - self._last_shown) * 1e3)
-            self._last_shown = now
-            self.stats["deform"].append(res.deform_ms)
-            self.stats["render"].append(res.render_ms)
-            if self.auto_scale:
-                self._adapt_render_scale()
-            if getattr(fd, "track_ms", 0):
-                self.stats["track"].append(fd.track_ms)
-            self._update_labels(fd)
-            self._want_redraw = True
-            self.window.post_redraw()
-        finally:
-            self.stats["apply"].append((time.perf_counter() - t0) * 1e3)
-            self.worker.shown()
-        if self.state_path and time.perf_counter() - self._last_state > 0.25:
-            self._write_state()
-
-    MEMORY_EVERY_S = 5.0
-    RENDER_BUDGET_MS = 50.0     # drawing all views; the rest of a frame is the window's own redraw
-    MIN_AUTO_SCALE = 0.5        # below this, labels and markers get hard to read
-
-    def _adapt_render_scale(self):
-        """'auto' render scale: every 10 drawn frames, move the scale so that drawing the views
-        takes about RENDER_BUDGET_MS (time goes with pixels, i.e. with scale squared)."""
-        r = self.stats["render"]
-        if len(r) % 10 or len(r) < 10:
-            return
-        m = float(np.median(r[-10:]))
-        if m <= 0:
-            return
-        if m > self.RENDER_BUDGET_MS or (m < 0.5 * self.RENDER_BUDGET_MS and self.render_scale < 1.0):
-            new = self.render_scale * np.sqrt(0.9 * self.RENDER_BUDGET_MS / m)
-            new = float(np.clip(new, self.MIN_AUTO_SCALE, 1.0))
-            if abs(new - self.render_scale) > 0.05 * self.render_scale:
-                self.render_scale = new
-                for v in self.views:
-                    v.scale = new
-
-    def _update_labels(self, fd):
-        w = self.w
-        idx = getattr(fd, "index", 0)
-        w["frame_label"].text = f"frame {idx + 1} / {len(self.player)}" + (f"  {fd.reason}" if fd.reason else "")
-        w["play"].text = "Pause" if self.clock.playing else "Play"   # also after autoplay / loop end
-        if self.clock.playing:            # leave the slider alone while the user scrubs
-            w["scrub"].int_value = int(idx)
-        st = self.stats
-        med = lambda a: float(np.median(a[-30:])) if a else float("nan")   # noqa: E731
-        fps = 1e3 / med(st["interval"]) if st["interval"] else 0.0
-        w["perf"].text = (f"track {med(st['track']):.0f} ms  deform {med(st['deform']):.1f} ms  "
-                          f"draw {med(st['render']):.0f} ms  {fps:.1f} fps")
-        errs = self.model.errors() + [e for e in (self.worker.error, getattr(self.player, "error", None)) if e]
-        w["status"].text = wrap_status(self._message + ("  " if self._message and errs else "") + "; ".join(errs))
-        if self.autofit.running:
-            w["pick_hint"].text = self.autofit.progress_text
-
-    # ---- recording -----------------------------------------------------------------------
-    def _on_play(self):
-        self.w["play"].text = "Pause" if self.clock.toggle() else "Play"
-
-    def _on_step(self, k):
-        self.clock.step(k)
-        self.w["play"].text = "Play"
-
-    def _on_scrub(self, value):
-        self.clock.seek(int(value))
-
-    def _on_loop(self, on):
-        self.clock.loop = bool(on)
-
-    def _on_set_neutral(self):
-        res = self._current
-        if res is not None and res.source is not None:
-            self.model.neutral = np.asarray(res.source, np.float64).copy()
-            self._neutral_frame = res.frame.index
-            self._message = f"neutral set on frame {res.frame.index + 1}"
-
     # ---- view ----------------------------------------------------------------------------
     def _on_wireframe(self, on):
         self.source_view.set_wireframe(on)
@@ -469,139 +330,6 @@ class RetargetApp(FileActions):
         self.model.sigma = float(value)
         if self.model.method_spec()[0].startswith("rbf"):
             self.worker.rebuild()
-
-    # ---- picking -------------------------------------------------------------------------
-    @property
-    def target(self):
-        return self.model.targets[self.model.active]
-
-    def _on_target(self, text, index):
-        self.model.active = int(index)
-        self._refresh_picking()
-
-    def _on_row(self, text, is_double):
-        i = self.w["list"].selected_index
-        if 0 <= i < len(self.target.session):
-            self.target.session.select(i)
-            self._refresh_picking(keep_list=True)
-            if self.state_path:
-                self._write_state()
-
-    def _on_pick(self, view, vertex):
-        from o3dface.correspondence import CorrespondenceError
-
-        s = self.target.session
-        try:
-            if view is self.source_view:
-                s.pick_source(vertex)
-                side = "source"
-            else:
-                k = self.target_views.index(view)
-                if k != self.model.active:
-                    self.model.active = k
-                    self.w["target"].selected_index = k
-                    s = self.target.session
-                s.pick_target(vertex)
-                side = "target"
-        except CorrespondenceError as exc:
-            self._message = str(exc)
-            return
-        name = s.names[s.selected]
-        self._last_pick = {"view": view.name, "side": side, "vertex": int(vertex), "point": name,
-                           "index": int(s.selected)}
-        self._message = f"{name}: {side} vertex {vertex}"
-        if side == "target":
-            s.select_next_unpicked() if s.n_picked < len(s) else None
-        self._after_edit()
-
-    def _after_edit(self):
-        self.worker.rebuild()
-        self._refresh_picking()
-        if self.state_path:
-            self._write_state()
-
-    def _refresh_picking(self, keep_list=False):
-        from o3dface.controls import REGION_COLORS
-
-        s = self.target.session
-        c = s.c
-        mark = {"picked": "[x]", "suggested": "[?]", "unpicked": "[ ]"}
-        if not keep_list:
-            self.w["list"].set_items([f"{mark[s.status(i)]} {i + 1:02d} {c.names[i]} ({c.regions[i][0].upper()})"
-                                      for i in range(len(c))])
-            self.w["list"].selected_index = s.selected
-        self.w["progress"].text = s.progress
-        colors = np.array([REGION_COLORS[r] for r in c.regions])
-        sel = s.selected
-        self.source_view.set_markers(c.source_vertices, colors, selected=sel, labels={sel: c.names[sel]})
-        for k, (t, v) in enumerate(zip(self.model.targets, self.target_views)):
-            tc = t.session.c
-            tcol = np.array([REGION_COLORS[r] for r in tc.regions])
-            for i in t.session.suggested:
-                tcol[i] = tcol[i] * 0.45 + 0.55   # pale: a suggestion not yet accepted
-            if k == self.model.active:
-                v.set_markers(tc.target_vertices, tcol, selected=sel, labels={sel: tc.names[sel]})
-            else:
-                v.set_markers(tc.target_vertices, tcol)
-        for key, on in button_states(s, autofit_running=bool(self.autofit.running)).items():
-            self.w[key].enabled = on
-        self.w["pick_hint"].text = (self.autofit.progress_text if self.autofit.running
-                                    else f"{c.names[sel]}: click it on {self.target.name}")
-        self._want_redraw = True
-        self.window.post_redraw()
-
-    def _edit(self, fn):
-        from o3dface.correspondence import CorrespondenceError
-
-        try:
-            fn(self.target.session)
-        except (CorrespondenceError, ValueError) as exc:
-            self._message = str(exc)
-        self._after_edit()
-
-    def _on_undo(self):
-        self._edit(lambda s: self._say_step("undid", s, s.undo()))
-
-    def _on_redo(self):
-        self._edit(lambda s: self._say_step("redid", s, s.redo()))
-
-    def _say_step(self, verb, s, done):
-        self._message = f"{verb}: {s.names[s.selected]} ({s.status(s.selected)})" if done else f"nothing to {verb[:-1]}"
-
-    def _on_autofit(self):
-        """Fit the active target automatically in a worker (issue 9's fit); results arrive as
-        suggestions to accept or correct."""
-        t = self.target
-        if not self.autofit.start(t, on_done=lambda msg: self._autofit_done(t, msg),
-                                  dense=t.controls == "dense"):
-            self._message = f"Auto-fit is already running on {self.autofit.running}"
-            return
-        self._message = f"Auto-fit {t.name}: running (the picker stays usable)"
-        self._refresh_picking()
-
-    def _autofit_done(self, t, message):
-        self._message = message
-        k = self.model.targets.index(t)
-        self.target_views[k].set_axes(t.view_axes())     # the fit says where the face looks
-        self._after_edit()
-
-    def _on_clear(self):
-        self._edit(lambda s: s.clear())
-
-    def _on_clear_all(self):
-        self._edit(lambda s: s.clear_all())
-
-    def _on_suggest(self):
-        def go(s):
-            n = s.suggest()
-            self._message = f"suggested {n} points: accept or re-pick each"
-        self._edit(go)
-
-    def _on_accept(self):
-        self._edit(lambda s: (s.accept(), s.select_next_unpicked()))
-
-    def _on_accept_all(self):
-        self._edit(lambda s: s.accept_all())
 
     # ---- measuring and the test hook -----------------------------------------------------
     def summary(self):
