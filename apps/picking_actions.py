@@ -6,7 +6,7 @@ itself lives in `o3dface.correspondence.session.PickingSession`; this only wires
 and redraws the markers.
 
 The window provides `model`, `views`, `source_view`, `target_views`, `worker`, `autofit`, `w`,
-`window`, `state_path`, `_message`, `_last_pick`, `_want_redraw` and `_write_state`.
+`window`, `state_path`, `_message`, `_last_pick` and `_write_state`, `redraw_soon`.
 
 Thread role: main thread (Auto-fit's result arrives through `post_to_main_thread`).
 """
@@ -99,8 +99,7 @@ class PickingActions:
             self.w[key].enabled = on
         self.w["pick_hint"].text = (self.autofit.progress_text if self.autofit.running
                                     else f"{c.names[sel]}: click it on {self.target.name}")
-        self._want_redraw = True
-        self.window.post_redraw()
+        self.redraw_soon()
 
     def _edit(self, fn):
         from o3dface.correspondence import CorrespondenceError

@@ -67,7 +67,15 @@ class PlaybackLoop:
         if self._want_redraw:          # returning True is what reliably redraws the window here
             self._want_redraw = False
             return True
-        return False
+        # a change shows one drawn frame late on this renderer (see SETTLE_S): while nothing
+        # else redraws (paused), draw a few more frames after the last change
+        return not self.clock.playing and time.perf_counter() - self._changed_at < self.SETTLE_S
+
+    def redraw_soon(self):
+        """Main thread: something visible changed; draw it (and, paused, settle: SETTLE_S)."""
+        self._want_redraw = True
+        self._changed_at = time.perf_counter()
+        self.window.post_redraw()
 
     def _apply(self, res):
         """Main thread: show one FrameResult."""
@@ -100,8 +108,7 @@ class PlaybackLoop:
             if getattr(fd, "track_ms", 0):
                 self.stats["track"].append(fd.track_ms)
             self._update_labels(fd)
-            self._want_redraw = True
-            self.window.post_redraw()
+            self.redraw_soon()
         finally:
             self.stats["apply"].append((time.perf_counter() - t0) * 1e3)
             self.worker.shown()
@@ -109,6 +116,10 @@ class PlaybackLoop:
             self._write_state()
 
     MEMORY_EVERY_S = 5.0
+    # Measured here (Filament on software Vulkan, Xvfb): the window presents the frame drawn
+    # before the last one, so a single redraw after a change left a paused window one change
+    # behind until the pointer moved. Paused, the window keeps drawing this long after a change.
+    SETTLE_S = 0.6
     RENDER_BUDGET_MS = 50.0     # drawing all views; the rest of a frame is the window's own redraw
     MIN_AUTO_SCALE = 0.5        # below this, labels and markers get hard to read
 

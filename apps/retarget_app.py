@@ -162,6 +162,7 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
         self._saved = None
         self._neutral_frame = None
         self._want_redraw = True
+        self._changed_at = 0.0         # when something visible last changed (perf_counter)
         self._deferred = []
 
     # ---- building ------------------------------------------------------------------------
@@ -242,9 +243,11 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
         return queued
 
     def _on_tick_event(self):
-        while self._deferred:
-            fn, args = self._deferred.pop(0)
-            self._guard(fn, *args)
+        if self._deferred:
+            while self._deferred:
+                fn, args = self._deferred.pop(0)
+                self._guard(fn, *args)
+            self.redraw_soon()             # a button's label or a view changed
         return bool(self._tick())
 
     def _on_layout(self, ctx):
