@@ -1,6 +1,7 @@
 """The Files section's actions (save, load, MeshLab .pp, export, screenshot), mixed into the
 app window (apps.retarget_app.RetargetApp), which provides `target`, `model`, `player`, `out`,
-`views`, `renderer`, `gui`, `window`, `w`, `_message`, `_edit`, `_after_edit`, `_write_state`.
+`views`, `source_view`, `inset`, `renderer`, `gui`, `window`, `w`, `_message`, `_deferred`, `_edit`,
+`_after_edit`, `_write_state`, `redraw_soon`.
 
 Thread role: main thread; the sequence export runs in its own thread and crosses back through
 `post_to_main_thread`.
@@ -100,22 +101,44 @@ class FileActions:
         threading.Thread(target=work, name="o3dface-export", daemon=True).start()
 
     def _on_screenshot(self):
-        """One PNG of all views side by side, as drawn, in --out."""
+        """One PNG in --out of all views side by side, as the user sees them: Open3D's renderer
+        draws each view's picture (SceneFaceView.capture, with the next frame), the CPU path
+        keeps the pictures it showed. The colour inset is pasted where the window shows it."""
+        if self.renderer != "scene":
+            self._write_screenshot([v.last_image for v in self.views if v.last_image is not None])
+            return
+        got = {}
+
+        def one(k, img):
+            got[k] = img
+            if len(got) == len(self.views):     # inside the window's draw: write at the next tick
+                self._deferred.append((self._write_screenshot, ([got[i] for i in range(len(self.views))],)))
+                self.window.post_redraw()
+        for k, v in enumerate(self.views):
+            v.capture(lambda img, k=k: one(k, img))
+        self._message = "screenshot: drawing the views ..."
+        self.redraw_soon()
+
+    def _write_screenshot(self, imgs):
         import cv2
 
         from o3dface import atomic
 
-        if self.renderer == "scene":      # the same cameras, drawn by the CPU ray caster
-            from .views import render_snapshot
-
-            imgs = [render_snapshot(v.snapshot()) for v in self.views]
-        else:
-            imgs = [v.last_image for v in self.views if v.last_image is not None]
         if not imgs:
             return
         h = min(i.shape[0] for i in imgs)
-        strip = np.hstack([i[:h] for i in imgs])
+        strip = np.ascontiguousarray(np.hstack([i[:h] for i in imgs]))
+        inset = getattr(self, "_inset_rgb", None)
+        if self.renderer == "scene" and inset is not None and self.inset.visible:
+            f, o = self.inset.frame, self.source_view.widget.frame
+            x, y = f.x - o.x, f.y - o.y
+            if f.width > 0 and f.height > 0 and x >= 0 and y >= 0 and y + f.height <= h:
+                strip[y:y + f.height, x:x + f.width] = cv2.resize(np.asarray(inset, np.uint8), (f.width, f.height),
+                                                                  interpolation=cv2.INTER_AREA)
         path = self.out / f"screenshot-{time.strftime('%Y%m%d-%H%M%S')}.png"
         ok, png = cv2.imencode(".png", np.ascontiguousarray(strip[:, :, ::-1]))
         atomic.write_bytes(path, png.tobytes())
         self._message = f"wrote {path}"
+        self._screenshot = str(path)
+        if self.state_path:
+            self._write_state()

@@ -95,6 +95,7 @@ class PlaybackLoop:
                 import open3d as o3d
 
                 self._last_inset = fd.index            # a new texture only for a new frame
+                self._inset_rgb = fd.color             # for the screenshot
                 self.inset.update_image(o3d.geometry.Image(np.ascontiguousarray(fd.color)))
                 self.inset.visible = True
             now = time.perf_counter()

@@ -160,6 +160,8 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
         self._message = ""
         self._last_pick = None
         self._saved = None
+        self._screenshot = None        # the last screenshot written
+        self._inset_rgb = None
         self._neutral_frame = None
         self._want_redraw = True
         self._changed_at = 0.0         # when something visible last changed (perf_counter)
@@ -370,9 +372,10 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
                  "frames_shown": len(self.stats["apply"]), "available": len(self.player),
                  "active_target": self.target.name, "selected": int(s.selected),
                  "selected_name": s.names[s.selected], "progress": s.progress,
-                 "last_pick": self._last_pick, "saved": self._saved, "message": self._message,
+                 "last_pick": self._last_pick, "saved": self._saved, "screenshot": self._screenshot, "message": self._message,
                  "method": self.model.method, "views": views, "wireframe": self.source_view.wireframe,
-                 "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit")},
+                 "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
+                                                            "screenshot", "export_seq")},
                  "summary": self.summary()}
         atomic.write_json(self.state_path, state)
 

@@ -37,6 +37,7 @@ __all__ = ["shade", "SceneFaceView", "RING", "sphere"]
 
 RING = 64                 # updates kept alive until Filament has read them
 CLOUD_POINTS = 4096       # the point-cloud overlay keeps one size (update in place)
+LABEL_BASELINE_PX = 5     # the window draws a 3D label's text about this far below its point
 
 
 def shade(V, F, cam, color, N=None):
@@ -285,6 +286,36 @@ class SceneFaceView(OrbitMouse):
             P[[i for i in range(n) if i >= len(ids) or ids[i] < 0]] = V[0] if len(V) else 0.0
         self._update("markers", P.reshape(-1, 3), C.reshape(-1, 3))
         self._set_label(label)
+
+    def capture(self, done):
+        """Main thread: this view's picture as Filament draws it on screen, at the widget's size.
+
+        Filament renders it with the next frame and `done((h, w, 3) uint8 RGB)` is called then
+        (main thread, inside the window's draw: keep it short). The selected point's name is a
+        window overlay (ImGui), not part of Filament's picture: it is drawn on it here, where
+        the window draws it.
+        """
+        def got(image):
+            done(self._draw_label(np.array(image)[:, :, :3]))
+        self.widget.scene.scene.render_to_image(got)
+        self.widget.force_redraw()
+
+    def _draw_label(self, img):
+        """img (h, w, 3) uint8 with the 3D label's text where the window shows it."""
+        if self._label is None or not self._applied:
+            return img
+        import cv2
+
+        from .views import project
+
+        K, E = self.matrices()
+        uv, z = project(K, E, np.asarray(self._label.position, np.float64)[None])
+        if z[0] <= 0:
+            return img
+        x, y = int(round(uv[0, 0])), int(round(uv[0, 1] + LABEL_BASELINE_PX))
+        img = np.ascontiguousarray(img)
+        cv2.putText(img, self._applied, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 171), 1, cv2.LINE_AA)
+        return img
 
     def _set_label(self, label):
         """label : (position (3,), text) or None; moved in place while its text stays."""
