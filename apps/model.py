@@ -70,7 +70,11 @@ class TargetState:
     dense: list | None = None             # (source_vertex, target_vertex) pairs from a dense fit
     controls: str = "38"                  # "38" | "dense": what drives the rig (issue 9)
     scene: object = None                  # the whole target file (o3dface.mesh.Scene); None: a sample
+    file: Path | None = None              # the target file (None: a sample target)
+    followers: dict | None = None         # {part index: PartFollower} for the current controls
     _rig_for: object = field(default=None, repr=False)
+    _others: tuple | None = field(default=None, repr=False)
+    _follow_cache: dict = field(default_factory=dict, repr=False)
     _axes: tuple | None = field(default=None, repr=False)
 
     def view_axes(self):
@@ -109,8 +113,78 @@ class TargetState:
             self.rig_error = f"{self.name}: {exc}"
             return False
         note = set_rig_controls(rig, self.controls, self.name)
+        followers = self._followers(c)
         self.rig, self.rig_error, self._rig_for = rig, note, (c, method, tuple(sorted(options.items())), self.controls)
+        self.followers = followers
         return True
+
+    def other_parts(self):
+        """(V (q, 3) float64, F (r, 3) int64) of every part but the face, in one mesh (the
+        file's frame), or None for a one-part target."""
+        if self.scene is None or len(self.scene.parts) < 2:
+            return None
+        if self._others is None:
+            others = [p for i, p in enumerate(self.scene.parts) if i != self.scene.head_index]
+            base = np.cumsum([0] + [len(p.V) for p in others])
+            self._others = (np.concatenate([p.V for p in others]).astype(np.float64),
+                            np.concatenate([np.asarray(p.F, np.int64) + b for p, b in zip(others, base)]))
+        return self._others
+
+    def follow(self, head_V):
+        """(q, 3) the other parts (as other_parts) moved with the face head_V (n, 3) by their
+        rules (o3dface.deform.parts), at rest where a part has no follower; None for one part.
+        Worker thread (it reads `followers`, which `rebuild` swaps in one assignment)."""
+        rest = self.other_parts()
+        if rest is None:
+            return None
+        followers = self.followers
+        if not followers or head_V is self.V:
+            return rest[0]
+        out = []
+        for i, p in enumerate(self.scene.parts):
+            if i == self.scene.head_index:
+                continue
+            f = followers.get(i)
+            out.append(p.V if f is None else f(head_V))
+        return np.concatenate(out)
+
+    def _followers(self, c):
+        """{part index: PartFollower} of the parts that move with this face for the controls c
+        (as `o3dface.take.export.part_followers`; a rule's geometry kept between rebuilds: only
+        the jaw rule depends on the picks). Builder thread."""
+        if self.scene is None or len(self.scene.parts) < 2:
+            return None
+        from o3dface.deform.parts import PartError, PartFollower, default_part_rule
+
+        H, out = self.scene.head, {}
+        ids = tuple(int(i) for i in c.target_vertices)
+        for i, p in enumerate(self.scene.parts):
+            if i == self.scene.head_index:
+                continue
+            rule = self._follow_cache.get(("rule", i))
+            if rule is None:
+                rule = self._follow_cache[("rule", i)] = default_part_rule(p.name, p.V, H.V, H.F)
+            if rule == "head":
+                continue
+            key = (i, ids if rule == "jaw" else None)
+            if key not in self._follow_cache:
+                try:
+                    self._follow_cache[key] = PartFollower(rule, p.V, H.V, H.F, np.asarray(ids), list(c.names))
+                except PartError:
+                    self._follow_cache[key] = None
+            if self._follow_cache[key] is not None:
+                out[i] = self._follow_cache[key]
+        return out
+
+    @property
+    def parts(self):
+        """Names of the target file's parts (one name for a one-part file; () for a sample)."""
+        return () if self.scene is None else tuple(p.name for p in self.scene.parts)
+
+    @property
+    def part(self):
+        """Name of the part that is the face (None for a sample target)."""
+        return None if self.scene is None else self.scene.head.name
 
     def needs_rebuild(self, method, options):
         return self._rig_for != (self.session.c, method, tuple(sorted(options.items())), self.controls)
@@ -144,6 +218,7 @@ class AppModel:
         self.neutral = None
         self.active = 0
         self._build_lock = threading.Lock()
+        self._parts = {}                # {target index: {part name: TargetState}} (choose_part)
         self.build_ms = {}
 
     # ---- construction --------------------------------------------------------------------
@@ -174,9 +249,39 @@ class AppModel:
                 work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
                 t = _open_target(name, scene.head.V, scene.head.F, None, work, work if work.exists() else None,
                                  src, on_change)
-                t.forward, t.up, t.scene = forward, up, scene
+                t.forward, t.up, t.scene, t.file = forward, up, scene, Path(path)
                 out.append(t)
         return cls(out)
+
+    # ---- which part is the face ----------------------------------------------------------
+    def choose_part(self, k, part, on_change=None):
+        """Make part `part` (a name in target k's file) its face; returns one line for the user.
+
+        The target's picks, rig and view axes belong to its face part, so another part gets its
+        own TargetState: its correspondences are read from <file>.<part>.correspondences.json
+        (or its autosave) when there, else it starts unpicked (the old part's are not valid on
+        it). The state of every part chosen before is kept, so choosing a part again restores
+        it. Main thread; the rig builder picks the new state up at its next rebuild. A part file
+        that cannot be read is a CorrespondenceError (a ValueError) naming it; nothing changes.
+        """
+        t = self.targets[k]
+        if part not in t.parts:
+            raise ValueError(f"{t.name}: no part named {part!r}; parts: {', '.join(t.parts)}")
+        if part == t.part:
+            return f"{t.name}: {part!r} is already the face"
+        cache = self._parts.setdefault(k, {})
+        cache[t.part] = t
+        new = cache.get(part)
+        if new is None:
+            new = _part_target(t, part, self.source, on_change)
+            cache[part] = new
+        with self._build_lock:
+            self.targets[k] = new
+        if new.session.n_picked == 0 and not new.session.suggested:
+            return (f"{t.name}: the face is now part {part!r} ({len(new.V)} vertices); the correspondences of "
+                    f"{t.part!r} are not valid on it: pick the 38 points or press Auto-fit")
+        return f"{t.name}: the face is now part {part!r} ({new.session.progress} picked)" + \
+            (f"; {new.note}" if new.note else "")
 
     # ---- methods -------------------------------------------------------------------------
     def method_spec(self, label=None):
@@ -205,6 +310,22 @@ class AppModel:
 
     def errors(self):
         return [t.rig_error for t in self.targets if t.rig_error]
+
+
+def _part_target(t, part, src, on_change=None):
+    """A TargetState for part `part` of target t's file as its face (see AppModel.choose_part)."""
+    import copy
+
+    scene = copy.copy(t.scene)                       # the same parts, another head
+    scene.head_index = t.parts.index(part)
+    scene.how = {**scene.how, "head": "chosen"}
+    base = Path(t.file) if t.file is not None else Path(t.path)
+    work = base.with_name(f"{base.name.split('.')[0]}.{part}.correspondences.json")
+    H = scene.head
+    new = _open_target(t.name, H.V, H.F, None, work, None, src, on_change)   # CorrespondenceError: a bad file
+    new.forward, new.up, new.scene, new.file = t.forward, t.up, scene, t.file
+    new.controls = t.controls
+    return new
 
 
 def _load_head(path, part=None):
@@ -268,7 +389,7 @@ def _write_scene(path, t, seq, times):
     from o3dface.take.export import part_followers, part_frames
 
     c = t.session.c
-    followers = part_followers(t.scene, (c.target_vertices, c.names))
+    followers = part_followers(t.scene, (c.target_vertices, c.names)) if c.complete else None   # else at rest
     write_scene_glb(path, t.scene, part_frames(t.scene, lambda: iter([seq]), followers), times)
 
 

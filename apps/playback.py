@@ -89,8 +89,12 @@ class PlaybackLoop:
                     v.show(V, img)
             elif res.colors is not None:
                 cloud = getattr(fd, "cloud", None)
+                parts = [None, *(res.others or [None] * len(res.targets))]
                 for k, (v, V, C) in enumerate(zip(self.views, shapes, res.colors)):
-                    v.show(V, C, cloud if k == 0 else None)
+                    if k == 0:
+                        v.show(V, C, cloud)
+                    else:
+                        v.show(V, C, None, parts[k])
             if getattr(fd, "color", None) is not None and fd.index != self._last_inset:
                 import open3d as o3d
 

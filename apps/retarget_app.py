@@ -30,6 +30,7 @@ import numpy as np
 from .actions import memory_report
 from .files_panel import FileActions
 from .launch import ensure_screen, leave, resolve_renderer, stop_xvfb
+from .part_chooser import PartChooser
 from .picking_actions import PickingActions
 from .playback import PlaybackLoop
 
@@ -130,9 +131,9 @@ def _open_player(args, UserError):
     return rec.start(), f"{Path(path).name} (tracked live)"
 
 
-class RetargetApp(PlaybackLoop, PickingActions, FileActions):
+class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
     """The window (its frame loop in apps.playback, the picker in apps.picking_actions, the
-    Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
+    part chooser in apps.part_chooser, the Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
     def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
                  render_scale=1.0, renderer="scene", report_memory=False, on_exit=None):
@@ -202,6 +203,7 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
         self.inset = gui.ImageWidget(o3d.geometry.Image(np.zeros((90, 120, 3), np.uint8)))
         self.inset.visible = False
         win.add_child(self.inset)
+        self._build_part_choosers()
         self.panel, self.w = build_panel(gui, self, em)
         win.add_child(self.panel)
         win.set_on_layout(self._on_layout)
@@ -260,6 +262,7 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
         for k, v in enumerate(self.views):
             v.widget.frame = gui.Rect(r.x + k * vw, r.y, vw, r.height)
         self.panel.frame = gui.Rect(r.x + len(self.views) * vw, r.y, r.width - len(self.views) * vw, r.height)
+        self._layout_part_choosers(ctx)
         iw = int(min(vw * 0.45, 12 * self.em))
         self.inset.frame = gui.Rect(r.x + 4, r.y + r.height - int(iw * 0.75) - 4, iw, int(iw * 0.75))
         if not getattr(self, "_framed", False):      # frame the faces once the widgets have sizes
@@ -374,6 +377,8 @@ class RetargetApp(PlaybackLoop, PickingActions, FileActions):
                  "selected_name": s.names[s.selected], "progress": s.progress,
                  "last_pick": self._last_pick, "saved": self._saved, "screenshot": self._screenshot, "message": self._message,
                  "method": self.model.method, "views": views, "wireframe": self.source_view.wireframe,
+                 "parts": {t.name: t.part for t in self.model.targets if t.part is not None},
+                 "part_widgets": {self.model.targets[k].name: rect(cb) for k, cb in self.part_combos.items()},
                  "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
                                                             "screenshot", "export_seq")},
                  "summary": self.summary()}

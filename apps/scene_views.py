@@ -31,7 +31,7 @@ import numpy as np
 from o3dface.mesh import vertex_normals
 
 from .framing import face_axes, marker_radius
-from .views import BACKGROUND, SELECTED, OrbitCamera, OrbitMouse, Snapshot, _edges
+from .views import BACKGROUND, SELECTED, OrbitCamera, OrbitMouse, Snapshot, _edges, others_color
 
 __all__ = ["shade", "SceneFaceView", "RING", "sphere"]
 
@@ -121,6 +121,8 @@ class SceneFaceView(OrbitMouse):
         self._marker_F = MF
         self._add("markers", np.zeros((k * self._n_markers, 3)), MF, np.zeros((k * self._n_markers, 3)))
         self._cloud_on = False
+        self.others_F = None
+        self.others_n = 0
         w.set_on_mouse(self._on_mouse)
 
     # ---- geometry ------------------------------------------------------------------------
@@ -157,7 +159,23 @@ class SceneFaceView(OrbitMouse):
 
     def snapshot(self):
         return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
-                        self.markers, self.show_cloud, self.marker_radius, 1.0)
+                        self.markers, self.show_cloud, self.marker_radius, 1.0, self.others_F, self.others_n,
+                        others_color(self.color))
+
+    def set_others(self, others):
+        """others : (V (q, 3), F (r, 3)) the target's other parts at rest (one mesh, added anew:
+        its vertex count changes with the face part), moved every frame by `show`; or None."""
+        sc = self.widget.scene
+        if sc.has_geometry("others"):
+            sc.remove_geometry("others")
+        self.others_F, self.others_n = None, 0
+        if others is not None:
+            V, F = np.asarray(others[0], np.float64), np.asarray(others[1], np.int64)
+            self.others_F, self.others_n = F, len(V)
+            self._add("others", V, F, shade(V, F, self.cam, others_color(self.color)))
+            sc.show_geometry("others", not self.wireframe)
+        self.widget.force_redraw()
+        self._changed()
 
     def _changed(self):
         self.version += 1
@@ -192,6 +210,25 @@ class SceneFaceView(OrbitMouse):
         cam.look_at(c, self.cam.eye().astype(np.float32), self.cam.up().astype(np.float32))
         self.widget.force_redraw()
 
+    def set_mesh(self, V, F, axes=None):
+        """Main thread: show another rest mesh V (n, 3), F (m, 3) (another part chosen as the
+        face): the face geometry is added anew (its vertex count changes), markers are cleared
+        until the next set_markers, and the camera is reframed on it."""
+        sc = self.widget.scene
+        self.V = self.rest = np.asarray(V, np.float64)
+        self.F = np.asarray(F, np.int64)
+        self.edges = _edges(self.F)
+        self.marker_radius = marker_radius(self.V)
+        self.axes = axes if axes is not None else face_axes(self.V, self.F)
+        self.markers = (None, None, None, None)
+        for name in ("face", "wire"):
+            if sc.has_geometry(name):
+                sc.remove_geometry(name)
+        self._add("face", self.V, self.F, shade(self.V, self.F, self.cam, self.color))
+        self.set_wireframe(self.wireframe)
+        self.reset_camera()
+        self._draw_markers()
+
     def set_markers(self, ids, colors, selected=None, labels=None):
         """ids : (k,) int (-1 = none).  colors : (k, 3) in [0, 1].  selected : index or None.
         labels : {index: text} (the selected one's name)."""
@@ -213,6 +250,8 @@ class SceneFaceView(OrbitMouse):
         if sc.has_geometry("wire"):
             sc.show_geometry("wire", self.wireframe)
         sc.show_geometry("face", not self.wireframe)
+        if sc.has_geometry("others"):
+            sc.show_geometry("others", not self.wireframe)
         self.widget.force_redraw()
         self._changed()
 
@@ -226,8 +265,12 @@ class SceneFaceView(OrbitMouse):
         side *= w
         return np.stack([a - side, b - side, a + side, b + side], axis=1).reshape(-1, 3)
 
-    def show(self, V, colors=None, cloud=None):
-        """Main thread: new vertices (n, 3) and their colours (n, 3) in [0, 1] (None: shade here)."""
+    def show(self, V, colors=None, cloud=None, others=None):
+        """Main thread: new vertices (n, 3) and their colours (n, 3) in [0, 1] (None: shade here);
+        others: (positions (q, 3), colours (q, 3) or None) of the other parts, or None.
+        Vertices of another mesh (a frame deformed before set_mesh) are not shown."""
+        if len(V) != len(self.rest):
+            return
         self.V = np.asarray(V, np.float64)
         C = shade(self.V, self.F, self.cam, self.color) if colors is None else colors
         if self.wireframe:
@@ -235,6 +278,9 @@ class SceneFaceView(OrbitMouse):
             self._update("wire", P, np.tile(np.float32(self.color), (len(P), 1)))
         else:
             self._update("face", self.V, C)
+        if others is not None and self.others_n and len(others[0]) == self.others_n and not self.wireframe:
+            P, OC = others
+            self._update("others", P, shade(P, self.others_F, self.cam, others_color(self.color)) if OC is None else OC)
         self._draw_markers()
         self._show_cloud(cloud)
 

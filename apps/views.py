@@ -25,7 +25,7 @@ import numpy as np
 
 from o3dface.mesh import vertex_normals  # noqa: F401  (re-exported)
 
-__all__ = ["OrbitCamera", "OrbitMouse", "render", "render_snapshot", "project", "pick_vertex", "vertex_normals",
+__all__ = ["OrbitCamera", "OrbitMouse", "render", "render_parts", "render_snapshot", "others_color", "project", "pick_vertex", "vertex_normals",
            "FaceView", "BACKGROUND"]
 
 BACKGROUND = (33, 36, 41)
@@ -133,10 +133,11 @@ def pick_vertex(V, F, origin, direction):
     return int(tri[np.argmin(np.linalg.norm(np.asarray(V)[tri] - hit, axis=1))])
 
 
-def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=None):
+def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=None, face_ids=None):
     """Ray-cast image of a mesh. Returns rgb (h, w, 3) uint8 and z (h, w) float32 (inf = none).
 
     V : (n, 3) float.  F : (m, 3) int.  cam : OrbitCamera.  color : RGB in [0, 1].
+    face_ids : a list that gets (hit (h, w) bool, triangle ids of the hit pixels) appended.
     """
     import open3d as o3d
 
@@ -191,12 +192,42 @@ def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=Non
     fill /= np.linalg.norm(fill)
     shade_v = (0.22 + 0.68 * np.clip(N @ key, 0, 1) + 0.18 * np.clip(N @ fill, 0, 1)).astype(np.float32)
     pid = ans["primitive_ids"].numpy()[sub]
+    if face_ids is not None:
+        face_ids.append((hit, pid))
     uv = ans["primitive_uvs"].numpy()[sub]
     tri = F[pid]
     shade = ((1 - uv[:, 0] - uv[:, 1]) * shade_v[tri[:, 0]] + uv[:, 0] * shade_v[tri[:, 1]]
              + uv[:, 1] * shade_v[tri[:, 2]])
     lut = np.clip(np.outer(np.linspace(0, 1.3, 256), color) * 255, 0, 255).astype(np.uint8)
     img[hit] = lut[np.clip((shade * (255 / 1.3)).astype(np.int32), 0, 255)]
+    return img, z
+
+
+def others_color(color):
+    """The colour of a target's other parts: its own, a little greyer (the face stands out)."""
+    return tuple(float(0.75 * c + 0.25 * 0.55) for c in color)
+
+
+def render_parts(meshes, cam, w, h):
+    """Ray-cast image of several meshes, each in its own colour: meshes is a list of
+    (V (n, 3), F (m, 3), color RGB in [0, 1]); returns rgb (h, w, 3) uint8, z (h, w) float32."""
+    Vs = [np.asarray(V, np.float64) for V, _, _ in meshes]
+    base = np.cumsum([0] + [len(V) for V in Vs])
+    fbase = np.cumsum([0] + [len(F) for _, F, _ in meshes])
+    V = np.concatenate(Vs)
+    F = np.concatenate([np.asarray(F, np.int64) + b for (_, F, _), b in zip(meshes, base)])
+    ids = []
+    grey, z = render(V, F, cam, w, h, color=(1 / 1.3,) * 3, face_ids=ids)    # shade / 1.3, never clipped
+    img = grey.copy()
+    if ids:
+        hit, pid = ids[0]
+        which = np.searchsorted(fbase, pid, side="right") - 1
+        shade = grey[hit].astype(np.float32) * 1.3
+        out = np.zeros_like(shade)
+        for k, (_, _, color) in enumerate(meshes):
+            sel = which == k
+            out[sel] = shade[sel] * np.asarray(color, np.float32)
+        img[hit] = np.clip(out, 0, 255).astype(np.uint8)
     return img, z
 
 
@@ -215,16 +246,24 @@ class Snapshot:
     show_cloud: bool
     marker_radius: float
     scale: float = 1.0    # rendered pixels per screen pixel (marker and text sizes follow it)
+    others_F: np.ndarray | None = None    # (r, 3) the target's other parts (drawn, never picked)
+    others_n: int = 0                     # their vertex count
+    others_color: tuple = (0.7, 0.66, 0.62)
 
 
-def render_snapshot(s, V=None, cloud=None):
-    """(h, w, 3) uint8 picture of a Snapshot, with V (n, 3) replacing s.V when given and the
-    point cloud (p, 3) drawn when the snapshot asks for it."""
+def render_snapshot(s, V=None, cloud=None, others=None):
+    """(h, w, 3) uint8 picture of a Snapshot, with V (n, 3) replacing s.V when given, the
+    point cloud (p, 3) drawn when the snapshot asks for it, and the target's other parts
+    (others (q, 3) positions for s.others_F) drawn around the face in their own colour."""
     import cv2
 
     V = s.V if V is None else np.asarray(V, np.float64)
     w, h = s.size
-    img, z = render(V, s.F, s.cam, w, h, color=s.color, wireframe=s.wireframe, edges=s.edges)
+    if others is not None and s.others_F is not None and len(others) == s.others_n and not s.wireframe:
+        img, z = render_parts([(V, s.F, s.color), (np.asarray(others, np.float64), s.others_F, s.others_color)],
+                              s.cam, w, h)
+    else:
+        img, z = render(V, s.F, s.cam, w, h, color=s.color, wireframe=s.wireframe, edges=s.edges)
     K, E = s.cam.intrinsic(w, h), s.cam.extrinsic()
     if s.show_cloud and cloud is not None and len(cloud):
         uv, zc = project(K, E, cloud)
@@ -356,6 +395,8 @@ class FaceView(OrbitMouse):
         self._press = None
         self._last = None
         self.version = 0        # bumped on every change that needs a new picture
+        self.others_F = None
+        self.others_n = 0
         self.widget = gui.ImageWidget(o3d.geometry.Image(np.zeros((8, 8, 3), np.uint8)))
         self.widget.set_on_mouse(self._on_mouse)
 
@@ -366,7 +407,8 @@ class FaceView(OrbitMouse):
 
     def snapshot(self):
         return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
-                        self.markers, self.show_cloud, self.marker_radius, self.scale)
+                        self.markers, self.show_cloud, self.marker_radius, self.scale, self.others_F, self.others_n,
+                        others_color(self.color))
 
     def _changed(self):
         self.version += 1
@@ -377,6 +419,13 @@ class FaceView(OrbitMouse):
         self.base_distance = self.cam.distance
         self._changed()
 
+    def set_others(self, others):
+        """others : (V (q, 3), F (r, 3)) the target's other parts at rest, drawn around the face
+        (moved by the worker every frame), or None."""
+        self.others_F = None if others is None else np.asarray(others[1], np.int64)
+        self.others_n = 0 if others is None else len(others[0])
+        self._changed()
+
     def set_camera(self, cam):
         self.cam = cam
         self._changed()
@@ -384,6 +433,19 @@ class FaceView(OrbitMouse):
     def set_axes(self, axes):
         """New (right, up, forward) for the face (e.g. from a fit); the camera is reframed."""
         self.axes = axes
+        self.reset_camera()
+
+    def set_mesh(self, V, F, axes=None):
+        """Main thread: another rest mesh V (n, 3), F (m, 3) (another part chosen as the face);
+        markers cleared until the next set_markers, the camera reframed."""
+        from .framing import marker_radius
+
+        self.V = self.rest = np.asarray(V, np.float64)
+        self.F = np.asarray(F, np.int64)
+        self.edges = _edges(self.F)
+        self.marker_radius = marker_radius(self.V)
+        self.axes = axes
+        self.markers = (None, None, None, None)
         self.reset_camera()
 
     def set_markers(self, ids, colors, selected=None, labels=None):
@@ -398,9 +460,12 @@ class FaceView(OrbitMouse):
         self._changed()
 
     def show(self, V, image):
-        """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8."""
+        """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8; a
+        picture of another mesh (drawn before set_mesh) is not shown."""
         import open3d as o3d
 
+        if len(V) != len(self.rest):
+            return
         self.V = np.asarray(V, np.float64)
         self.last_image = np.ascontiguousarray(image)
         self.widget.update_image(o3d.geometry.Image(self.last_image))

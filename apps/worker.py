@@ -26,7 +26,8 @@ class FrameResult:
     targets : list of (n, 3) float64 per target.  images : list of (h, w, 3) uint8 per view
     (source first) or None (the CPU path).  colors : list of (n, 3) float32 Gouraud vertex
     colours per view (the SceneWidget path) or None.  deform_ms / render_ms : time spent on all
-    targets / drawing or shading all views."""
+    targets / drawing or shading all views.  others : per target, (positions (q, 3), colours
+    (q, 3) float32 or None) of its other parts following the face, or None (one part)."""
 
     frame: object
     source: np.ndarray | None
@@ -35,6 +36,7 @@ class FrameResult:
     images: list | None = None
     render_ms: float = 0.0
     colors: list | None = None
+    others: list | None = None
     stamp: float = field(default_factory=time.perf_counter)
 
 
@@ -123,17 +125,26 @@ class RetargetWorker:
         neutral = m.neutral
         disp = None if head is None or neutral is None else head - neutral
         t0 = time.perf_counter()
-        out = [t.deform(disp) for t in m.targets]
+        targets = list(m.targets)            # the main thread may swap one (another part chosen)
+        out = [t.deform(disp) for t in targets]
+        moved = [t.follow(V) for t, V in zip(targets, out)]
         t1 = time.perf_counter()
         images = colors = None
+        others = [None if P is None else (P, None) for P in moved]
         if snapshots is not None:
             shapes = [head if head is not None else snapshots[0].V, *out]
             if self.draw == "scene":
                 from .scene_views import shade
 
-                colors = [shade(V, s.F, s.cam, s.color) for s, V in zip(snapshots, shapes)]
+                # a view whose mesh changed since (another part chosen) gets None and skips this frame
+                colors = [shade(V, s.F, s.cam, s.color) if len(V) == len(s.V) else None
+                          for s, V in zip(snapshots, shapes)]
+                others = [None if P is None or s.others_F is None or len(P) != s.others_n
+                          else (P, shade(P, s.others_F, s.cam, s.others_color))
+                          for s, P in zip(snapshots[1:], moved)]
             else:
                 cloud = getattr(fd, "cloud", None)
-                images = [render_snapshot(s, V, cloud if k == 0 else None)
-                          for k, (s, V) in enumerate(zip(snapshots, shapes))]
-        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors)
+                parts = [None, *moved]
+                images = [render_snapshot(s, V, cloud if k == 0 else None, others=parts[k]) if len(V) == len(s.V)
+                          else None for k, (s, V) in enumerate(zip(snapshots, shapes))]
+        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors, others)
