@@ -71,6 +71,12 @@ class PlaybackLoop:
         # else redraws (paused), draw a few more frames after the last change
         return not self.clock.playing and time.perf_counter() - self._changed_at < self.SETTLE_S
 
+    def settle(self):
+        """Main thread: an input event (its own redraw is coming): paused, keep drawing for
+        SETTLE_S after it, so that what it changed inside the window (a list opening, a hover)
+        is presented too."""
+        self._changed_at = time.perf_counter()
+
     def redraw_soon(self):
         """Main thread: something visible changed; draw it (and, paused, settle: SETTLE_S)."""
         self._want_redraw = True

@@ -198,6 +198,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         self.views = [self.source_view, *self.target_views]
         for v in self.views:
             win.add_child(v.widget)
+            v.on_input = self.settle
         import open3d as o3d
 
         self.inset = gui.ImageWidget(o3d.geometry.Image(np.zeros((90, 120, 3), np.uint8)))
@@ -276,6 +277,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
     def _on_key(self, event):
         """Space play/pause, Left/Right step, Ctrl+Z undo, Ctrl+Y redo, Ctrl+S save."""
         gui = self.gui
+        self.settle()
         K = gui.KeyName
         if event.key in (K.LEFT_CONTROL, K.RIGHT_CONTROL):
             self._ctrl = event.type == gui.KeyEvent.Type.DOWN

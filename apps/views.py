@@ -323,10 +323,14 @@ class OrbitMouse:
         o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
         return pick_vertex(self.V, self.F, o, d)
 
+    on_input = None        # callable() for every mouse event (the app: settle a paused window)
+
     def _on_mouse(self, event):
         import open3d.visualization.gui as gui
 
         T = gui.MouseEvent.Type
+        if self.on_input is not None:
+            self.on_input()
         if event.type == T.BUTTON_DOWN:
             self._press = self._last = (event.x, event.y)
         elif event.type == T.DRAG and self._last is not None:
