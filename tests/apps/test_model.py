@@ -57,3 +57,64 @@ def test_a_multi_part_target_exports_as_the_whole_character(tmp_path):
     assert [p.name for p in g.parts] == [p.name for p in t.scene.parts]
     animated = {x["name"] for x in doc["meshes"] if any("targets" in q for q in x["primitives"])}
     assert {"face", "gums_and_tongue"} <= animated and "eyeball_left" not in animated
+
+
+def _character(tmp_path):
+    import shutil
+
+    assets = Path(__file__).parents[1] / "assets"
+    for f in ("ict_character.glb", "ict_character.correspondences.json"):
+        shutil.copy(assets / f, tmp_path / f)
+    return AppModel.from_args([str(tmp_path / "ict_character.glb")], [str(tmp_path / "ict_character.correspondences.json")],
+                              picks_dir=tmp_path)
+
+
+def test_choosing_another_part_as_the_face_gives_it_its_own_picks(tmp_path):
+    import pytest
+
+    m = _character(tmp_path)
+    face = m.targets[0]
+    assert face.part == "face" and len(face.parts) == 17 and face.session.progress == "38 / 38"
+    line = m.choose_part(0, "mouth_socket")
+    t = m.targets[0]
+    assert line == ("ict_character: the face is now part 'mouth_socket' (2120 vertices); the correspondences of "
+                    "'face' are not valid on it: pick the 38 points or press Auto-fit")
+    assert t is not face and t.part == "mouth_socket" and t.name == face.name
+    assert len(t.V) == len(face.scene.part("mouth_socket").V) and t.session.n_picked == 0
+    assert t.path == tmp_path / "ict_character.mouth_socket.correspondences.json"
+    assert face.scene.head.name == "face"                    # the first part's scene is untouched
+    t.session.pick_target(5)
+    assert m.rebuild_rigs() == {} and m.errors() == ["ict_character: 1 / 38 picked: retargeting waits for all 38"]
+    assert m.choose_part(0, "face") == "ict_character: the face is now part 'face' (38 / 38 picked)"
+    assert m.targets[0] is face
+    m.choose_part(0, "mouth_socket")
+    assert m.targets[0] is t and t.session.c.target_vertices[t.session.selected] == 5     # kept
+    assert m.choose_part(0, "mouth_socket") == "ict_character: 'mouth_socket' is already the face"
+    with pytest.raises(ValueError, match="no part named 'nose'; parts: face, head_and_neck, mouth_socket"):
+        m.choose_part(0, "nose")
+
+
+def test_the_other_parts_follow_the_face(tmp_path):
+    m = _character(tmp_path)
+    t = m.targets[0]
+    V, F = t.other_parts()
+    others = [p for p in t.scene.parts if p.name != "face"]
+    assert V.shape == (sum(len(p.V) for p in others), 3) and F.max() == len(V) - 1
+    assert t.follow(t.V) is V                               # no rig yet: at rest
+    m.rebuild_rigs()
+    assert t.rig is not None and {t.scene.parts[i].name for i in t.followers} == \
+        {"gums_and_tongue", "eyelashes_left", "eyelashes_right"}
+    src = m.source[0]
+    jaw = np.zeros_like(src)
+    jaw[[14, 17, 152, 199, 400, 176], 1] = -8.0             # lower lip, chin and jaw down (mm)
+    moved = t.follow(t.deform(jaw))
+    k = [p.name for p in others].index("gums_and_tongue")
+    lo = sum(len(p.V) for p in others[:k])
+    gums = slice(lo, lo + len(others[k].V))
+    assert np.abs(moved[gums] - V[gums]).max() > 1e-3        # metres: the jaw opened by millimetres
+    rest = np.ones(len(V), bool)
+    rest[gums] = False
+    for name in ("eyelashes_left", "eyelashes_right"):
+        j = [p.name for p in others].index(name)
+        rest[sum(len(p.V) for p in others[:j]): sum(len(p.V) for p in others[:j + 1])] = False
+    assert np.array_equal(moved[rest], V[rest])             # the eyes, teeth and head stay

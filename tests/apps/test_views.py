@@ -73,3 +73,27 @@ def test_snapshot_draws_markers_in_colour_and_the_selected_in_yellow(face):
     s2 = Snapshot(*[getattr(s, f) for f in ("V", "F", "edges", "cam", "size", "color", "wireframe")],
                   (s.markers[0], s.markers[1], 0, {0: "nose_tip"}), False, 2.5)
     assert tuple(render_snapshot(s2)[int(round(y)), int(round(x))]) == SELECTED
+
+
+def test_other_parts_are_drawn_in_their_colour_around_the_face(face):
+    from apps.views import render_parts
+
+    V, F = face
+    w, h = 200, 260
+    cam = OrbitCamera.framing(V, w / h)
+    alone, z = render(V, F, cam, w, h, color=(0.8, 0.7, 0.6))
+    one, z1 = render_parts([(V, F, (0.8, 0.7, 0.6))], cam, w, h)
+    assert np.array_equal(np.isfinite(z), np.isfinite(z1)) and np.abs(alone.astype(int) - one).max() <= 2
+    # a blue plate behind the face, larger than it: blue around the face, the face unchanged
+    lo, hi = V.min(0), V.max(0)
+    c = (lo + hi) / 2
+    back = lo[2] - 5.0
+    P = np.array([[lo[0] - 40, lo[1] - 40, back], [hi[0] + 40, lo[1] - 40, back], [hi[0] + 40, hi[1] + 40, back],
+                  [lo[0] - 40, hi[1] + 40, back]])
+    both, z2 = render_parts([(V, F, (0.8, 0.7, 0.6)), (P, np.array([[0, 1, 2], [0, 2, 3]]), (0.1, 0.2, 0.9))], cam, w, h)
+    face_px = np.isfinite(z)
+    assert np.abs(both[face_px].astype(int) - alone[face_px]).max() <= 2
+    plate = np.isfinite(z2) & ~face_px
+    assert plate.mean() > 0.2 and (both[plate][:, 2] > both[plate][:, 0] + 30).all()
+    uv, _ = project(cam.intrinsic(w, h), cam.extrinsic(), c[None])
+    assert face_px[int(uv[0, 1]), int(uv[0, 0])]

@@ -124,3 +124,21 @@ def test_scene_mode_shades_each_view_on_the_cpu(model):
     assert res.colors[1][front].sum() > np.percentile(res.colors[1].sum(axis=1), 50)
     with pytest.raises(ValueError, match="unknown draw mode 'gl'; known: cpu, scene"):
         RetargetWorker(m, deliver=None, draw="gl")
+
+
+@pytest.mark.parametrize("draw", ["scene", "cpu"])
+def test_a_view_whose_mesh_changed_skips_a_frame_deformed_for_the_old_one(model, draw):
+    """Another part chosen while a frame was being deformed: that view gets nothing to show
+    (not an error), the others their frame."""
+    from apps.views import OrbitCamera, Snapshot
+
+    m, src = model
+    m.rebuild_rigs()
+    meshes = [m.source, *[(t.V, t.F) for t in m.targets]]
+    meshes[2] = (meshes[2][0][:-10], meshes[2][1][(meshes[2][1] < len(meshes[2][0]) - 10).all(axis=1)])
+    snaps = [Snapshot(V, F, None, OrbitCamera.framing(V, 0.6), (60, 100), (0.8, 0.7, 0.6), False,
+                      (None, None, None, None), False, 3.0) for V, F in meshes]
+    res = RetargetWorker(m, deliver=None, draw=draw).compute(src.frame(25), snaps)
+    pictures = res.colors if draw == "scene" else res.images
+    assert [p is None for p in pictures] == [False, False, True]
+    assert res.others == [None, None]                      # the sample targets have one part
