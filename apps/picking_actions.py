@@ -132,8 +132,11 @@ class PickingActions:
 
     def _autofit_done(self, t, message):
         self._message = message
-        k = self.model.targets.index(t)
-        self.target_views[k].set_axes(t.view_axes())     # the fit says where the face looks
+        if t not in self.model.targets:                  # another part was chosen as the face meanwhile
+            self._message = f"{message} (for part {t.part!r}: shown when it is the face again)"
+        else:
+            k = self.model.targets.index(t)
+            self.target_views[k].set_axes(t.view_axes())     # the fit says where the face looks
         self._after_edit()
 
     def _on_clear(self):
