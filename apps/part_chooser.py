@@ -34,6 +34,8 @@ class PartChooser:
             for name in t.parts:
                 cb.add_item(name)
             cb.selected_text = t.part
+            cb.background_color = gui.Color(0, 0, 0, 0)      # no band under it over the view
+            cb.tooltip = "the part that is the face (picked and deformed); the others follow it"
             cb.set_on_selection_changed(self.later(lambda text, index, k=k: self._on_part(k, text)))
             self.window.add_child(cb)
             self.part_combos[k] = cb
