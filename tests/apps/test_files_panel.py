@@ -30,17 +30,25 @@ def _read_rgb(path):
     return cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1].astype(np.int32)
 
 
-@pytest.mark.parametrize("renderer", ["scene", "cpu"])
+@pytest.mark.parametrize("renderer", ["scene", "cpu", pytest.param("recording", marks=pytest.mark.slow)])
 def test_screenshot_writes_what_the_window_shows(display, tmp_path, renderer):
+    """renderer "recording": Open3D's renderer on the sample recording, tracked: the colour
+    inset over the source view is in the PNG where the window shows it (the sample recording
+    is made on first use, about a minute, and cached)."""
     state = tmp_path / "state.json"
     env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
-           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    if renderer == "recording":
+        source = ["--renderer", "scene"]
+    else:
+        env["O3DFACE_CACHE"] = str(tmp_path / "cache")
+        source = ["--synthetic", "--renderer", renderer, "--render-scale", "1"]
     log = open(tmp_path / "app.log", "w")
-    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
-                            "--renderer", renderer, "--render-scale", "1", "--out", str(tmp_path / "out"),
-                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", *source, "--paused", "--size", "1280x800",
+                            "--out", str(tmp_path / "out"), "--picks-dir", str(tmp_path / "picks")],
+                           env=env, cwd=tmp_path, stdout=log, stderr=log)
     try:
-        _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
+        _wait(state, lambda s: s["frames_shown"] >= 1, 300, "the first frame")
         origin = _window_origin(display)
         time.sleep(3.0)
         s = _on_screen(_state(state), origin)
@@ -64,6 +72,11 @@ def test_screenshot_writes_what_the_window_shows(display, tmp_path, renderer):
             # measured: Filament's picture 0-0.3% (the label's font), the CPU path's own 0%; the
             # CPU ray caster's picture that the scene path used to write: 76% of the source view
             assert differ < 0.01, f"{name}: {differ:.2%} of the screenshot's pixels differ from the window"
+        if renderer == "recording":       # the colour inset, lower left of the source view
+            x, y, w, h = rects[0]
+            corner = (slice(h - 40, h - 10), slice(10, 60))
+            assert png[corner].std() > 10, "no colour inset in the screenshot"
+            assert np.abs(png[corner] - screen[y:y + h, x:x + w][corner]).mean() < 8
         assert app.poll() is None, "the app died"
     finally:
         _stop(app, log)
