@@ -90,12 +90,12 @@ class PlaybackLoop:
             self._current = res
             fd = res.frame
             shapes = [res.source if res.source is not None else self.source_view.V, *res.targets]
+            parts = [None, *(res.others or [None] * len(res.targets))]
             if res.images is not None:
-                for v, V, img in zip(self.views, shapes, res.images):
-                    v.show(V, img)
+                for v, V, img, o in zip(self.views, shapes, res.images, parts):
+                    v.show(V, img, None if o is None else o[0])
             elif res.colors is not None:
                 cloud = getattr(fd, "cloud", None)
-                parts = [None, *(res.others or [None] * len(res.targets))]
                 for k, (v, V, C) in enumerate(zip(self.views, shapes, res.colors)):
                     if k == 0:
                         v.show(V, C, cloud)

@@ -123,6 +123,7 @@ class SceneFaceView(OrbitMouse):
         self._cloud_on = False
         self.others_F = None
         self.others_n = 0
+        self.others_P = None           # (q, 3) their positions as last shown (picking)
         w.set_on_mouse(self._on_mouse)
 
     # ---- geometry ------------------------------------------------------------------------
@@ -171,7 +172,7 @@ class SceneFaceView(OrbitMouse):
         self.others_F, self.others_n = None, 0
         if others is not None:
             V, F = np.asarray(others[0], np.float64), np.asarray(others[1], np.int64)
-            self.others_F, self.others_n = F, len(V)
+            self.others_F, self.others_n, self.others_P = F, len(V), V
             self._add("others", V, F, shade(V, F, self.cam, others_color(self.color)))
             sc.show_geometry("others", not self.wireframe)
         self.widget.force_redraw()
@@ -280,6 +281,7 @@ class SceneFaceView(OrbitMouse):
             self._update("face", self.V, C)
         if others is not None and self.others_n and len(others[0]) == self.others_n and not self.wireframe:
             P, OC = others
+            self.others_P = P
             self._update("others", P, shade(P, self.others_F, self.cam, others_color(self.color)) if OC is None else OC)
         self._draw_markers()
         self._show_cloud(cloud)

@@ -117,16 +117,21 @@ def project(K, E, P):
     return uv - 0.5, z
 
 
-def pick_vertex(V, F, origin, direction):
-    """Vertex id (int) nearest the first hit of a ray on mesh (V (n,3), F (m,3)), or None."""
+def pick_vertex(V, F, origin, direction, occluders=None):
+    """Vertex id (int) nearest the first hit of a ray on mesh (V (n,3), F (m,3)), or None.
+
+    occluders : (P (q, 3), G (r, 3)) other geometry drawn with the mesh (a target's other
+    parts): a ray that hits it first picks nothing (the user clicked what is in front)."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(np.asarray(V, np.float32), np.asarray(F, np.uint32))
+    mine = scene.add_triangles(np.asarray(V, np.float32), np.asarray(F, np.uint32))
+    if occluders is not None and len(occluders[1]):
+        scene.add_triangles(np.asarray(occluders[0], np.float32), np.asarray(occluders[1], np.uint32))
     rays = o3d.core.Tensor(np.r_[origin, direction][None].astype(np.float32))
     ans = scene.cast_rays(rays)
     t = float(ans["t_hit"].numpy()[0])
-    if not np.isfinite(t):
+    if not np.isfinite(t) or int(ans["geometry_ids"].numpy()[0]) != mine:
         return None
     tri = np.asarray(F)[int(ans["primitive_ids"].numpy()[0])]
     hit = np.asarray(origin) + t * np.asarray(direction)
@@ -321,7 +326,9 @@ class OrbitMouse:
         """Vertex under window pixel (x, y), or None."""
         f = self.widget.frame
         o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
-        return pick_vertex(self.V, self.F, o, d)
+        P = self.others_P
+        occ = None if P is None or self.others_F is None or len(P) != self.others_n else (P, self.others_F)
+        return pick_vertex(self.V, self.F, o, d, occ)
 
     on_input = None        # callable() for every mouse event (the app: settle a paused window)
 
@@ -401,6 +408,7 @@ class FaceView(OrbitMouse):
         self.version = 0        # bumped on every change that needs a new picture
         self.others_F = None
         self.others_n = 0
+        self.others_P = None           # (q, 3) their positions as last shown (picking)
         self.widget = gui.ImageWidget(o3d.geometry.Image(np.zeros((8, 8, 3), np.uint8)))
         self.widget.set_on_mouse(self._on_mouse)
 
@@ -428,6 +436,7 @@ class FaceView(OrbitMouse):
         (moved by the worker every frame), or None."""
         self.others_F = None if others is None else np.asarray(others[1], np.int64)
         self.others_n = 0 if others is None else len(others[0])
+        self.others_P = None if others is None else np.asarray(others[0], np.float64)
         self._changed()
 
     def set_camera(self, cam):
@@ -463,13 +472,15 @@ class FaceView(OrbitMouse):
         self.wireframe = bool(on)
         self._changed()
 
-    def show(self, V, image):
-        """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8; a
-        picture of another mesh (drawn before set_mesh) is not shown."""
+    def show(self, V, image, others=None):
+        """Main thread: the vertices that were drawn and their picture (h, w, 3) uint8, and the
+        other parts' positions (q, 3) drawn with them (for picking) or None; a picture of
+        another mesh (drawn before set_mesh) is not shown."""
         import open3d as o3d
 
         if len(V) != len(self.rest):
             return
+        self.others_P = others
         self.V = np.asarray(V, np.float64)
         self.last_image = np.ascontiguousarray(image)
         self.widget.update_image(o3d.geometry.Image(self.last_image))

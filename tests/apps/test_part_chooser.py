@@ -114,6 +114,25 @@ def test_choosing_another_part_as_the_face(display, tmp_path, renderer):
         x, y, w, h = view
         assert (neck[y + h // 3: y + h // 2, x + w // 3: x + 2 * w // 3].sum(axis=2) > 150).mean() > 0.9
 
+        # a click on the face part (drawn, not the face now) picks nothing; one on the neck picks
+        from o3dface.mesh import load_scene
+        from test_retarget_app import _project
+
+        g0 = load_scene(tmp_path / "ict_character.glb")
+        s = _on_screen(_state(state), origin)
+        tv = s["views"]["ict_character"]
+        nose = g0.parts[0].V[np.argmax(g0.parts[0].V[:, 2])]
+        _click(display, *_project(tv, nose[None])[0])
+        time.sleep(2.0)
+        assert _state(state)["last_pick"] is None, "a click on the face part picked the head and neck behind it"
+        hn = g0.part("head_and_neck").V
+        low = hn[hn[:, 1] < np.percentile(hn[:, 1], 15)]
+        front = low[np.argmax(low[:, 2])] + [0, 0.01, 0]       # the front of the neck, a little up
+        at = _project(tv, front[None])[0]
+        _click(display, *at)
+        s = _wait(state, lambda s: (s["last_pick"] or {}).get("side") == "target", 20, "the neck pick")
+        assert np.linalg.norm(_project(tv, hn[s["last_pick"]["vertex"]][None])[0] - at) < 8
+
         # 3. play: the new face moves; then export the sequence
         s = _on_screen(_state(state), origin)
         px, py, pw, ph = s["widgets"]["play"]
@@ -127,7 +146,6 @@ def test_choosing_another_part_as_the_face(display, tmp_path, renderer):
         ex, ey, ew, eh = s["widgets"]["export_seq"]
         _click(display, ex + ew / 2, ey + eh / 2)
         s = _wait(state, lambda s: s["message"].startswith("exported"), 120, "the export")
-        from o3dface.mesh import load_scene
 
         g = load_scene(tmp_path / "out" / "ict_character.glb")
         doc = g.extra["document"]

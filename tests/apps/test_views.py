@@ -97,3 +97,18 @@ def test_other_parts_are_drawn_in_their_colour_around_the_face(face):
     assert plate.mean() > 0.2 and (both[plate][:, 2] > both[plate][:, 0] + 30).all()
     uv, _ = project(cam.intrinsic(w, h), cam.extrinsic(), c[None])
     assert face_px[int(uv[0, 1]), int(uv[0, 0])]
+
+
+def test_a_click_on_another_part_in_front_picks_nothing(face):
+    V, F = face
+    cam = OrbitCamera.framing(V, 1.0)
+    nose = int(np.argmax(V[:, 2]))
+    uv, _ = project(cam.intrinsic(400, 400), cam.extrinsic(), V[nose][None])
+    ray = cam.ray(*np.round(uv[0]).astype(int), 400, 400)
+    assert np.linalg.norm(V[pick_vertex(V, F, *ray)] - V[nose]) < 3.0
+    # a small plate in front of the nose (like an eyelash before an eye): the click is on it
+    c = V[nose] + np.array([0, 0, 5.0])
+    P = c + np.array([[-3, -3, 0], [3, -3, 0], [3, 3, 0], [-3, 3, 0.0]])
+    G = np.array([[0, 1, 2], [0, 2, 3]])
+    assert pick_vertex(V, F, *ray, occluders=(P, G)) is None
+    assert pick_vertex(V, F, *ray, occluders=(P - [0, 0, 40.0], G)) is not None     # behind the face
