@@ -75,7 +75,7 @@ def synthetic_parts(V, controls):
     return parts
 
 
-def _draw(ax, meshes, R):
+def _draw(ax, meshes, R, edges=False):
     from matplotlib.collections import PolyCollection
 
     polys, cols, depth = [], [], []
@@ -91,7 +91,8 @@ def _draw(ax, meshes, R):
         depth.append(T[:, :, 2].mean(axis=1))
     polys, cols, depth = np.concatenate(polys), np.concatenate(cols), np.concatenate(depth)
     order = np.argsort(depth)
-    ax.add_collection(PolyCollection(polys[order], facecolors=cols[order], edgecolors="none", antialiased=False))
+    ax.add_collection(PolyCollection(polys[order], facecolors=cols[order], antialiased=False,
+                                     edgecolors=(0.2, 0.15, 0.1, 0.5) if edges else "none", linewidths=0.3))
     allp = polys.reshape(-1, 2)
     ax.set_xlim(allp[:, 0].min(), allp[:, 0].max())
     ax.set_ylim(allp[:, 1].min(), allp[:, 1].max())

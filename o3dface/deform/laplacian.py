@@ -34,7 +34,11 @@ with the expression) holding it is worse than the baseline (measured), so it is 
 vertex farther along the surface from the nearest control than the fade end, so the motion
 decays to rest over a distance set by the face itself, on heads, busts and masks alike.
 `mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
-bridge the lips, so a stitched or touching mouth opens.
+bridge the lips, so a stitched or touching mouth opens. weights='uniform' without it is refused
+where the lips are joined (triangles bridge them, found from the control names): each bridge
+pulls a lip vertex as hard as any other edge, so the lower lip hangs on the upper one and its
+triangles turn over as the jaw opens (on MediaPipe's 468-vertex face, lips closed over: 12
+turned, more than the nearest-control baseline's 9, measured; with the cut: 0).
 
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
@@ -186,6 +190,8 @@ class LaplacianDeformer(LinearDeformer):
         surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
         t_surface = time.perf_counter() - t0
         Fc = surf.F_cut
+        if weights == "uniform" and surf.mouth is None:
+            _check_lips_open(self.name, V, F, controls, options.get("control_names"))
 
         t0 = time.perf_counter()
         L = laplacian_matrix(V, Fc, weights)
@@ -281,6 +287,22 @@ def spd_solver(A, name="laplacian"):
     except RuntimeError as exc:
         raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
     return lu.solve, "superlu"
+
+
+def _check_lips_open(name, V, F, controls, control_names=None):
+    """Refuse uniform weights on lips that are joined (see the module docstring); nothing to
+    check where the control names do not give the mouth."""
+    from .mouth import Mouth, mouth_controls
+
+    ids = mouth_controls(controls, control_names)
+    if ids is None:
+        return
+    bridges = int(Mouth(V, F, ids).cut_triangles(F).sum())
+    if bridges:
+        raise DeformError(f"{name}: weights='uniform' on lips that are joined ({bridges} triangles bridge them) "
+                          "holds the lower lip to the upper one, and lip triangles turn over as the jaw opens "
+                          "(worse than the nearest-control baseline on MediaPipe's face, measured); use "
+                          "mouth='auto' to cut the lips apart, or weights='convex'")
 
 
 def _check_boundary_far(name, V, F, controls, rim):

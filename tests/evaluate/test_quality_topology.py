@@ -24,7 +24,7 @@ def geos(topo):
 
 
 def test_topologies(topo):
-    face, mask, closed, head = (topo[k].target for k in TOPOLOGIES)
+    face, mask, closed, head = (topo[k].target for k in ("face", "mask", "closed-mouth", "head"))
     assert face.name == "target-a" and mask.name == "target-a/mask" and head.name == "target-a/head"
     # the mask's rim runs through the face: within the crop reach of a control, everywhere
     rim = boundary_vertices(mask.F, len(mask.V))
@@ -65,16 +65,27 @@ def test_figures(topo, geos):
     assert frame_figures(geo.figures, head.V, flip, flip)["turned"] == 0
 
 
-def test_every_method_beats_the_baseline_on_every_topology(topo, geos):
-    cases = [q.true_target_cases(T.target, T.controls, ["surprise", "happy"]) for T in topo.values()]
-    rows, _, failed = q.evaluate(cases, {g.name: g for g in geos.values()})
-    assert failed == []
+@pytest.mark.parametrize("name", ["target-a", "target-b"])
+def test_every_method_beats_the_baseline_on_every_topology(name):
+    """Both identities, all six expressions (uniform weights lost on MediaPipe's face only on
+    target-b's jaw-open before they were refused there)."""
+    topo = {k: load_topology(name, k) for k in TOPOLOGIES}
+    geos = {T.target.name: q.TargetGeometry.build(T.target.name, T.target.V, T.target.F, T.target.regions, T.controls)
+            for T in topo.values()}
+    cases = [q.true_target_cases(T.target, T.controls) for T in topo.values()]
+    rows, _, failed = q.evaluate(cases, geos)
+    # uniform weights are refused on joined lips (the stitched mouth, MediaPipe's closed-over one)
+    refused = {(target, label) for target, label, _ in failed}
+    assert refused == {(f"{name}/closed-mouth", "laplacian uniform"), (f"{name}/mediapipe", "laplacian uniform")}
+    assert all("use mouth='auto'" in msg for _, _, msg in failed)
     for k, T in topo.items():
         s = {r["method"]: r for r in q.summarize([r for r in rows if r["target"] == T.target.name])}
         for label, _, _ in q.METHODS:
+            if (T.target.name, label) in refused:
+                continue
             for m in ("err_mean", "err_p95", "turned"):
                 assert s[label][m] < s["nearest"][m], (k, label, m)
-    head = {r["method"]: r for r in q.summarize([r for r in rows if r["target"] == "target-a/head"])}
+    head = {r["method"]: r for r in q.summarize([r for r in rows if r["target"] == f"{name}/head"])}
     assert head["rbf (paper)"]["back_pct"] > 3 and head["laplacian convex"]["back_pct"] < 1
     assert head["laplacian convex"]["lip_follow_pct"] < 35
 
@@ -151,3 +162,90 @@ def test_a_zero_area_triangle_is_never_counted_as_turned():
     sets = FigureSets(F, np.array([0, 1]), e, e, e, 1.0)
     assert list(turned_triangles(sets, V, V * [1, -1, 1], V)) == [0]
     assert list(turned_triangles(sets, V, V, V)) == []
+
+
+def _derive_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "derive_mediapipe_topology.py"
+    spec = importlib.util.spec_from_file_location("derive_mediapipe_topology", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name", ["target-a", "target-b"])
+def test_mediapipe_topology(name):
+    """MediaPipe's canonical face on the sample target: its own triangles, every vertex on the
+    target's surface, the truth the target's own interpolated, controls at the preset's own
+    MediaPipe vertices, lips on their own lips and (nearly) no folds."""
+    from importlib import resources
+
+    import open3d as o3d
+
+    from o3dface.controls import source_vertices
+    from o3dface.deform.mouth import Mouth, mouth_controls
+    from o3dface.evaluate.quality.topology import MEDIAPIPE
+    from o3dface.sample import load_target
+    from o3dface.tracking import canonical_mesh
+
+    T = load_topology(name, "mediapipe")
+    mp, ict = T.target, load_target(name)
+    assert mp.name == f"{name}/mediapipe" and mp.V.shape == (468, 3) and mp.deltas.shape == (53, 468, 3)
+    assert np.array_equal(mp.F, canonical_mesh()[1])
+    assert np.array_equal(T.controls, source_vertices()) and len(set(T.controls.tolist())) == 38
+    # the neutral lies on the target's surface
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(ict.V.astype(np.float32), ict.F.astype(np.uint32))
+    assert scene.compute_distance(mp.V.astype(np.float32)).numpy().max() < 1e-3
+    # the truth: the target's own expression at the same surface points (interpolated)
+    with np.load(str(resources.files("o3dface").joinpath("data", f"{MEDIAPIPE[name]}.npz"))) as d:
+        corners, bary = ict.F[d["anchor_triangles"]], d["anchor_barycentric"]
+    assert np.allclose(bary.sum(axis=1), 1) and bary.min() >= -1e-6
+    assert np.abs(mp.V - np.einsum("nk,nkc->nc", bary, ict.V[corners])).max() < 1e-9
+    for expr in ("surprise", "happy"):
+        truth = np.einsum("nk,nkc->nc", bary, ict.expression(expr)[corners])
+        assert np.abs(mp.expression(expr) - truth).max() < 2e-3
+        assert np.abs(mp.expression(expr) - mp.V).max() > 5
+    # the controls near the sample's hand picks (the fit: ~3-4 mm median)
+    picks = ict.V[load_topology(name, "face").controls]
+    gap = np.linalg.norm(mp.V[T.controls] - picks, axis=1)
+    assert np.median(gap) < 3.5 and gap.max() < 11   # the farthest: the inner lower lip, on the slit's rim
+    # lips where they belong: MediaPipe's upper inner lip on the target's upper lip, lower on lower
+    sides = Mouth(ict.V, ict.F, mouth_controls(load_topology(name, "face").controls)).sides
+    side = np.einsum("nk,nk->n", bary, sides[corners])
+    mod = _derive_script()
+    assert (side[list(mod.UPPER)] >= 0).all() and (side[list(mod.LOWER)] <= 0).all()
+    assert side[13] > 0.5 and side[14] < -0.5
+    # a plausible wrap: at most one fold (target-a's: a sub-millimetre sliver at a mouth corner)
+    Vc, _ = canonical_mesh()
+    assert len(mod.folds(ict, mp.V, mp.F, Vc)) <= (1 if name == "target-a" else 0)
+
+
+def test_mediapipe_folds_are_found():
+    """The derivation's fold count sees a wrap turned inside out, and a vertex pushed across its
+    neighbours."""
+    from o3dface.sample import load_target
+    from o3dface.tracking import canonical_mesh
+
+    mod = _derive_script()
+    T, ict = load_topology("target-b", "mediapipe"), load_target("target-b")
+    Vc, Fc = canonical_mesh()
+    assert len(mod.folds(ict, T.target.V, Fc, Vc)) == 0
+    assert len(mod.folds(ict, T.target.V, Fc[:, ::-1], Vc)) > 0.9 * len(Fc)
+    W = T.target.V.copy()
+    W[4] += 3 * (W[1] - W[4])    # the nose tip pushed past a neighbour
+    assert len(mod.folds(ict, W, Fc, Vc)) > 0
+
+
+def test_mediapipe_with_dense_controls_is_skipped(tmp_path, capsys):
+    from o3dface import cli
+
+    rc = cli.main(["evaluate", "quality", "--targets", "target-a", "--topology", "face", "mediapipe", "--controls",
+                   "468", "--expressions", "happy", "--sources", "true-target", "--methods", "laplacian convex",
+                   "--no-plots", "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "## topology face" in out and "## topology mediapipe" not in out
+    assert "mediapipe: skipped with --controls 468" in err

@@ -24,6 +24,7 @@ pytestmark = pytest.mark.skipif(not (SHARED / "ict-facekit" / "ict_facekit.npz")
     ("derive_performer.py", ["performer.npz", "mediapipe/face_landmark.tflite",
                              "mediapipe/face_detection_short_range.tflite", "mediapipe/canonical_face_model.obj"]),
     ("derive_head_sample.py", ["head-a.npz", "head-b.npz"]),
+    ("derive_mediapipe_topology.py", ["mediapipe-a.npz", "mediapipe-b.npz"]),
 ])
 def test_scripts_reproduce_the_shipped_files_byte_for_byte(tmp_path, script, outputs):
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--shared", str(SHARED), "--out", str(tmp_path)],

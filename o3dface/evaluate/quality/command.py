@@ -21,7 +21,8 @@ def _parser():
                     help="sample targets (with ground truth): target-a, target-b")
     ap.add_argument("--topology", nargs="+", default=["face"], choices=TOPOLOGIES + ("all",),
                     help="face (the sample as shipped, default), mask (cropped tight), closed-mouth (lips "
-                         "stitched shut), head (whole head), or all")
+                         "stitched shut), head (whole head), mediapipe (MediaPipe's canonical face wrapped "
+                         "onto the target), or all")
     ap.add_argument("--controls", type=int, choices=(38, DENSE_K), default=38,
                     help=f"38 (the sample correspondences, default) or {DENSE_K} (dense driving: the 38 plus "
                          "well-spread face vertices; true-target and cross-target sources only)")
@@ -89,6 +90,13 @@ def main(argv=None):
 
     kinds = list(TOPOLOGIES) if "all" in args.topology else list(dict.fromkeys(args.topology))
     targets, ctrl, geos, cases = {}, {}, {}, []
+    if args.controls != 38 and "mediapipe" in kinds:
+        kinds.remove("mediapipe")
+        log(f"mediapipe: skipped with --controls {args.controls}: its {DENSE_K} vertices are MediaPipe's "
+            "landmarks, so dense driving would make every vertex a control (exact by construction)")
+    if not kinds:
+        raise UserError(f"nothing to evaluate: --controls {args.controls} drives no vertex of the mediapipe topology "
+                        "that is not a control; use --controls 38")
     for kind in kinds:
         topo = {n: load_topology(n, kind) for n in TARGET_NAMES}
         names = {}

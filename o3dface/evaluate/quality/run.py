@@ -23,7 +23,8 @@ METHODS = (
     ("rbf-regions smooth (no fall-off)", "rbf-regions", {"blend": "smooth", "falloff": "none"}),
     ("rbf-regions none", "rbf-regions", {"blend": "none"}),
     ("rbf-regions smooth", "rbf-regions", {"blend": "smooth"}),
-    ("laplacian uniform", "laplacian", {"weights": "uniform"}),
+    ("laplacian uniform", "laplacian", {"weights": "uniform"}),     # refused where the lips are joined
+    ("laplacian uniform mouth", "laplacian", {"weights": "uniform", "mouth": "auto"}),
     ("laplacian convex", "laplacian", {"weights": "convex"}),
     ("laplacian cotan", "laplacian", {"weights": "cotan"}),
     ("laplacian convex mouth", "laplacian", {"weights": "convex", "mouth": "auto"}),

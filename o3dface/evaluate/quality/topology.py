@@ -10,6 +10,11 @@
   head          the same identities as whole heads (face, scalp, ears, neck: ICT's face +
                 head_and_neck parts, o3dface/data/head-*.npz, scripts/derive_head_sample.py):
                 for the motion of the back of the head
+  mediapipe     MediaPipe's canonical face (468 vertices, 898 triangles, its eyes and mouth closed
+                over: the topology of a tracked face) wrapped onto the same identities, each vertex
+                at a surface point of the sample target (o3dface/data/mediapipe-*.npz,
+                scripts/derive_mediapipe_topology.py), its truth the target's deltas interpolated
+                there; its 38 controls are the preset's own MediaPipe vertices
 
 Each is a SampleTarget (same expression deltas at the same surface points: the truth) plus its
 38 control vertices; its name is the sample target's ('target-a') for face, else
@@ -27,8 +32,9 @@ import numpy as np
 
 __all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth", "dense_controls", "DENSE_K"]
 
-TOPOLOGIES = ("face", "mask", "closed-mouth", "head")
+TOPOLOGIES = ("face", "mask", "closed-mouth", "head", "mediapipe")
 HEADS = {"target-a": "head-a", "target-b": "head-b"}
+MEDIAPIPE = {"target-a": "mediapipe-a", "target-b": "mediapipe-b"}
 MASK_REACH = 0.6
 DENSE_K = 468
 
@@ -164,6 +170,25 @@ def load_head(name):
         return t, d["controls"].astype(np.int64)
 
 
+def load_mediapipe(name):
+    """(SampleTarget, controls) of MediaPipe's canonical face wrapped onto sample target `name`:
+    vertex i at the surface point (anchor_triangles[i], anchor_barycentric[i]) of the target,
+    its deltas interpolated there, its region the nearest corner's."""
+    from ...sample import SampleTarget, load_target
+
+    t = load_target(name)
+    path = Path(str(resources.files("o3dface").joinpath("data", f"{MEDIAPIPE[name]}.npz")))
+    with np.load(path) as d:
+        F = d["triangles"].astype(np.int64)
+        corners = t.F[d["anchor_triangles"].astype(np.int64)]
+        bary = d["anchor_barycentric"].astype(np.float64)
+        controls = d["controls"].astype(np.int64)
+    V = np.einsum("nk,nkc->nc", bary, t.V[corners])
+    deltas = np.einsum("nk,enkc->enc", bary, t.deltas[:, corners].astype(np.float64)).astype(np.float32)
+    regions = t.regions[corners[np.arange(len(V)), bary.argmax(axis=1)]]
+    return SampleTarget(f"{name}/mediapipe", V, F, deltas, t.names, regions), controls
+
+
 @lru_cache(maxsize=None)
 def load_topology(name, kind):
     """Topology `kind` (one of TOPOLOGIES) of sample target `name`."""
@@ -179,6 +204,8 @@ def load_topology(name, kind):
         return Topology(kind, *crop_mask(t, c))
     if kind == "closed-mouth":
         return Topology(kind, *stitch_mouth(t, c))
+    if kind == "mediapipe":
+        return Topology(kind, *load_mediapipe(name))
     return Topology(kind, *load_head(name))
 
 
