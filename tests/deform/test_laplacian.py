@@ -125,6 +125,28 @@ def test_boundary_anchors_are_refused_where_the_rim_moves_with_the_face(face, gr
     assert held.options["anchors"] == "boundary" and np.array_equal(out[rim], V[rim])
 
 
+def test_uniform_weights_are_refused_on_joined_lips(face):
+    """On lips stitched shut uniform weights hold the lower lip to the upper one (MediaPipe's
+    face: more lip triangles turned than the nearest-control baseline): refused unless the mouth
+    is cut; on the sample's open slit, with the cut, or with no names for the mouth, they build."""
+    from o3dface.evaluate.quality.topology import stitch_mouth
+
+    t, controls = face
+    closed, c = stitch_mouth(t, controls)
+    with pytest.raises(DeformError) as e:
+        make_deformer("laplacian", closed.V, closed.F, c, weights="uniform")
+    msg = str(e.value)
+    assert msg.startswith("laplacian: weights='uniform' on lips that are joined (") and \
+        msg.endswith("use mouth='auto' to cut the lips apart, or weights='convex'")
+    from o3dface.deform.mouth import Mouth, mouth_controls
+
+    bridges = int(Mouth(closed.V, closed.F, mouth_controls(c)).cut_triangles(closed.F).sum())
+    assert bridges >= 5 and f"({bridges} triangles bridge them)" in msg
+    for V, F, kw in ((closed.V, closed.F, {"mouth": "auto"}), (t.V, t.F, {}), (closed.V, closed.F, {"weights": "convex"})):
+        make_deformer("laplacian", V, F, c, **{"weights": "uniform", **kw})
+    make_deformer("laplacian", closed.V, closed.F, c[:37], weights="uniform")   # 37 controls: no mouth known
+
+
 def test_falloff_holds_the_far_head_at_rest_and_beats_the_papers_free_solve():
     from o3dface.evaluate.quality.topology import load_topology
 
