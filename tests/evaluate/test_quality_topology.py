@@ -265,3 +265,19 @@ def test_mediapipe_with_dense_controls_is_skipped(tmp_path, capsys):
     assert rc == 0, err
     assert "## topology face" in out and "## topology mediapipe" not in out
     assert "mediapipe: skipped with --controls 468" in err
+
+
+def test_command_plots_around_a_refused_method(tmp_path, capsys):
+    """A method refused on one topology (uniform weights on the stitched mouth) is reported and
+    left out of that topology's plots; the others are drawn."""
+    from o3dface import cli
+
+    rc = cli.main(["evaluate", "quality", "--targets", "target-a", "--topology", "closed-mouth", "--expressions",
+                   "surprise", "--sources", "true-target", "--methods", "laplacian uniform", "laplacian convex",
+                   "--out", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert "target-a/closed-mouth: laplacian uniform skipped: DeformError: laplacian: weights='uniform'" in err
+    assert (tmp_path / "heatmap-target-a-closed-mouth-true-target.png").stat().st_size > 1000
+    table = out.split("## topology closed-mouth")[1]
+    assert "laplacian convex" in table and "laplacian uniform" not in table

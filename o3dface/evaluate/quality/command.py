@@ -148,7 +148,8 @@ def main(argv=None):
     if not args.no_plots:
         for case in cases:
             p = out / f"heatmap-{case.target.replace('/', '-')}-{case.source}.png"
-            plot_heatmaps(p, geos[case.target], case, errors, methods)
+            plot_heatmaps(p, geos[case.target], case, errors,
+                          [m for m in methods if (case.target, case.source, m) in errors])   # refused: not here
             written.append(p)
         for n in targets:
             p = out / f"bars-{n.replace('/', '-')}.png"
