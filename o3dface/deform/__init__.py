@@ -16,9 +16,12 @@ when not given (o3dface.deform.units). Bad input raises `DeformError` (a ValueEr
 
 DEFAULT = (method name, options) is what the app and retargeting use unless told otherwise:
 the convex-weight Laplacian with the surface fall-off, chosen by `o3dface evaluate quality
---topology all` (with 38 and 468 controls): the lowest mean and p95 error on every topology
-(sample face, tight mask, closed mouth, whole head), the back of the head at rest, the upper
-lip following the lower one by < 3%. Other parts of a target follow by o3dface.deform.parts.
+--topology all` (with 38 and 468 controls): the lowest mean error on the sample face, tight
+mask, closed mouth and whole head (p95 lowest or within 0.02 mm), the second-lowest mean on
+MediaPipe's canonical face
+(its p95 there is behind the mouth cut's, which turns triangles over on the stitched mouth),
+the back of the head at rest, the upper lip following the lower one by < 3%. Other parts of a
+target follow by o3dface.deform.parts.
 """
 
 from __future__ import annotations

@@ -35,10 +35,11 @@ vertex farther along the surface from the nearest control than the fade end, so 
 decays to rest over a distance set by the face itself, on heads, busts and masks alike.
 `mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
 bridge the lips, so a stitched or touching mouth opens. weights='uniform' without it is refused
-where the lips are joined (triangles bridge them, found from the control names): each bridge
+where the lips are joined (triangles bridge them, found from the control names where they name
+a plausible mouth): each bridge
 pulls a lip vertex as hard as any other edge, so the lower lip hangs on the upper one and its
-triangles turn over as the jaw opens (on MediaPipe's 468-vertex face, lips closed over: 12
-turned, more than the nearest-control baseline's 9, measured; with the cut: 0).
+triangles turn over as the jaw opens (on MediaPipe's 468-vertex face wrapped onto target-b,
+lips closed over: 10 turned, the nearest-control baseline 4, measured; with the cut: 0).
 
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
@@ -291,11 +292,18 @@ def spd_solver(A, name="laplacian"):
 
 def _check_lips_open(name, V, F, controls, control_names=None):
     """Refuse uniform weights on lips that are joined (see the module docstring); nothing to
-    check where the control names do not give the mouth."""
+    check where the control names do not give a mouth (a plausible one: the inner lip corners
+    closer than the controls' spread, the inner lips within half their distance of their middle)."""
+    from .falloff import control_spread
     from .mouth import Mouth, mouth_controls
 
     ids = mouth_controls(controls, control_names)
     if ids is None:
+        return
+    cl, cr = V[ids["inner_lip_corner_l"]], V[ids["inner_lip_corner_r"]]
+    a, mid = 0.5 * np.linalg.norm(cl - cr), 0.5 * (cl + cr)
+    lips = V[[ids["inner_upper_lip"], ids["inner_lower_lip"]]]
+    if not 0 < 2 * a < control_spread(V, controls) or np.linalg.norm(lips - mid, axis=1).max() > a:
         return
     bridges = int(Mouth(V, F, ids).cut_triangles(F).sum())
     if bridges:

@@ -145,6 +145,8 @@ def test_uniform_weights_are_refused_on_joined_lips(face):
     for V, F, kw in ((closed.V, closed.F, {"mouth": "auto"}), (t.V, t.F, {}), (closed.V, closed.F, {"weights": "convex"})):
         make_deformer("laplacian", V, F, c, **{"weights": "uniform", **kw})
     make_deformer("laplacian", closed.V, closed.F, c[:37], weights="uniform")   # 37 controls: no mouth known
+    # 38 controls that are not the preset's points (every n-th vertex): no plausible mouth, built
+    make_deformer("laplacian", closed.V, closed.F, np.arange(0, len(t.V), len(t.V) // 38)[:38], weights="uniform")
 
 
 def test_falloff_holds_the_far_head_at_rest_and_beats_the_papers_free_solve():
