@@ -41,6 +41,16 @@ pulls a lip vertex as hard as any other edge, so the lower lip hangs on the uppe
 triangles turn over as the jaw opens (on MediaPipe's 468-vertex face wrapped onto target-b,
 lips closed over: 10 turned, the nearest-control baseline 4, measured; with the cut: 0).
 
+`slivers='hold'` adds, for every sliver of the operator's triangles (a corner p whose height
+over the opposite edge qr is below SLIVER_HEIGHT x the median edge and half that edge, its foot
+inside the edge),
+the row s (u_p - (1 - t) u_q - t u_r) to L (t: the foot's place on qr; s = SLIVER_WEIGHT x
+SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so a sliver no
+longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
+corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
+turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
+face), mean and p95 within +-0.02 mm (mask mean +0.005, MediaPipe p95 +0.013): not the default.
+
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
 
@@ -66,6 +76,9 @@ from .units import resolve_unit
 __all__ = ["LaplacianDeformer", "laplacian_matrix", "edge_weights", "WEIGHTS"]
 
 WEIGHTS = ("convex", "uniform", "cotan")
+SLIVERS = ("free", "hold")
+SLIVER_HEIGHT = 0.12      # slivers='hold': corners lower than this x the median edge over their edge
+SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner ones)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
 
@@ -122,6 +135,39 @@ def edge_weights(V, F, weights="convex"):
     return W
 
 
+def sliver_rows(V, F, height=SLIVER_HEIGHT, weight=SLIVER_WEIGHT):
+    """(s, n) scipy.sparse CSR: a row s (e_p - (1 - t) e_q - t e_r) per sliver corner p over
+    edge qr of F (see the module docstring), or None when F has none.
+
+    V : (n, 3) float64.  F : (m, 3) int64.  height : in median edges.  weight : at that height.
+    """
+    import scipy.sparse as sp
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    E = unique_edges(F, len(V))
+    if not len(E):
+        return None
+    unit = height * float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+    found = []
+    for c in range(3):
+        p, q, r = F[:, c], F[:, (c + 1) % 3], F[:, (c + 2) % 3]
+        qr = V[r] - V[q]
+        l2 = np.einsum("ij,ij->i", qr, qr)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.einsum("ij,ij->i", V[p] - V[q], qr) / l2
+        h = np.linalg.norm(V[p] - V[q] - np.nan_to_num(t)[:, None] * qr, axis=1)
+        ok = (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
+        found.append(np.column_stack([p, q, r, t, weight * unit / np.where(ok, h, 1.0)])[ok])
+    R = np.concatenate(found)
+    if not len(R):
+        return None
+    t, w = R[:, 3], R[:, 4]
+    vals = np.column_stack([w, -w * (1 - t), -w * t]).ravel()
+    return sp.csr_matrix((vals, (np.repeat(np.arange(len(R)), 3), R[:, :3].astype(np.int64).ravel())),
+                         shape=(len(R), len(V)))
+
+
 def laplacian_matrix(V, F, weights="convex"):
     """(n, n) scipy.sparse CSR L = I - D^-1 W; rows of vertices in no triangle are 0."""
     import scipy.sparse as sp
@@ -162,15 +208,17 @@ class LaplacianDeformer(LinearDeformer):
     default the mpeg4-38 order for k = 38), w (soft constraint weight;
     default: the smallest that lands every control within 1% of the largest control
     displacement), hard (bool: controls exact, default False), unit (recorded only: the
-    Laplacian is scale-free). `control_tolerance` gives the bound for the w in use.
+    Laplacian is scale-free), slivers ('free' default, 'hold': see the module docstring).
+    `control_tolerance` gives the bound for the w in use.
     """
 
     name = "laplacian"
-    OPTIONS = ("weights", "anchors", "falloff", "mouth", "control_names", "w", "hard", "unit")
+    OPTIONS = ("weights", "anchors", "falloff", "mouth", "control_names", "w", "hard", "unit", "slivers")
     DEFAULTS = {"weights": "convex", "anchors": "none", "falloff": "auto", "mouth": "none",
-                "control_names": None, "w": None, "hard": False, "unit": None}
+                "control_names": None, "w": None, "hard": False, "unit": None, "slivers": "free"}
     # for choosers: what works on any face ('boundary', falloff='none' are refused on most)
-    CHOICES = {"weights": WEIGHTS, "anchors": ("none",), "falloff": ("auto",), "mouth": ("none", "auto")}
+    CHOICES = {"weights": WEIGHTS, "anchors": ("none",), "falloff": ("auto",), "mouth": ("none", "auto"),
+               "slivers": SLIVERS}
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp
@@ -179,6 +227,7 @@ class LaplacianDeformer(LinearDeformer):
         check_options(self.name, options, self.OPTIONS)
         V, F, controls = prepare(V, F, controls, self.name)
         weights = check_choice(self.name, "weights", options.get("weights", "convex"), WEIGHTS)
+        slivers = check_choice(self.name, "slivers", options.get("slivers", "free"), SLIVERS)
         hard = options.get("hard", False)
         if not isinstance(hard, (bool, np.bool_)):
             raise DeformError(f"{self.name}: hard must be True or False, got {hard!r}")
@@ -196,6 +245,9 @@ class LaplacianDeformer(LinearDeformer):
 
         t0 = time.perf_counter()
         L = laplacian_matrix(V, Fc, weights)
+        S = sliver_rows(V, Fc) if slivers == "hold" else None
+        if S is not None:
+            L = sp.vstack([L, S]).tocsr()      # (n + s, n): hard_response only needs L^T L
         # the triangles' own edges (duplicates are harmless here): no unique_edges sort needed
         A = sp.coo_matrix((np.ones(Fc.size), (Fc.ravel(), Fc[:, [1, 2, 0]].ravel())), shape=(n, n))
         _, comp = connected_components(A, directed=False)
@@ -217,6 +269,7 @@ class LaplacianDeformer(LinearDeformer):
         Rh, Kc, solver, times = hard_response(L, free, controls, self.name)
         times = {"surface_s": t_surface, "assembly_s": time.perf_counter() - t0 - sum(times.values()), **times}
         info = {"free": int(len(free)), "fixed": int(n - len(free) - k),
+                "sliver_rows": 0 if S is None else int(S.shape[0]),
                 "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl)),
                 "solver": solver, "setup_times": times, **surf.info()}
         if hard:
@@ -229,7 +282,8 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
-        super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, **surf.options(),
+        super().__init__(V, F, controls, {"weights": weights, "slivers": slivers, "anchors": anchors_opt,
+                                          **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
 
@@ -240,11 +294,12 @@ def hard_response(L, free, controls, name="laplacian"):
     [I; -K_FF^-1 K_FC] of min |L U|^2 with the controls given and every vertex neither free nor
     a control held at rest (K = L^T L), and Kc = K_CC + K_CF X, the k x k Schur complement.
 
-    L : (n, n) sparse.  free : (f,) int vertex ids solved for.  controls : (k,) int.
+    L : (r, n) sparse (r >= n: extra rows such as sliver_rows').  free : (f,) int vertex ids
+    solved for.  controls : (k,) int.
     Only L's columns of the free vertices and the controls are used: K_FF = L_F^T L_F and
     K_FC = L_F^T L_C, with L_F = L[:, free] (the held vertices are eliminated, never assembled).
     """
-    n, k = L.shape[0], len(controls)
+    n, k = L.shape[1], len(controls)
     times = {"factor_s": 0.0, "solve_s": 0.0}
     Rh = np.zeros((n, k))
     Rh[controls, np.arange(k)] = 1.0

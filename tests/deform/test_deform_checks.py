@@ -101,7 +101,8 @@ def test_nan_and_misshapen_meshes(name, mesh):
     ("laplacian", {"w": 0}, "laplacian: w must be a positive number, got 0"),
     ("laplacian", {"hard": 1}, "laplacian: hard must be True or False, got 1"),
     ("laplacian", {"sigma": 3}, "laplacian: unknown option 'sigma'; known: weights, anchors, falloff, mouth, "
-                                "control_names, w, hard, unit"),
+                                "control_names, w, hard, unit, slivers"),
+    ("laplacian", {"slivers": "fix"}, "laplacian: slivers must be one of 'free', 'hold', got 'fix'"),
 ])
 def test_bad_options(mesh, name, option, message):
     V, F, c = mesh

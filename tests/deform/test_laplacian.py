@@ -149,6 +149,44 @@ def test_uniform_weights_are_refused_on_joined_lips(face):
     make_deformer("laplacian", closed.V, closed.F, np.arange(0, len(t.V), len(t.V) // 38)[:38], weights="uniform")
 
 
+def test_sliver_rows_hold_a_thin_corner_to_its_edge():
+    from o3dface.deform.laplacian import SLIVER_HEIGHT, SLIVER_WEIGHT, sliver_rows
+
+    V = np.array([[0, 0, 0], [10, 0, 0], [5, 0.5, 0], [5, 8, 0]], float)   # corner 2: 0.5 over edge 0-1
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    S = sliver_rows(V, F).toarray()
+    edges = np.sort([10, np.hypot(5, 0.5), np.hypot(5, 0.5), np.hypot(5, 8), 7.5])
+    w = SLIVER_WEIGHT * SLIVER_HEIGHT * np.median(edges) / 0.5
+    np.testing.assert_allclose(S, [[-w / 2, -w / 2, w, 0]])
+    assert sliver_rows(V * 1000, F).shape == (1, 4) and sliver_rows(V[[0, 1, 3]], [[0, 1, 2]]) is None
+    # on displacements: a translation, or the corner sliding with its edge, costs nothing;
+    # the corner pushed 1 mm across its edge costs w
+    U = np.zeros((4, 3))
+    U[[0, 1, 2]] = [[1, 0, 0], [3, 0, 0], [2, 0, 0]]
+    assert np.abs(S @ (U + [4, 5, 6])).max() < 1e-12
+    U[2] += [0, -1, 0]
+    np.testing.assert_allclose(S @ U, [[0, -w, 0]])
+
+
+def test_extra_rows_give_the_normal_equations_response(grid):
+    """hard_response with L stacked on sliver-like rows solves min |L U|^2 + |S U|^2."""
+    import scipy.sparse as sp
+
+    from o3dface.deform.laplacian import hard_response
+
+    V, F, c = grid
+    L = laplacian_matrix(V, F, "convex")
+    rng = np.random.default_rng(3)
+    S = sp.random(7, len(V), density=0.01, random_state=4, data_rvs=rng.standard_normal).tocsr()
+    A = sp.vstack([L, S]).tocsr()
+    free = np.setdiff1d(np.arange(len(V)), c)
+    Rh, _, _, _ = hard_response(A, free, c)
+    K = (A.T @ A).toarray()
+    X = -np.linalg.solve(K[np.ix_(free, free)], K[np.ix_(free, c)])
+    np.testing.assert_allclose(Rh[free], X, atol=1e-8)
+    assert Rh.shape == (len(V), len(c))
+
+
 def test_falloff_holds_the_far_head_at_rest_and_beats_the_papers_free_solve():
     from o3dface.evaluate.quality.topology import load_topology
 
