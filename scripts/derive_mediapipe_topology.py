@@ -28,9 +28,12 @@ How the 468 points are placed:
    canonical, nearer the upper contour than the lower, between the corners) only onto
    triangles of the target's upper lip side, and the reverse (the lips overlap).
 5. Folds (a triangle whose normal points against the surface under it; across the eyes and the
-   mouth, where there is no surface, against the fitted canonical's) are untangled: their
-   free vertices (not on the lip contours, not controls) move to their one-ring's mean,
-   re-projected, while that lowers the count. The count left is printed (and tested).
+   mouth, where there is no surface, against the fitted canonical's) are untangled: a fold's
+   vertices not on the lip contours, one at a time or together, move to where a similarity fit
+   of the canonical's one-ring onto the wrapped one-ring puts them (or to their one-ring's
+   mean, plus some of the canonical's offset from it), re-projected, kept while that lowers the
+   count. The count left is printed (and tested: 1 on target-a, a 3.5 mm² triangle at the
+   right mouth corner; 0 on target-b).
 
 Deterministic on one machine (the fit runs fixed models on fixed renders).
 """
@@ -54,9 +57,8 @@ from o3dface import atomic  # noqa: E402
 OUTPUTS = {"target-a": "mediapipe-a.npz", "target-b": "mediapipe-b.npz"}
 UPPER = (78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308)     # inner lip contours, right corner -> left
 LOWER = (78, 95, 88, 178, 87, 14, 317, 402, 318, 324, 308)
-EYE_R = ((33, 246, 161, 160, 159, 158, 157, 173, 133), (33, 7, 163, 144, 145, 153, 154, 155, 133))  # outer -> inner
-EYE_L = ((263, 466, 388, 387, 386, 385, 384, 398, 362), (263, 249, 390, 373, 374, 380, 381, 382, 362))
-EYES = tuple(sorted(set(EYE_R[0] + EYE_R[1] + EYE_L[0] + EYE_L[1])))
+EYES = (7, 33, 133, 144, 145, 153, 154, 155, 157, 158, 159, 160, 161, 163, 173, 246,   # the eye contours
+        249, 263, 362, 373, 374, 380, 381, 382, 384, 385, 386, 387, 388, 390, 398, 466)
 LAMBDA = 1.0
 UNTANGLE_ROUNDS = 30
 
@@ -98,21 +100,17 @@ def split_loop(V, loop, corner_a, corner_b, upper_point):
     return (a, b) if da < db else (b, a)
 
 
-def holes(t, controls):
-    """[(target rim chain, canonical chain)] for the mouth slit and the two eyes: the target's
-    boundary loop nearest each, split at its corners into an upper and a lower rim."""
+def mouth_rims(t, controls):
+    """[(upper rim, UPPER), (lower rim, LOWER)]: the target's boundary loop nearest the inner lip
+    controls (its mouth slit), split at the inner lip corners, each rim paired with the
+    canonical's inner lip contour that goes on it."""
     from o3dface.controls import names
 
     at = dict(zip(names(), controls))
-    loops = _boundary_loops(t.F, len(t.V))
-    out = []
-    for corners, lids, (up, lo) in ((("inner_lip_corner_r", "inner_lip_corner_l"), ("inner_upper_lip", "inner_lower_lip"),
-                                     (UPPER, LOWER)),):
-        centre = t.V[[at[n] for n in corners + lids]].mean(axis=0)
-        loop = min(loops, key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre))
-        rim_up, rim_lo = split_loop(t.V, loop, t.V[at[corners[0]]], t.V[at[corners[1]]], t.V[at[lids[0]]])
-        out += [(rim_up, up), (rim_lo, lo)]
-    return out
+    centre = t.V[[at[n] for n in ("inner_lip_corner_r", "inner_lip_corner_l", "inner_upper_lip", "inner_lower_lip")]]
+    loop = min(_boundary_loops(t.F, len(t.V)), key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre.mean(axis=0)))
+    up, lo = split_loop(t.V, loop, centre[0], centre[1], centre[2])
+    return [(up, UPPER), (lo, LOWER)]
 
 
 def _arc(P):
@@ -157,7 +155,7 @@ def place_on_rim(t, rim, chain, P, Vc):
 def canonical_lip_sides(Vc, Fc):
     """(468,) +1 upper lip, -1 lower lip, 0 elsewhere, on the canonical face: nearer (along its
     edges, the bridges between the contours cut) to one inner contour than the other, between
-    the inner corners and within their half-distance of the mouth's middle."""
+    the inner corners and within 1.2 x half their distance of the mouth's middle."""
     from o3dface.deform.falloff import surface_distance
 
     up, lo = list(UPPER[1:-1]), list(LOWER[1:-1])
@@ -234,7 +232,7 @@ def wrap(t, Vc, Fc, log=print):
     P, w = np.where(ok[:, None], P, 0.0), np.where(ok, w, 0.0)
     controls = load_correspondences(Path(str(correspondences_path(t.name))), target=(t.V, t.F)).target_vertices
     tri, bary = np.zeros(n, np.int64), np.zeros((n, 3))
-    for rim, chain in holes(t, controls):
+    for rim, chain in mouth_rims(t, controls):
         tri[list(chain)], bary[list(chain)] = place_on_rim(t, rim, chain, P, Vc)
     surf = _Surface(t, Mouth(t.V, t.F, mouth_controls(controls)).sides)
     lips = sorted(set(UPPER) | set(LOWER))
@@ -297,7 +295,7 @@ def wrap(t, Vc, Fc, log=print):
                 break
         if not len(bad) or len(bad) == before:
             break
-    log(f"{t.name}: untangled: {len(bad)} folds left {list(bad)}, "
+    log(f"{t.name}: untangled: {len(bad)} folds left {bad.tolist()}, "
         f"{np.median(np.linalg.norm(W - P, axis=1)[ok]):.2f} mm median from the landmarks")
     return tri, bary
 

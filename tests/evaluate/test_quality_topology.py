@@ -267,6 +267,10 @@ def test_mediapipe_with_dense_controls_is_skipped(tmp_path, capsys):
     assert rc == 0, err
     assert "## topology face" in out and "## topology mediapipe" not in out
     assert "mediapipe: skipped with --controls 468" in err
+    rc = cli.main(["evaluate", "quality", "--topology", "mediapipe", "--controls", "468", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert "--topology mediapipe with --controls 468: its 468 vertices are MediaPipe's landmarks" in err
 
 
 def test_command_plots_around_a_refused_method(tmp_path, capsys):

@@ -91,12 +91,12 @@ def main(argv=None):
     kinds = list(TOPOLOGIES) if "all" in args.topology else list(dict.fromkeys(args.topology))
     targets, ctrl, geos, cases = {}, {}, {}, []
     if args.controls != 38 and "mediapipe" in kinds:
+        why = (f"its {DENSE_K} vertices are MediaPipe's landmarks, so dense driving would make every vertex "
+               "a control (exact by construction)")
+        if kinds == ["mediapipe"]:
+            raise UserError(f"--topology mediapipe with --controls {args.controls}: {why}; use --controls 38")
         kinds.remove("mediapipe")
-        log(f"mediapipe: skipped with --controls {args.controls}: its {DENSE_K} vertices are MediaPipe's "
-            "landmarks, so dense driving would make every vertex a control (exact by construction)")
-    if not kinds:
-        raise UserError(f"nothing to evaluate: --controls {args.controls} drives no vertex of the mediapipe topology "
-                        "that is not a control; use --controls 38")
+        log(f"mediapipe: skipped with --controls {args.controls}: {why}")
     for kind in kinds:
         topo = {n: load_topology(n, kind) for n in TARGET_NAMES}
         names = {}
