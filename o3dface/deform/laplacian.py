@@ -41,15 +41,16 @@ pulls a lip vertex as hard as any other edge, so the lower lip hangs on the uppe
 triangles turn over as the jaw opens (on MediaPipe's 468-vertex face wrapped onto target-b,
 lips closed over: 10 turned, the nearest-control baseline 4, measured; with the cut: 0).
 
-`slivers='hold'` adds, for every sliver of the operator's triangles (a corner p whose height
-over the opposite edge qr is below SLIVER_HEIGHT x the median edge and half that edge, its foot
-inside the edge),
+`slivers='hold'` adds, for every sliver of the operator's triangles (a corner p wider than
+120 degrees whose height over the opposite edge qr is below SLIVER_HEIGHT x the median edge and
+half that edge),
 the row s (u_p - (1 - t) u_q - t u_r) to L (t: the foot's place on qr; s = SLIVER_WEIGHT x
 SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so a sliver no
 longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
 corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
 turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
-face), mean and p95 within +-0.02 mm (mask mean +0.005, MediaPipe p95 +0.013): not the default.
+face), p95 0.01-0.015 mm lower on four, the same on the mask, but the mask's mean 0.005 mm
+higher: not the default.
 
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
@@ -79,6 +80,7 @@ WEIGHTS = ("convex", "uniform", "cotan")
 SLIVERS = ("free", "hold")
 SLIVER_HEIGHT = 0.12      # slivers='hold': corners lower than this x the median edge over their edge
 SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner ones)
+SLIVER_COS = -0.5         # ... and wider than 120 degrees there (a cap: the corner that can cross its edge)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
 
@@ -157,7 +159,9 @@ def sliver_rows(V, F, height=SLIVER_HEIGHT, weight=SLIVER_WEIGHT):
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.einsum("ij,ij->i", V[p] - V[q], qr) / l2
         h = np.linalg.norm(V[p] - V[q] - np.nan_to_num(t)[:, None] * qr, axis=1)
-        ok = (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
+        a, b = V[q] - V[p], V[r] - V[p]
+        obtuse = np.einsum("ij,ij->i", a, b) < SLIVER_COS * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        ok = obtuse & (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
         found.append(np.column_stack([p, q, r, t, weight * unit / np.where(ok, h, 1.0)])[ok])
     R = np.concatenate(found)
     if not len(R):
