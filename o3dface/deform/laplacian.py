@@ -34,7 +34,23 @@ with the expression) holding it is worse than the baseline (measured), so it is 
 vertex farther along the surface from the nearest control than the fade end, so the motion
 decays to rest over a distance set by the face itself, on heads, busts and masks alike.
 `mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
-bridge the lips, so a stitched or touching mouth opens.
+bridge the lips, so a stitched or touching mouth opens. weights='uniform' without it is refused
+where the lips are joined (triangles bridge them, found from the control names where they name
+a plausible mouth): each bridge
+pulls a lip vertex as hard as any other edge, so the lower lip hangs on the upper one and its
+triangles turn over as the jaw opens (on MediaPipe's 468-vertex face wrapped onto target-b,
+lips closed over: 10 turned, the nearest-control baseline 4, measured; with the cut: 0).
+
+`slivers='hold'` adds, for every sliver of the operator's triangles (a corner p wider than
+120 degrees whose height over the opposite edge qr is below SLIVER_HEIGHT x the median edge and
+half that edge),
+the row s (u_p - (1 - t) u_q - t u_r) to L (t: the foot's place on qr; s = SLIVER_WEIGHT x
+SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so a sliver no
+longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
+corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
+turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
+face), p95 0.01-0.015 mm lower on four, the same on the mask, but the mask's mean 0.005 mm
+higher: not the default.
 
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.
@@ -61,6 +77,10 @@ from .units import resolve_unit
 __all__ = ["LaplacianDeformer", "laplacian_matrix", "edge_weights", "WEIGHTS"]
 
 WEIGHTS = ("convex", "uniform", "cotan")
+SLIVERS = ("free", "hold")
+SLIVER_HEIGHT = 0.12      # slivers='hold': corners lower than this x the median edge over their edge
+SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner ones)
+SLIVER_COS = -0.5         # ... and wider than 120 degrees there (a cap: the corner that can cross its edge)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
 
@@ -117,6 +137,41 @@ def edge_weights(V, F, weights="convex"):
     return W
 
 
+def sliver_rows(V, F, height=SLIVER_HEIGHT, weight=SLIVER_WEIGHT):
+    """(s, n) scipy.sparse CSR: a row s (e_p - (1 - t) e_q - t e_r) per sliver corner p over
+    edge qr of F (see the module docstring), or None when F has none.
+
+    V : (n, 3) float64.  F : (m, 3) int64.  height : in median edges.  weight : at that height.
+    """
+    import scipy.sparse as sp
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    E = unique_edges(F, len(V))
+    if not len(E):
+        return None
+    unit = height * float(np.median(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)))
+    found = []
+    for c in range(3):
+        p, q, r = F[:, c], F[:, (c + 1) % 3], F[:, (c + 2) % 3]
+        qr = V[r] - V[q]
+        l2 = np.einsum("ij,ij->i", qr, qr)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.einsum("ij,ij->i", V[p] - V[q], qr) / l2
+        h = np.linalg.norm(V[p] - V[q] - np.nan_to_num(t)[:, None] * qr, axis=1)
+        a, b = V[q] - V[p], V[r] - V[p]
+        obtuse = np.einsum("ij,ij->i", a, b) < SLIVER_COS * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        ok = obtuse & (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
+        found.append(np.column_stack([p, q, r, t, weight * unit / np.where(ok, h, 1.0)])[ok])
+    R = np.concatenate(found)
+    if not len(R):
+        return None
+    t, w = R[:, 3], R[:, 4]
+    vals = np.column_stack([w, -w * (1 - t), -w * t]).ravel()
+    return sp.csr_matrix((vals, (np.repeat(np.arange(len(R)), 3), R[:, :3].astype(np.int64).ravel())),
+                         shape=(len(R), len(V)))
+
+
 def laplacian_matrix(V, F, weights="convex"):
     """(n, n) scipy.sparse CSR L = I - D^-1 W; rows of vertices in no triangle are 0."""
     import scipy.sparse as sp
@@ -157,15 +212,17 @@ class LaplacianDeformer(LinearDeformer):
     default the mpeg4-38 order for k = 38), w (soft constraint weight;
     default: the smallest that lands every control within 1% of the largest control
     displacement), hard (bool: controls exact, default False), unit (recorded only: the
-    Laplacian is scale-free). `control_tolerance` gives the bound for the w in use.
+    Laplacian is scale-free), slivers ('free' default, 'hold': see the module docstring).
+    `control_tolerance` gives the bound for the w in use.
     """
 
     name = "laplacian"
-    OPTIONS = ("weights", "anchors", "falloff", "mouth", "control_names", "w", "hard", "unit")
+    OPTIONS = ("weights", "anchors", "falloff", "mouth", "control_names", "w", "hard", "unit", "slivers")
     DEFAULTS = {"weights": "convex", "anchors": "none", "falloff": "auto", "mouth": "none",
-                "control_names": None, "w": None, "hard": False, "unit": None}
+                "control_names": None, "w": None, "hard": False, "unit": None, "slivers": "free"}
     # for choosers: what works on any face ('boundary', falloff='none' are refused on most)
-    CHOICES = {"weights": WEIGHTS, "anchors": ("none",), "falloff": ("auto",), "mouth": ("none", "auto")}
+    CHOICES = {"weights": WEIGHTS, "anchors": ("none",), "falloff": ("auto",), "mouth": ("none", "auto"),
+               "slivers": SLIVERS}
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp
@@ -174,6 +231,7 @@ class LaplacianDeformer(LinearDeformer):
         check_options(self.name, options, self.OPTIONS)
         V, F, controls = prepare(V, F, controls, self.name)
         weights = check_choice(self.name, "weights", options.get("weights", "convex"), WEIGHTS)
+        slivers = check_choice(self.name, "slivers", options.get("slivers", "free"), SLIVERS)
         hard = options.get("hard", False)
         if not isinstance(hard, (bool, np.bool_)):
             raise DeformError(f"{self.name}: hard must be True or False, got {hard!r}")
@@ -186,9 +244,14 @@ class LaplacianDeformer(LinearDeformer):
         surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
         t_surface = time.perf_counter() - t0
         Fc = surf.F_cut
+        if weights == "uniform" and surf.mouth is None:
+            _check_lips_open(self.name, V, F, controls, options.get("control_names"))
 
         t0 = time.perf_counter()
         L = laplacian_matrix(V, Fc, weights)
+        S = sliver_rows(V, Fc) if slivers == "hold" else None
+        if S is not None:
+            L = sp.vstack([L, S]).tocsr()      # (n + s, n): hard_response only needs L^T L
         # the triangles' own edges (duplicates are harmless here): no unique_edges sort needed
         A = sp.coo_matrix((np.ones(Fc.size), (Fc.ravel(), Fc[:, [1, 2, 0]].ravel())), shape=(n, n))
         _, comp = connected_components(A, directed=False)
@@ -210,6 +273,7 @@ class LaplacianDeformer(LinearDeformer):
         Rh, Kc, solver, times = hard_response(L, free, controls, self.name)
         times = {"surface_s": t_surface, "assembly_s": time.perf_counter() - t0 - sum(times.values()), **times}
         info = {"free": int(len(free)), "fixed": int(n - len(free) - k),
+                "sliver_rows": 0 if S is None else int(S.shape[0]),
                 "anchored": int(np.count_nonzero(is_anchor & ~is_ctrl)),
                 "solver": solver, "setup_times": times, **surf.info()}
         if hard:
@@ -222,7 +286,8 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
-        super().__init__(V, F, controls, {"weights": weights, "anchors": anchors_opt, **surf.options(),
+        super().__init__(V, F, controls, {"weights": weights, "slivers": slivers, "anchors": anchors_opt,
+                                          **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
 
@@ -233,11 +298,12 @@ def hard_response(L, free, controls, name="laplacian"):
     [I; -K_FF^-1 K_FC] of min |L U|^2 with the controls given and every vertex neither free nor
     a control held at rest (K = L^T L), and Kc = K_CC + K_CF X, the k x k Schur complement.
 
-    L : (n, n) sparse.  free : (f,) int vertex ids solved for.  controls : (k,) int.
+    L : (r, n) sparse (r >= n: extra rows such as sliver_rows').  free : (f,) int vertex ids
+    solved for.  controls : (k,) int.
     Only L's columns of the free vertices and the controls are used: K_FF = L_F^T L_F and
     K_FC = L_F^T L_C, with L_F = L[:, free] (the held vertices are eliminated, never assembled).
     """
-    n, k = L.shape[0], len(controls)
+    n, k = L.shape[1], len(controls)
     times = {"factor_s": 0.0, "solve_s": 0.0}
     Rh = np.zeros((n, k))
     Rh[controls, np.arange(k)] = 1.0
@@ -281,6 +347,29 @@ def spd_solver(A, name="laplacian"):
     except RuntimeError as exc:
         raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
     return lu.solve, "superlu"
+
+
+def _check_lips_open(name, V, F, controls, control_names=None):
+    """Refuse uniform weights on lips that are joined (see the module docstring); nothing to
+    check where the control names do not give a mouth (a plausible one: the inner lip corners
+    closer than the controls' spread, the inner lips within half their distance of their middle)."""
+    from .falloff import control_spread
+    from .mouth import Mouth, mouth_controls
+
+    ids = mouth_controls(controls, control_names)
+    if ids is None:
+        return
+    cl, cr = V[ids["inner_lip_corner_l"]], V[ids["inner_lip_corner_r"]]
+    a, mid = 0.5 * np.linalg.norm(cl - cr), 0.5 * (cl + cr)
+    lips = V[[ids["inner_upper_lip"], ids["inner_lower_lip"]]]
+    if not 0 < 2 * a < control_spread(V, controls) or np.linalg.norm(lips - mid, axis=1).max() > a:
+        return
+    bridges = int(Mouth(V, F, ids).cut_triangles(F).sum())
+    if bridges:
+        raise DeformError(f"{name}: weights='uniform' on lips that are joined ({bridges} triangles bridge them) "
+                          "holds the lower lip to the upper one, and lip triangles turn over as the jaw opens "
+                          "(worse than the nearest-control baseline on MediaPipe's face, measured); use "
+                          "mouth='auto' to cut the lips apart, or weights='convex'")
 
 
 def _check_boundary_far(name, V, F, controls, rim):

@@ -21,7 +21,8 @@ def _parser():
                     help="sample targets (with ground truth): target-a, target-b")
     ap.add_argument("--topology", nargs="+", default=["face"], choices=TOPOLOGIES + ("all",),
                     help="face (the sample as shipped, default), mask (cropped tight), closed-mouth (lips "
-                         "stitched shut), head (whole head), or all")
+                         "stitched shut), head (whole head), mediapipe (MediaPipe's canonical face wrapped "
+                         "onto the target), or all")
     ap.add_argument("--controls", type=int, choices=(38, DENSE_K), default=38,
                     help=f"38 (the sample correspondences, default) or {DENSE_K} (dense driving: the 38 plus "
                          "well-spread face vertices; true-target and cross-target sources only)")
@@ -89,6 +90,13 @@ def main(argv=None):
 
     kinds = list(TOPOLOGIES) if "all" in args.topology else list(dict.fromkeys(args.topology))
     targets, ctrl, geos, cases = {}, {}, {}, []
+    if args.controls != 38 and "mediapipe" in kinds:
+        why = (f"its {DENSE_K} vertices are MediaPipe's landmarks, so dense driving would make every vertex "
+               "a control (exact by construction)")
+        if kinds == ["mediapipe"]:
+            raise UserError(f"--topology mediapipe with --controls {args.controls}: {why}; use --controls 38")
+        kinds.remove("mediapipe")
+        log(f"mediapipe: skipped with --controls {args.controls}: {why}")
     for kind in kinds:
         topo = {n: load_topology(n, kind) for n in TARGET_NAMES}
         names = {}
@@ -140,7 +148,8 @@ def main(argv=None):
     if not args.no_plots:
         for case in cases:
             p = out / f"heatmap-{case.target.replace('/', '-')}-{case.source}.png"
-            plot_heatmaps(p, geos[case.target], case, errors, methods)
+            plot_heatmaps(p, geos[case.target], case, errors,
+                          [m for m in methods if (case.target, case.source, m) in errors])   # refused: not here
             written.append(p)
         for n in targets:
             p = out / f"bars-{n.replace('/', '-')}.png"
