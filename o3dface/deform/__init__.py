@@ -15,13 +15,13 @@ Units: sigma and overlap are millimetres; `unit=` is mm per mesh unit, guessed f
 when not given (o3dface.deform.units). Bad input raises `DeformError` (a ValueError).
 
 DEFAULT = (method name, options) is what the app and retargeting use unless told otherwise:
-the convex-weight Laplacian with the surface fall-off, chosen by `o3dface evaluate quality
---topology all` (with 38 and 468 controls): the lowest mean error on the sample face, tight
-mask, closed mouth and whole head (p95 lowest or within 0.02 mm), the second-lowest mean on
-MediaPipe's canonical face
-(its p95 there is behind the mouth cut's, which turns triangles over on the stitched mouth),
-the back of the head at rest, the upper lip following the lower one by < 3%. Other parts of a
-target follow by o3dface.deform.parts.
+the convex-weight Laplacian with the surface fall-off and its slivers held to their edges,
+chosen by `o3dface evaluate quality --topology all` (with 38 and 468 controls): with 38 controls no
+mouth triangle turned over on any of the five topologies, the lowest mean error on the sample face,
+tight mask, closed mouth and whole head (p95 lowest or within 0.02 mm), the second-lowest mean
+on MediaPipe's canonical face (its p95 there is behind the mouth cut's, which turns triangles
+over on the stitched mouth), the back of the head at rest, the upper lip following the lower
+one by < 3%. Other parts of a target follow by o3dface.deform.parts.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from .regions import RegionRBFDeformer
 __all__ = ["DEFORMERS", "DEFAULT", "make_deformer", "make_default", "DeformError", "LinearDeformer",
            "RBFDeformer", "RegionRBFDeformer", "LaplacianDeformer"]
 
-DEFAULT = ("laplacian", {"weights": "convex", "falloff": "auto"})
+DEFAULT = ("laplacian", {"weights": "convex", "falloff": "auto", "slivers": "hold"})
 
 DEFORMERS = {
     "rbf": RBFDeformer,

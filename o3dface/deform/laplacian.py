@@ -49,8 +49,8 @@ SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so
 longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
 corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
 turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
-face), p95 0.01-0.015 mm lower on four, the same on the mask, but the mask's mean 0.005 mm
-higher: not the default.
+face), p95 0.01-0.015 mm lower on four, the same on the mask, the mask's mean 0.005 mm higher:
+in the DEFAULT since (setup at 186k vertices: 3.2 s against 2.6 s without).
 
 Solver: CHOLMOD (scikit-sparse, optional extra `[fast]`) when it imports, else SuperLU; the
 system K_FF = (L^T L)_FF is symmetric positive definite. `info['solver']` says which ran.

@@ -236,14 +236,20 @@ def test_superlu_fallback_gives_the_cholmod_response(face, monkeypatch):
 def test_eliminated_setup_gives_the_full_systems_response(face):
     """The fast set-up (held vertices never assembled, L's free columns only) gives the response
     of the full n x n system K = L^T L sliced afterwards, to 1e-9 relative, and the DEFAULT's
-    stored response is that one's soft response (float32)."""
+    stored response is that one's soft response (float32); L with the DEFAULT's sliver rows."""
+    import scipy.sparse as sp
+
     from o3dface.deform import DEFAULT
     from o3dface.deform.falloff import control_spread, surface_distance
-    from o3dface.deform.laplacian import hard_response
+    from o3dface.deform.laplacian import hard_response, sliver_rows
 
     t, c = face
     n, k = len(t.V), len(c)
     L = laplacian_matrix(t.V, t.F, "convex")
+    assert DEFAULT[1]["slivers"] == "hold"
+    S = sliver_rows(t.V, t.F)
+    if S is not None:
+        L = sp.vstack([L, S]).tocsr()
     far = ~(surface_distance(t.V, t.F, c) <= control_spread(t.V, c))   # beyond the fade end: held
     assert far.sum() > 100
     free = np.setdiff1d(np.flatnonzero(~far), c)

@@ -130,34 +130,35 @@ def test_command_with_topologies(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", ["target-a", "target-b"])
-def test_default_turns_over_only_slivers_near_the_mouth(name):
-    """The DEFAULT turns no well-shaped mouth triangle over on any topology, at any of the six
-    expressions, from the target's own or the other identity's controls; the two it does turn
-    are slivers the meshes' triangulations made, and fold over a speck: head-a's smile at the
-    right mouth corner (0.40 mm high, 162 degrees at the mouth-corner control), MediaPipe-a's
-    jaw-open at the left lip corner (0.62 mm high). "Sliver": rest height under 10% of the mesh's
-    median edge; "speck": the area turned over under 10% of its median triangle's (at most 1.7
-    mm² of 24 mm², MediaPipe-a from target-b's jaw-open). With slivers='hold' none turns."""
-    from o3dface.deform import make_default
+def test_default_turns_no_mouth_triangle_over(name):
+    """The DEFAULT turns no mouth triangle over on any topology, at any of the six expressions,
+    from the target's own or the other identity's controls. Without slivers='hold' (the
+    DEFAULT before) two turn, both slivers the meshes' triangulations made, folding over a
+    speck: head-a's smile at the right mouth corner (0.40 mm high, 162 degrees at the
+    mouth-corner control), MediaPipe-a's jaw-open at the left lip corner (0.62 mm high).
+    "Sliver": rest height under 10% of the mesh's median edge; "speck": the area turned over
+    under 10% of its median triangle's (at most 1.7 mm² of 24 mm²)."""
+    from o3dface.deform import DEFAULT, make_default
     from o3dface.deform._graph import unique_edges
     from o3dface.evaluate.quality.cases import cross_target_cases, true_target_cases
     from o3dface.evaluate.quality.figures import FigureSets, turned_triangles
 
+    assert DEFAULT[1].get("slivers") == "hold"
     other = "target-b" if name == "target-a" else "target-a"
     seen = []
     for kind in TOPOLOGIES:
         top, perf = load_topology(name, kind), load_topology(other, kind)
         t, c = top.target, top.controls
         d, sets = make_default(t.V, t.F, c), FigureSets.build(t.V, t.F, c)
-        hold = make_default(t.V, t.F, c, slivers="hold")
+        free = make_default(t.V, t.F, c, slivers="free")
         E = unique_edges(t.F, len(t.V))
         edge = np.median(np.linalg.norm(t.V[E[:, 0]] - t.V[E[:, 1]], axis=1))
         n0 = np.cross(t.V[t.F[:, 1]] - t.V[t.F[:, 0]], t.V[t.F[:, 2]] - t.V[t.F[:, 0]])
         area = np.median(np.linalg.norm(n0, axis=1)) / 2
         for case in (true_target_cases(t, c), cross_target_cases(t, c, perf.target, perf.controls)):
             for label, D, Vt in zip(case.labels, case.displacements, case.V_true):
-                V = d(D)
-                assert len(turned_triangles(sets, t.V, hold(D), Vt)) == 0, (kind, case.source, label)
+                assert len(turned_triangles(sets, t.V, d(D), Vt)) == 0, (kind, case.source, label)
+                V = free(D)
                 for tri in turned_triangles(sets, t.V, V, Vt):
                     P = t.V[t.F[tri]]
                     height = np.linalg.norm(n0[tri]) / np.linalg.norm(P[[1, 2, 0]] - P, axis=1).max()

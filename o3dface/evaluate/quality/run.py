@@ -29,7 +29,7 @@ METHODS = (
     ("laplacian cotan", "laplacian", {"weights": "cotan"}),
     ("laplacian convex mouth", "laplacian", {"weights": "convex", "mouth": "auto"}),
     ("laplacian convex hard", "laplacian", {"weights": "convex", "hard": True}),
-    ("laplacian convex slivers", "laplacian", {"weights": "convex", "slivers": "hold"}),
+    ("laplacian convex slivers (DEFAULT)", "laplacian", {"weights": "convex", "slivers": "hold"}),
 )
 # documented options that are refused with an error saying why (on the sample targets)
 REFUSED = (
