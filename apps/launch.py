@@ -132,8 +132,27 @@ def select_backend(name="auto"):
         if hardware:
             return f"Open3D's default (Vulkan device: {hardware[0][1]})"
         why = f"software Vulkan device only: {devices[0][1]}" if devices else "no Vulkan device"
+        if not has_opengl():
+            return f"Open3D's default ({why}, but no OpenGL driver: install libgl1-mesa-dri libglx-mesa0)"
         return f"opengl ({why})" if _use("opengl") else "Open3D's default"
     return name if _use(name) else f"Open3D's default (this Open3D cannot switch to {name})"
+
+
+def has_opengl():
+    """Whether an OpenGL driver for X can be loaded (Mesa's GLX vendor library, or any vendor's
+    via libglvnd's libGLX)."""
+    import ctypes
+    import ctypes.util
+
+    for name in ("GLX_mesa", "GLX_nvidia", "GL"):
+        path = ctypes.util.find_library(name)
+        if path:
+            try:
+                ctypes.CDLL(path)
+                return True
+            except OSError:
+                continue
+    return False
 
 
 def _use(kind):

@@ -22,6 +22,7 @@ def asked(monkeypatch):
     monkeypatch.setattr(launch, "_select", lambda kind: calls.append(kind) or True)
     monkeypatch.setattr(launch.sys, "platform", "linux")
     monkeypatch.setattr(launch, "_flip_images", False)
+    monkeypatch.setattr(launch, "has_opengl", lambda: True)
     return calls
 
 
@@ -35,6 +36,13 @@ def test_auto_takes_opengl_where_vulkan_has_only_a_software_device(asked, monkey
 def test_auto_takes_opengl_where_there_is_no_vulkan_device(asked, monkeypatch):
     monkeypatch.setattr(launch, "vulkan_devices", lambda: [])
     assert launch.select_backend("auto") == "opengl (no Vulkan device)" and asked == ["opengl"]
+
+
+def test_auto_stays_on_vulkan_where_there_is_no_opengl_driver(asked, monkeypatch):
+    monkeypatch.setattr(launch, "vulkan_devices", lambda: [(4, "llvmpipe")])
+    monkeypatch.setattr(launch, "has_opengl", lambda: False)
+    said = launch.select_backend("auto")
+    assert asked == [] and "no OpenGL driver" in said and "libgl1-mesa-dri" in said
 
 
 def test_auto_leaves_a_hardware_device_to_open3d(asked, monkeypatch):
