@@ -11,16 +11,13 @@ in artifacts/gui/ (rerun this test to make them again).
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_retarget_app import _click, _on_screen, _pythonpath, _shot, _state, _stop, _wait, _window_origin, _x, display
+from test_retarget_app import _click, _on_screen, _open_paused, _shot, _state, _stop, _wait, _window_origin, _x, display
 
 pytestmark = pytest.mark.gui
 
@@ -64,14 +61,9 @@ def test_choosing_another_part_as_the_face(display, tmp_path, renderer):
     for f in ("ict_character.glb", "ict_character.correspondences.json"):
         shutil.copy(ASSETS / f, tmp_path / f)
     _head_and_neck_picks(tmp_path)
-    state = tmp_path / "state.json"
-    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
-           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    log = open(tmp_path / "app.log", "w")
-    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
-                            "--renderer", renderer, "--target", str(tmp_path / "ict_character.glb"),
-                            "--correspondences", str(tmp_path / "ict_character.correspondences.json"),
-                            "--out", str(tmp_path / "out")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    app, log, state = _open_paused(display, tmp_path, "--renderer", renderer, "--target", tmp_path / "ict_character.glb",
+                                   "--correspondences", tmp_path / "ict_character.correspondences.json",
+                                   "--out", tmp_path / "out")
     try:
         s = _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
         assert s["parts"] == {"ict_character": "face"} and s["progress"] == "38 / 38"

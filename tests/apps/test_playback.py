@@ -9,14 +9,11 @@ Screenshots are kept in artifacts/gui/ (rerun this test to make them again).
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from test_retarget_app import (_click, _on_screen, _pythonpath, _shot, _state, _stop, _wait, _window_origin, _x,
+from test_retarget_app import (_click, _open_paused, _on_screen, _shot, _state, _stop, _wait, _window_origin, _x,
                                display)
 
 pytestmark = pytest.mark.gui
@@ -46,12 +43,7 @@ def _settled(display, name, state, cond, what, rect, timeout=30):
 
 
 def test_a_paused_view_presents_each_change_without_a_pointer_move(display, tmp_path):
-    state = tmp_path / "state.json"
-    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
-           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    log = open(tmp_path / "app.log", "w")
-    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
-                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    app, log, state = _open_paused(display, tmp_path, "--picks-dir", tmp_path / "picks")
     try:
         _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
         origin = _window_origin(display)

@@ -207,6 +207,18 @@ def _stop(app, log):
     log.close()
 
 
+def _open_paused(display, tmp_path, *args):
+    """Start the app paused (synthetic source, 1280x800, `args` added), logging to app.log and
+    its state to state.json in tmp_path. Returns (process, log, state path); _stop ends it."""
+    state = tmp_path / "state.json"
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
+           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
+                            *map(str, args)], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    return app, log, state
+
+
 def test_pick_a_pair_save_and_play(display, tmp_path):
     from apps.sources import ExpressionSource, source_mesh
     from o3dface import correspondence as corr, sample
@@ -397,12 +409,7 @@ def test_closing_the_window_exits_with_code_0(display, tmp_path):
 def test_source_wireframe_draws_edges_over_the_background(display, tmp_path):
     """Tick "Source wireframe": the shaded source face becomes lines with background between.
     (A full-screen window: the View section is the panel's last.)"""
-    state = tmp_path / "state.json"
-    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
-           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
-    log = open(tmp_path / "app.log", "w")
-    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--paused", "--size", "1280x800",
-                            "--picks-dir", str(tmp_path / "picks")], env=env, cwd=tmp_path, stdout=log, stderr=log)
+    app, log, state = _open_paused(display, tmp_path, "--picks-dir", tmp_path / "picks")
     try:
         _wait(state, lambda s: s["frames_shown"] >= 1, 120, "the first frame")
         origin = _window_origin(display)
