@@ -288,3 +288,23 @@ def test_command_plots_around_a_refused_method(tmp_path, capsys):
     assert (tmp_path / "heatmap-target-a-closed-mouth-true-target.png").stat().st_size > 1000
     table = out.split("## topology closed-mouth")[1]
     assert "laplacian convex" in table and "laplacian uniform" not in table
+
+
+def test_dense_counterparts_pair_the_same_face_points_across_identities():
+    """The performer's dense points are the ones matching the target's (not its own farthest-
+    point samples, which pair unrelated points by index): on the same mesh they are the same
+    vertices, and across identities the retargeting scale is the 38's (before: 0.06)."""
+    from o3dface.evaluate.quality.topology import dense_controls, dense_counterpart
+    from o3dface.retarget import Retargeter
+
+    a, b = load_topology("target-a", "face"), load_topology("target-b", "face")
+    ids, _ = dense_controls(a.target.V, a.target.F, a.controls)
+    same = dense_counterpart(a.target.V, ids, len(a.controls), a.target.V, a.target.F, a.controls)
+    np.testing.assert_array_equal(same, ids)
+    other = dense_counterpart(a.target.V, ids, len(a.controls), b.target.V, b.target.F, b.controls)
+    assert len(other) == len(ids) and (other[:38] == b.controls).all()
+    s38 = Retargeter(b.target.V[b.controls], a.target.V[a.controls]).scale
+    s_dense = Retargeter(b.target.V[other], a.target.V[ids]).scale
+    assert abs(s_dense / s38 - 1) < 0.05, (s_dense, s38)
+    d = np.linalg.norm(b.target.V[other] - b.target.V[other].mean(0), axis=1)
+    assert np.unique(other).size > 0.9 * len(other) and d.std() > 10      # spread over the face, few repeats

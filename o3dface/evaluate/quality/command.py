@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .cases import cross_target_cases, recording_cases, true_target_cases
 from .metrics import METRICS, REGION_NAMES, TargetGeometry
-from .topology import DENSE_K, TOPOLOGIES, dense_controls, load_topology
+from .topology import DENSE_K, TOPOLOGIES, dense_controls, dense_counterpart, load_topology
 from .plots import plot_bars, plot_heatmaps
 from .run import BASELINES, METHODS, SOURCES, evaluate, format_table, summarize
 
@@ -111,9 +111,13 @@ def main(argv=None):
             if "true-target" in args.sources:
                 cases.append(true_target_cases(t, c, args.expressions, args.amount))
             perf = next(topo[m] for m in TARGET_NAMES if m != n)
+            pc = perf.controls
+            if args.controls != 38:        # the performer's points matching this target's dense ones
+                base = load_topology(next(m for m in TARGET_NAMES if m != n), kind).controls
+                pc = dense_counterpart(t.V, c, len(base), perf.target.V, perf.target.F, base)
             for src in ("cross-target", "cross-target-raw"):
                 if src in args.sources:
-                    cases.append(cross_target_cases(t, c, perf.target, perf.controls, args.expressions, args.amount,
+                    cases.append(cross_target_cases(t, c, perf.target, pc, args.expressions, args.amount,
                                                     adjust=src == "cross-target"))
     if args.recording and ({"true-source", "tracked"} & set(args.sources)):
         cases += recording_cases(args.recording, targets, ctrl, args.sources, log)

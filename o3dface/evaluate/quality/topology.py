@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth", "dense_controls", "DENSE_K"]
+__all__ = ["TOPOLOGIES", "Topology", "load_topology", "crop_mask", "stitch_mouth", "dense_controls", "dense_counterpart", "DENSE_K"]
 
 TOPOLOGIES = ("face", "mask", "closed-mouth", "head", "mediapipe")
 HEADS = {"target-a": "head-a", "target-b": "head-b"}
@@ -228,3 +228,23 @@ def dense_controls(V, F, controls, k=DENSE_K, reach=MASK_REACH):
         ids.append(int(pool[j]))
         d = np.minimum(d, np.linalg.norm(V[pool] - V[pool[j]], axis=1))
     return np.array(ids, np.int64), list(names()) + [None] * (k - len(controls))
+
+
+def dense_counterpart(V, ids, n_named, V_other, F_other, named_other):
+    """(k,) int64 vertices of another identity (V_other, F_other) matching dense controls `ids`
+    of V: the first n_named are the named ones (`named_other`, already matched by name); every
+    other one is the other mesh's surface vertex nearest to it after a similarity fit of the
+    named controls (V's onto the other's). Dense points are unnamed, so pairing two identities'
+    own farthest-point samples by index pairs unrelated points (the cross-target retargeting
+    scale then came out 0.06)."""
+    from scipy.spatial import cKDTree
+
+    from ...transform import similarity_fit
+
+    ids = np.asarray(ids, np.int64)
+    named_other = np.asarray(named_other, np.int64)
+    s, R, t = similarity_fit(V[ids[:n_named]], V_other[named_other])
+    used = np.unique(np.asarray(F_other, np.int64))
+    tree = cKDTree(V_other[used])
+    mapped = s * V[ids[n_named:]] @ R.T + t
+    return np.concatenate([named_other, used[tree.query(mapped)[1]]]).astype(np.int64)
