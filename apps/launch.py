@@ -121,7 +121,7 @@ def select_backend(name="auto"):
     are none (Linux), else what this Open3D build picks (Vulkan). Why: on Mesa's lavapipe before
     23.1 (Debian 12 has 22.3.6) every Filament frame re-compiles a shader and keeps it (about
     1 MB per drawn frame, several GB in ten minutes), while the same window on Mesa's OpenGL
-    (llvmpipe) stays flat and draws faster; see README, "The app's memory"."""
+    (llvmpipe) stays flat and draws faster (README: the app's "Renderer backend")."""
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; known: {', '.join(BACKENDS)}")
     if not sys.platform.startswith("linux"):
@@ -139,8 +139,8 @@ def select_backend(name="auto"):
 
 
 def has_opengl():
-    """Whether an OpenGL driver for X can be loaded (Mesa's GLX vendor library, or any vendor's
-    via libglvnd's libGLX)."""
+    """Whether an OpenGL driver for X can be loaded: Mesa's or NVIDIA's GLX vendor library, else
+    any libGL (a distribution that names its vendor libraries otherwise)."""
     import ctypes
     import ctypes.util
 
