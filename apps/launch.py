@@ -138,21 +138,30 @@ def select_backend(name="auto"):
     return name if _use(name) else f"Open3D's default (this Open3D cannot switch to {name})"
 
 
+DRI_DIRS = ("/usr/lib/x86_64-linux-gnu/dri", "/usr/lib/aarch64-linux-gnu/dri", "/usr/lib64/dri", "/usr/lib/dri")
+
+
 def has_opengl():
-    """Whether an OpenGL driver for X can be loaded: Mesa's or NVIDIA's GLX vendor library, else
-    any libGL (a distribution that names its vendor libraries otherwise)."""
+    """Whether an OpenGL driver for X is there: NVIDIA's GLX vendor library, or Mesa's together
+    with its software rasteriser (swrast_dri.so: libglx-mesa0 loads without libgl1-mesa-dri,
+    and then no context can be made). A bare libglvnd libGL does not count."""
     import ctypes
     import ctypes.util
 
-    for name in ("GLX_mesa", "GLX_nvidia", "GL"):
+    def loads(name):
         path = ctypes.util.find_library(name)
-        if path:
-            try:
-                ctypes.CDLL(path)
-                return True
-            except OSError:
-                continue
-    return False
+        if not path:
+            return False
+        try:
+            ctypes.CDLL(path)
+            return True
+        except OSError:
+            return False
+
+    if loads("GLX_nvidia"):
+        return True
+    dirs = [d for d in os.environ.get("LIBGL_DRIVERS_PATH", "").split(os.pathsep) if d] + list(DRI_DIRS)
+    return loads("GLX_mesa") and any(os.path.exists(os.path.join(d, "swrast_dri.so")) for d in dirs)
 
 
 def _use(kind):

@@ -166,14 +166,16 @@ class TargetState:
                 rule = self._follow_cache[("rule", i)] = default_part_rule(p.name, p.V, H.V, H.F)
             if rule == "head":
                 continue
-            key = (i, ids if rule == "jaw" else None)
-            if key not in self._follow_cache:
+            key = ids if rule == "jaw" else None            # only the jaw rule depends on the picks
+            held = self._follow_cache.get(("follower", i))
+            if held is None or held[0] != key:
                 try:
-                    self._follow_cache[key] = PartFollower(rule, p.V, H.V, H.F, np.asarray(ids), list(c.names))
+                    f = PartFollower(rule, p.V, H.V, H.F, np.asarray(ids), list(c.names))
                 except PartError:
-                    self._follow_cache[key] = None
-            if self._follow_cache[key] is not None:
-                out[i] = self._follow_cache[key]
+                    f = None
+                held = self._follow_cache[("follower", i)] = (key, f)
+            if held[1] is not None:
+                out[i] = held[1]
         return out
 
     @property

@@ -75,7 +75,7 @@ def _incidence(F, n):
     m = len(Fi)
     A = sp.csr_matrix((np.ones(3 * m, np.float32), (Fi.T.ravel(), np.tile(np.arange(m), 3))), shape=(n, m))
     if len(_INCIDENCE) >= 16:
-        _INCIDENCE.pop(next(iter(_INCIDENCE)))
+        _INCIDENCE.pop(next(iter(_INCIDENCE), None), None)   # the worker and main threads both shade
     _INCIDENCE[(id(F), n)] = (F, A)
     return A
 

@@ -327,7 +327,8 @@ class OrbitMouse:
         f = self.widget.frame
         o, d = self.cam.ray(x - f.x, y - f.y, f.width, f.height)
         P = self.others_P
-        occ = None if P is None or self.others_F is None or len(P) != self.others_n else (P, self.others_F)
+        hidden = self.wireframe or P is None or self.others_F is None or len(P) != self.others_n
+        occ = None if hidden else (P, self.others_F)       # in wireframe the other parts are not drawn
         return pick_vertex(self.V, self.F, o, d, occ)
 
     on_input = None        # callable() for every mouse event (the app: settle a paused window)
@@ -478,7 +479,7 @@ class FaceView(OrbitMouse):
         another mesh (drawn before set_mesh) is not shown."""
         from .launch import widget_image
 
-        if len(V) != len(self.rest):
+        if image is None or len(V) != len(self.rest):
             return
         self.others_P = others
         self.V = np.asarray(V, np.float64)

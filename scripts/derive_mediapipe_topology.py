@@ -217,7 +217,6 @@ def wrap(t, Vc, Fc, log=print):
     import scipy.sparse as sp
     import scipy.sparse.linalg as sla
 
-    from o3dface.controls import source_vertices
     from o3dface.correspondence import load_correspondences
     from o3dface.correspondence.fit import fit_correspondences
     from o3dface.deform.laplacian import laplacian_matrix

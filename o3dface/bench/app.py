@@ -174,9 +174,11 @@ def main(argv=None):
         raise UserError(f"--seconds must be > 0, got {args.seconds}")
     if not 0 <= args.subdivide <= 4:
         raise UserError(f"--subdivide must be 0 to 4, got {args.subdivide}")
+    if args.subdivide and args.target:
+        raise UserError("--subdivide makes its own target: give it or --target, not both")
     import tempfile
 
-    tmp = tempfile.TemporaryDirectory(prefix="o3dface-bench-app-")
+    tmp = tempfile.TemporaryDirectory(prefix="o3dface-bench-app-")   # removed when this returns
     extra = [a for t in args.target for a in ("--target", t)]
     if args.subdivide:
         extra = subdivided_target(args.subdivide, Path(tmp.name))

@@ -58,8 +58,29 @@ def test_a_named_backend_is_asked_for_and_an_unknown_one_refused(asked):
 
 
 def test_vulkan_devices_are_type_and_name_pairs():
-    for kind, name in launch.vulkan_devices():
+    devices = launch.vulkan_devices()
+    if not devices:
+        pytest.skip("no Vulkan device here")
+    for kind, name in devices:
         assert 0 <= kind <= 4 and isinstance(name, str) and name
+
+
+def test_opengl_needs_mesa_with_its_rasteriser_or_nvidia(monkeypatch, tmp_path):
+    import ctypes
+    import ctypes.util
+
+    libs = {"GLX_mesa": "libGLX_mesa.so.0", "GL": "libGL.so.1"}
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: libs.get(name))
+    monkeypatch.setattr(ctypes, "CDLL", lambda path: object())          # every library found loads
+    monkeypatch.setattr(launch, "DRI_DIRS", (str(tmp_path),))
+    monkeypatch.setenv("LIBGL_DRIVERS_PATH", "")
+    assert not launch.has_opengl()                         # Mesa's GLX but no swrast_dri.so
+    (tmp_path / "swrast_dri.so").write_bytes(b"")
+    assert launch.has_opengl()
+    libs.pop("GLX_mesa")
+    assert not launch.has_opengl()                         # a bare libGL is not a driver
+    libs["GLX_nvidia"] = "libGLX_nvidia.so.0"
+    assert launch.has_opengl()
 
 
 SHOW = textwrap.dedent("""

@@ -112,3 +112,18 @@ def test_a_click_on_another_part_in_front_picks_nothing(face):
     G = np.array([[0, 1, 2], [0, 2, 3]])
     assert pick_vertex(V, F, *ray, occluders=(P, G)) is None
     assert pick_vertex(V, F, *ray, occluders=(P - [0, 0, 40.0], G)) is not None     # behind the face
+
+
+def test_a_view_skips_a_frame_that_came_without_its_picture():
+    """A frame computed while another part became the face has no picture for this view (the
+    worker drew the old mesh): the view keeps what it shows instead of failing on None."""
+    from apps.views import FaceView
+
+    shown = []
+    v = object.__new__(FaceView)                 # no window needed for show()
+    v.rest = v.V = np.zeros((5, 3))
+    v.widget = type("W", (), {"update_image": lambda self, img: shown.append(img)})()
+    v.show(np.ones((5, 3)), None)
+    assert shown == [] and not v.V.any()
+    v.show(np.ones((5, 3)), np.zeros((4, 6, 3), np.uint8))
+    assert len(shown) == 1 and v.V.all()

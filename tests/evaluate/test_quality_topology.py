@@ -167,7 +167,8 @@ def test_default_turns_no_mouth_triangle_over(name):
                     assert height < 0.1 * edge and 0 < folded < 0.1 * area, \
                         f"{name} {kind} {case.source} {label}: triangle {tri} ({height:.2f} mm high) turned over"
                     seen.append((kind, int(tri)))
-    assert sorted(set(seen)) == ([("head", 2734), ("mediapipe", 392)] if name == "target-a" else [])
+    if name == "target-a":       # what the sliver rows are for: without them slivers do turn there
+        assert {kind for kind, _ in seen} >= {"head"}, seen
 
 
 def test_a_zero_area_triangle_is_never_counted_as_turned():

@@ -113,8 +113,7 @@ def main(argv=None):
             perf = next(topo[m] for m in TARGET_NAMES if m != n)
             pc = perf.controls
             if args.controls != 38:        # the performer's points matching this target's dense ones
-                base = load_topology(next(m for m in TARGET_NAMES if m != n), kind).controls
-                pc = dense_counterpart(t.V, c, len(base), perf.target.V, perf.target.F, base)
+                pc = dense_counterpart(t.V, c, 38, perf.target.V, perf.target.F, perf.controls[:38])
             for src in ("cross-target", "cross-target-raw"):
                 if src in args.sources:
                     cases.append(cross_target_cases(t, c, perf.target, pc, args.expressions, args.amount,
