@@ -149,34 +149,14 @@ class TargetState:
         return np.concatenate(out)
 
     def _followers(self, c):
-        """{part index: PartFollower} of the parts that move with this face for the controls c
-        (as `o3dface.take.export.part_followers`; a rule's geometry kept between rebuilds: only
-        the jaw rule depends on the picks). Builder thread."""
+        """{part index: PartFollower} of the parts that move with this face for the controls c,
+        or None for one part: `o3dface.take.export.part_followers` with this target's cache (a
+        part whose rule cannot be set up stays at rest). Builder thread."""
         if self.scene is None or len(self.scene.parts) < 2:
             return None
-        from o3dface.deform.parts import PartError, PartFollower, default_part_rule
+        from o3dface.take.export import part_followers
 
-        H, out = self.scene.head, {}
-        ids = tuple(int(i) for i in c.target_vertices)
-        for i, p in enumerate(self.scene.parts):
-            if i == self.scene.head_index:
-                continue
-            rule = self._follow_cache.get(("rule", i))
-            if rule is None:
-                rule = self._follow_cache[("rule", i)] = default_part_rule(p.name, p.V, H.V, H.F)
-            if rule == "head":
-                continue
-            key = ids if rule == "jaw" else None            # only the jaw rule depends on the picks
-            held = self._follow_cache.get(("follower", i))
-            if held is None or held[0] != key:
-                try:
-                    f = PartFollower(rule, p.V, H.V, H.F, np.asarray(ids), list(c.names))
-                except PartError:
-                    f = None
-                held = self._follow_cache[("follower", i)] = (key, f)
-            if held[1] is not None:
-                out[i] = held[1]
-        return out
+        return part_followers(self.scene, (c.target_vertices, c.names), cache=self._follow_cache, skip_errors=True)
 
     @property
     def parts(self):
@@ -388,10 +368,10 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
 def _write_scene(path, t, seq, times):
     """The target's own scene animated (as `retarget` writes it): seq (T, n, 3) head frames."""
     from o3dface.export.scene_glb import write_scene_glb
-    from o3dface.take.export import part_followers, part_frames
+    from o3dface.take.export import part_frames
 
     c = t.session.c
-    followers = part_followers(t.scene, (c.target_vertices, c.names)) if c.complete else None   # else at rest
+    followers = t._followers(c) if c.complete else None       # as the view moves them; else at rest
     write_scene_glb(path, t.scene, part_frames(t.scene, lambda: iter([seq]), followers), times)
 
 

@@ -203,3 +203,24 @@ def test_part_followers_move_the_tongue_rigidly_with_the_jaw():
     assert np.allclose(moved - tongue, [0, -0.01, 0], atol=1e-6)
     assert np.allclose(names["eyelashes_left"](H.V), scene.parts[[p.name for p in scene.parts].index("eyelashes_left")].V,
                        atol=1e-9)
+
+
+def test_part_followers_reuse_a_cache_and_rebuild_the_jaw_for_new_picks():
+    """The app keeps one cache per target: the same picks give the same follower objects, new
+    picks a new jaw follower only (the surface rule does not depend on them)."""
+    from o3dface.take.export import part_followers
+
+    scene = load_scene(ASSETS / "ict_character.glb")
+    H = scene.head
+    c = load_correspondences(ASSETS / "ict_character.correspondences.json", target=(H.V, H.F))
+    cache = {}
+    first = part_followers(scene, (c.target_vertices, c.names), cache=cache)
+    again = part_followers(scene, (c.target_vertices, c.names), cache=cache)
+    assert all(first[i] is again[i] for i in first)
+    ids = c.target_vertices.copy()
+    ids[c.names.index("chin_bottom")] = ids[c.names.index("chin_boss")] + 1    # another chin pick
+    moved = part_followers(scene, (ids, c.names), cache=cache)
+    by_name = {scene.parts[i].name: i for i in moved}
+    jaw, lash = by_name["gums_and_tongue"], by_name["eyelashes_left"]
+    assert moved[jaw] is not first[jaw] and moved[lash] is first[lash]
+    assert sum(1 for k in cache if k[0] == "follower") == len(first)          # one entry per part
