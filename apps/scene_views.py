@@ -199,21 +199,6 @@ class SceneFaceView(OrbitMouse):
         self.widget.force_redraw()
         self._changed()
 
-    def _changed(self):
-        self.version += 1
-
-    def reset_camera(self):
-        f = self.widget.frame
-        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5, axes=self.axes)
-        self.base_distance = self.cam.distance
-        self._apply_camera()
-        self._changed()
-
-    def set_camera(self, cam):
-        self.cam = cam
-        self._apply_camera()
-        self._changed()
-
     def set_axes(self, axes):
         """New (right, up, forward) for the face (e.g. from a fit); the camera is reframed."""
         self.axes = tuple(np.asarray(a, np.float64) for a in axes)

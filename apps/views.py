@@ -312,9 +312,28 @@ def render_snapshot(s, V=None, cloud=None, others=None):
 class OrbitMouse:
     """Camera matrices, picking, mouse handling and linked cameras shared by both view kinds
     (FaceView and scene_views.SceneFaceView): drag orbits, the wheel zooms, a click (moved
-    <= 3 px) picks. Needs self.widget, self.cam, self.V, self.F, self.set_camera,
-    self.on_camera, self.on_pick, self._press, self._last, self.base_distance, self._changed.
-    Main thread (widget callbacks)."""
+    <= 3 px) picks; the camera is set or reframed here too (`_apply_camera`: what a view does
+    with a new camera besides drawing from it, nothing by default). Needs self.widget, self.cam,
+    self.rest, self.axes, self.V, self.F, self.on_camera, self.on_pick, self._press, self._last,
+    self.base_distance, self.version. Main thread (widget callbacks)."""
+
+    def _changed(self):
+        self.version += 1
+
+    def _apply_camera(self):
+        pass
+
+    def reset_camera(self):
+        f = self.widget.frame
+        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5, axes=self.axes)
+        self.base_distance = self.cam.distance
+        self._apply_camera()
+        self._changed()
+
+    def set_camera(self, cam):
+        self.cam = cam
+        self._apply_camera()
+        self._changed()
 
     def matrices(self):
         """(K (3, 3) in widget pixels, E (4, 4)) of the current camera."""
@@ -423,25 +442,12 @@ class FaceView(OrbitMouse):
                         self.markers, self.show_cloud, self.marker_radius, self.scale, self.others_F, self.others_n,
                         others_color(self.color))
 
-    def _changed(self):
-        self.version += 1
-
-    def reset_camera(self):
-        f = self.widget.frame
-        self.cam = OrbitCamera.framing(self.rest, f.width / f.height if f.height else 0.5, axes=self.axes)
-        self.base_distance = self.cam.distance
-        self._changed()
-
     def set_others(self, others):
         """others : (V (q, 3), F (r, 3)) the target's other parts at rest, drawn around the face
         (moved by the worker every frame), or None."""
         self.others_F = None if others is None else np.asarray(others[1], np.int64)
         self.others_n = 0 if others is None else len(others[0])
         self.others_P = None if others is None else np.asarray(others[0], np.float64)
-        self._changed()
-
-    def set_camera(self, cam):
-        self.cam = cam
         self._changed()
 
     def set_axes(self, axes):
