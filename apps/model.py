@@ -72,6 +72,7 @@ class TargetState:
     scene: object = None                  # the whole target file (o3dface.mesh.Scene); None: a sample
     file: Path | None = None              # the target file (None: a sample target)
     followers: dict | None = None         # {part index: PartFollower} for the current controls
+    target: object = None                 # the o3dface.target.Target it was loaded as (its unit)
     _rig_for: object = field(default=None, repr=False)
     _others: tuple | None = field(default=None, repr=False)
     _follow_cache: dict = field(default_factory=dict, repr=False)
@@ -106,9 +107,12 @@ class TargetState:
         if not c.complete:
             self.rig_error = f"{self.name}: {c.n_picked} / {len(c)} picked: retargeting waits for all 38"
             return False
+        from o3dface.target import deform_options
+
         try:
             rig = TargetRig(self.name, self.V, self.F, c, source_neutral, method=method,
-                            options=options, regions=self.regions)
+                            options=options if self.target is None else deform_options(self.target, options),
+                            regions=self.regions)
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.rig_error = f"{self.name}: {exc}"
             return False
@@ -154,7 +158,7 @@ class TargetState:
         part whose rule cannot be set up stays at rest). Builder thread."""
         if self.scene is None or len(self.scene.parts) < 2:
             return None
-        from o3dface.take.export import part_followers
+        from o3dface.target import part_followers
 
         return part_followers(self.scene, (c.target_vertices, c.names), cache=self._follow_cache, skip_errors=True)
 
@@ -206,33 +210,30 @@ class AppModel:
     # ---- construction --------------------------------------------------------------------
     @classmethod
     def from_args(cls, targets=(), correspondences=(), on_change=None, picks_dir=None, part=None):
-        """Targets from mesh paths with their correspondence files (None: start unpicked),
-        or the two sample targets with their sample files when `targets` is empty (their edited
-        copies live in `picks_dir`, default <cache>/correspondences). `part` names the head
-        part of multi-part targets (default: found)."""
-        from o3dface import sample
+        """Targets from mesh paths or sample names with their correspondence files (None: the
+        file beside the mesh when there is one, else start unpicked), or the two sample targets
+        when `targets` is empty (a sample's edited copy of its shipped file lives in `picks_dir`,
+        default <cache>/correspondences). `part` names the head
+        part of multi-part targets (default: found). Targets load through `o3dface.target`,
+        with the defaults `retarget` and `fit` use (a TargetError, a ValueError, names the file)."""
+        from o3dface.sample import TARGET_NAMES
+        from o3dface.target import correspondences_beside, load_target
 
         out = []
         src = source_mesh()
-        if not targets:
-            for name in sample.TARGET_NAMES:
-                t = sample.load_target(name)
-                shipped = sample.correspondences_path(name)
-                work = Path(picks_dir or cache_dir() / "correspondences") / f"{name}.json"
-                out.append(_open_target(name, t.V, t.F, t.regions, work, shipped, src, on_change))
-        else:
-            correspondences = list(correspondences) + [None] * (len(targets) - len(correspondences))
-            for path, cpath in zip(targets, correspondences):
-                try:
-                    scene, forward, up = _load_head(path, part)   # its errors already name the file
-                except OSError as exc:
-                    raise ValueError(f"{path}: cannot be read ({exc})") from None
-                name = Path(path).stem
-                work = Path(cpath) if cpath else Path(path).with_suffix(".correspondences.json")
-                t = _open_target(name, scene.head.V, scene.head.F, None, work, work if work.exists() else None,
-                                 src, on_change)
-                t.forward, t.up, t.scene, t.file = forward, up, scene, Path(path)
-                out.append(t)
+        names = list(targets) or list(TARGET_NAMES)
+        correspondences = list(correspondences) + [None] * (len(names) - len(correspondences))
+        for path, cpath in zip(names, correspondences):
+            t = load_target(path, cpath, part=part)              # its errors already name the file
+            if t.is_sample:                                      # edited copies of its shipped file
+                work = Path(cpath) if cpath else Path(picks_dir or cache_dir() / "correspondences") / f"{t.name}.json"
+                state = _open_target(t.name, t.V, t.F, t.regions, work, t.correspondences, src, on_change)
+            else:
+                work = Path(cpath) if cpath else correspondences_beside(path)
+                state = _open_target(t.name, t.V, t.F, None, work, work if work.exists() else None, src, on_change)
+                state.forward, state.up, state.scene, state.file = t.forward, t.up, t.scene, Path(path)
+            state.target = t
+            out.append(state)
         return cls(out)
 
     # ---- which part is the face ----------------------------------------------------------
@@ -296,44 +297,16 @@ class AppModel:
 
 def _part_target(t, part, src, on_change=None):
     """A TargetState for part `part` of target t's file as its face (see AppModel.choose_part)."""
-    import copy
+    from o3dface.target import with_face
 
-    scene = copy.copy(t.scene)                       # the same parts, another head
-    scene.head_index = t.parts.index(part)
-    scene.how = {**scene.how, "head": "chosen"}
+    scene = with_face(t.scene, part)                 # the same parts, another head
     base = Path(t.file) if t.file is not None else Path(t.path)
     work = base.with_name(f"{base.name.split('.')[0]}.{part}.correspondences.json")
     H = scene.head
     new = _open_target(t.name, H.V, H.F, None, work, None, src, on_change)   # CorrespondenceError: a bad file
     new.forward, new.up, new.scene, new.file = t.forward, t.up, scene, t.file
-    new.controls = t.controls
+    new.controls, new.target = t.controls, t.target
     return new
-
-
-def _load_head(path, part=None):
-    """(scene, forward, up) of a target file (`o3dface.mesh.load_scene`; `part` names the head
-    part): its head part is what is picked and deformed, its axes aim the initial view."""
-    from o3dface import mesh
-
-    scene = mesh.load_scene(path, part=part)
-    return scene, _axis(getattr(scene, "forward", None)), _axis(getattr(scene, "up", None))
-
-
-def _axis(a):
-    """A (3,) unit vector from a vector or an axis name such as "+Z" / "-y"; None if unknown."""
-    if a is None:
-        return None
-    if isinstance(a, str):
-        t = a.strip().upper()
-        sign = -1.0 if t.startswith("-") else 1.0
-        k = "XYZ".find(t.lstrip("+-")[:1]) if t.lstrip("+-") else -1
-        if k < 0:
-            return None
-        v = np.zeros(3)
-        v[k] = sign
-        return v
-    v = np.asarray(a, np.float64).reshape(-1)
-    return v / np.linalg.norm(v) if v.shape == (3,) and np.linalg.norm(v) > 0 else None
 
 
 def _open_target(name, V, F, regions, work, shipped, src, on_change):
@@ -368,7 +341,7 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
 def _write_scene(path, t, seq, times):
     """The target's own scene animated (as `retarget` writes it): seq (T, n, 3) head frames."""
     from o3dface.export.scene_glb import write_scene_glb
-    from o3dface.take.export import part_frames
+    from o3dface.target import part_frames
 
     c = t.session.c
     followers = t._followers(c) if c.complete else None       # as the view moves them; else at rest

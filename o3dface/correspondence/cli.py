@@ -8,11 +8,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "load_head", "fit_and_save", "preview_image"]
+__all__ = ["main", "preview_image"]
 
 
 def _parser():
@@ -27,32 +26,6 @@ def _parser():
     ap.add_argument("--preview", help="write a PNG of the fitted points on the head")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     return ap
-
-
-def load_head(path, part=None, unit=None, up=None, forward=None):
-    """(V, F) of the target's head part (`o3dface.mesh.load_scene`): the one place that
-    chooses it. A sample name gives the sample target. The fit finds the face's axes itself
-    and works in any unit; part/unit/up/forward choose what is read as the head."""
-    from ..mesh import load_scene
-    from ..sample import TARGET_NAMES, load_target
-
-    if str(path) in TARGET_NAMES:
-        t = load_target(str(path))
-        return t.V, t.F
-    scene = load_scene(path, part=part, unit=unit, up=up, forward=forward)
-    return scene.head.V, scene.head.F
-
-
-def fit_and_save(V, F, out, dense=False, progress=None):
-    """Fit, then write the correspondence file atomically; returns (FitResult, path)."""
-    from ..tracking import canonical_mesh
-    from .fit import fit_correspondences
-    from .files import save_correspondences
-
-    r = fit_correspondences(V, F, dense=dense, progress=progress)
-    c = r.correspondences
-    path = save_correspondences(out, c, source=canonical_mesh(), target=(V, F))
-    return r, path
 
 
 def preview_image(V, F, r):
@@ -76,13 +49,15 @@ def _axis_words(v):
 def main(argv=None):
     from ..cli import UserError
     from ..mesh import MeshError
+    from ..target import fit_and_save, load_target
     from .files import CorrespondenceError
 
     args = _parser().parse_args(argv)
     say = (lambda *a: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
     try:
-        V, F = load_head(args.target, args.part, args.unit, args.up, args.forward)
+        t = load_target(args.target, part=args.part, unit=args.unit, up=args.up, forward=args.forward)
+        V, F = t.V, t.F
         last = [-1]
 
         def progress(done, total, what):
@@ -119,49 +94,3 @@ def _png(rgb):
     if not ok:  # pragma: no cover
         raise OSError("could not encode the preview PNG")
     return buf.tobytes()
-
-
-def fitted_path(out, name):
-    """Where `retarget` keeps a target's fitted file: <out>/<name>/<name>.correspondences.json."""
-    return Path(out) / name / f"{name}.correspondences.json"
-
-
-def correspondences_for_take(V, F, name, out, have=None, dense=False):
-    """Correspondences for a take's target that has no file (have=None), or whose file has no
-    dense list when dense driving is asked for (have = its Correspondences: its 38 are kept,
-    the fit adds the dense list).
-
-    A file fitted by an earlier run in `out` (fitted_path) is used again when it matches the
-    mesh (and has a dense list if one is needed): delete it to fit again.
-    Returns (Correspondences, the path to save it to or None, a one-line message).
-    Raises CorrespondenceError (FitError when no face is found).
-    """
-    from dataclasses import replace
-
-    from .files import CorrespondenceError, load_correspondences
-
-    path = fitted_path(out, name)
-    if path.is_file():
-        try:
-            c = load_correspondences(path, target=(V, F))
-            if c.complete and (c.dense or not dense):
-                return c, None, f"{name}: using {path} (fitted by an earlier run; delete it to fit again)"
-        except CorrespondenceError:
-            pass
-    from .fit import fit_correspondences
-
-    t0 = time.perf_counter()
-    r = fit_correspondences(V, F, dense=True)
-    c = r.correspondences
-    secs = time.perf_counter() - t0
-    if have is not None:
-        c = replace(have, dense=c.dense, meta={**have.meta, "dense_made_by": "o3dface fit"})
-        return c, path, (f"{name}: its correspondence file has no dense list: fitted {len(c.dense)} dense points "
-                         f"in {secs:.1f} s, saved to {path}")
-    if not c.complete:
-        raise CorrespondenceError(f"{name}: the automatic fit placed only {c.n_picked} of {len(c)} control points "
-                                  f"(unplaced: {', '.join(c.meta['unplaced'])}); saved nothing: pick them in "
-                                  "`o3dface app` (or run `o3dface fit --out` and complete the file), then pass "
-                                  "it with --correspondences")
-    return c, path, (f"{name}: no correspondence file: fitted automatically in {secs:.1f} s (38 / 38 points, "
-                     f"score {r.score:.2f}), saved to {path}")

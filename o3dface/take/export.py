@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..target.parts import part_followers, part_frames   # they live there; kept here for old callers
+
 __all__ = ["head_frames", "part_followers", "part_frames", "export_target", "CHUNK_FRAMES"]
 
 CHUNK_FRAMES = 32
@@ -27,59 +29,6 @@ def head_frames(rig, disp, chunk=CHUNK_FRAMES):
         for a in range(0, len(disp), chunk):
             yield np.stack([rig.deform(d) for d in disp[a:a + chunk]])
     return frames
-
-
-def part_followers(scene, controls, rules=None, cache=None, skip_errors=False):
-    """{part index: o3dface.deform.parts.PartFollower} for every non-head part that moves.
-
-    controls : (ids (38,) int head vertex ids, names (38,) str) of the 38 named controls (the
-    jaw rule fits the chin and jaw ones).  rules : {part name: 'head' | 'jaw' | 'surface'}
-    overrides; the rest by `default_part_rule` (name, else geometry). A part rigid with the head
-    stays at rest in head space, so it gets no follower (and no morph targets).
-    cache : a dict kept between calls on one scene (the app): each part's rule and follower are
-    reused, the jaw's only while the picks are the same.  skip_errors : a part whose rule cannot
-    be set up (PartError) stays at rest instead of raising.
-    """
-    from ..deform.parts import PartError, PartFollower, default_part_rule
-
-    ids, names = controls
-    H = scene.head
-    rules = dict(rules or {})
-    cache = {} if cache is None else cache
-    out = {}
-    for i, p in enumerate(scene.parts):
-        if i == scene.head_index:
-            continue
-        rule = rules.get(p.name) or cache.get(("rule", i))
-        if rule is None:
-            rule = cache[("rule", i)] = default_part_rule(p.name, p.V, H.V, H.F)
-        if rule == "head":
-            continue
-        key = (rule, tuple(int(x) for x in ids) if rule == "jaw" else None)
-        held = cache.get(("follower", i))
-        if held is None or held[0] != key:
-            try:
-                held = (key, PartFollower(rule, p.V, H.V, H.F, np.asarray(ids), list(names)))
-            except PartError:
-                if not skip_errors:
-                    raise
-                held = (key, None)
-            cache[("follower", i)] = held
-        if held[1] is not None:
-            out[i] = held[1]
-    return out
-
-
-def part_frames(scene, head, followers=None):
-    """{part index: callable of (c, p, 3) chunks} for the head and every part that moves with
-    it (`followers` from `part_followers`; None: the other parts stay at rest)."""
-    moving = {scene.head_index: head}
-    for i, f in (followers or {}).items():
-        def frames(f=f):
-            for c in head():
-                yield np.stack([f(H) for H in c])
-        moving[i] = frames
-    return moving
 
 
 def _frame_parts(scene, chunk_by_part, j, rest_normals):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -82,72 +81,38 @@ class LoadedTarget:
     source: str
     scene: object = None
     fitted: str | None = None       # the fit made the correspondences: save them here
+    target: object = None           # the o3dface.target.Target it was loaded as
 
 
 def load_target_spec(spec, out=None, controls="38"):
-    """Scene + head mesh + checked correspondences of a TargetSpec, or PipelineError with one
-    message. `LoadedTarget.scene.describe()` says how it was read ("target: metres (glTF), ...").
-    With no correspondence file (or `controls="dense"` and none in it) the target is fitted."""
-    from ..correspondence import CorrespondenceError, load_correspondences
-    from ..mesh import MeshError, Part, Scene, load_scene
-    from ..sample import TARGET_NAMES, correspondences_path, load_target
-
-    regions = None
-    given = {k: getattr(spec, k, None) for k in ("part", "unit", "up", "forward")}
-    if spec.target in TARGET_NAMES:
-        t = load_target(spec.target)
-        V, F, regions, name = t.V, t.F, t.regions, spec.target
-        corr = spec.correspondences or str(correspondences_path(spec.target))
-        scene = Scene(spec.target, "npz", [Part("face", V, F, ids=np.arange(len(V)))], unit=1.0,
-                      how={"unit": "sample", "up": "sample", "head": "sample"})
-    else:
-        if given["part"] is None and spec.correspondences:
-            given["points"] = _picked_positions(spec.correspondences)   # the head is where they were picked
-        try:
-            scene = load_scene(spec.target, **given)
-        except MeshError as exc:
-            _fail(f"target {exc}")
-        V, F = scene.head.V, scene.head.F
-        name = Path(spec.target).stem
-        corr = spec.correspondences
-    c = None
-    if corr is not None:
-        try:
-            c = load_correspondences(corr, target=(V, F))
-        except CorrespondenceError as exc:
-            _fail(f"correspondences {exc}")
-        if not c.complete:
-            _fail(f"correspondences {corr}: only {c.n_picked} of {len(c)} points are picked")
-    fitted = None
-    if c is None or (controls == "dense" and not c.dense):   # the zero-click fit (issue 9)
-        import sys
-
-        from ..correspondence.cli import correspondences_for_take
-
-        try:
-            c, fitted, message = correspondences_for_take(V, F, spec.name or name, out or ".", have=c,
-                                                          dense=controls == "dense")
-        except CorrespondenceError as exc:
-            _fail(f"target {spec.target}: {exc}")
-        print(message, file=sys.stderr, flush=True)
-    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, scene, fitted=fitted and str(fitted))
-
-
-def _picked_positions(path):
-    """(k, 3) target positions saved in a correspondence file, or None (the file's own problems
-    are reported when it is loaded against the head part)."""
-    import json
-    import os
+    """Scene + head mesh + checked correspondences of a TargetSpec (`o3dface.target`: its one
+    set of defaults), or PipelineError with one message. `LoadedTarget.scene.describe()` says
+    how it was read ("target: metres (glTF), ..."). With no correspondence file (or
+    `controls="dense"` and none in it) the target is fitted (`o3dface.target.rig.take_controls`)."""
+    from ..correspondence import CorrespondenceError
+    from ..target import TargetError, load_target, read_controls, take_controls
 
     try:
-        if os.path.getsize(path) > (16 << 20):
-            return None
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-        P = np.array([p["target_position"] for p in doc.get("points", []) if p.get("target_position")], np.float64)
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
-        return None
-    return P if P.ndim == 2 and P.shape[1:] == (3,) and len(P) and np.isfinite(P).all() else None
+        t = load_target(spec.target, spec.correspondences, spec.part, spec.unit, spec.up, spec.forward,
+                        name=spec.name)
+    except TargetError as exc:
+        _fail(f"target {exc}")
+    try:
+        c = read_controls(t)
+    except CorrespondenceError as exc:
+        _fail(f"correspondences {exc}")
+    if c is not None and not c.complete:
+        _fail(f"correspondences {t.correspondences}: only {c.n_picked} of {len(c)} points are picked")
+    try:
+        c, fitted, message = take_controls(t, out or ".", dense=controls == "dense", have=c)
+    except CorrespondenceError as exc:
+        _fail(f"target {spec.target}: {exc}")
+    if message:
+        import sys
+
+        print(message, file=sys.stderr, flush=True)
+    return LoadedTarget(t.name, t.V, t.F, c, t.regions, spec.target, t.scene, fitted=fitted and str(fitted),
+                        target=t)
 
 
 def check_method(method, options):
@@ -213,26 +178,18 @@ def prepare(spec):
         _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")
     # each deformer is built here (a bad option fails before anything is written); the
     # retargeting similarity is re-fitted to the performer's neutral once it is known
+    from ..target import deform_options
     from ..tracking import canonical_mesh
 
     Vs, _ = canonical_mesh()
-    rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t), spec.controls, spec.soft) for t in targets]
+    rigs = [_rig(t, Vs, spec.method, deform_options(t.target, spec.options), spec.controls, spec.soft) for t in targets]
     src = open_recording(spec.recording)
-    from ..correspondence import save_correspondences
+    from ..target.fitted import save_fitted
 
     for t in targets:          # fitted files are written once every input has been checked
         if t.fitted:
-            save_correspondences(t.fitted, t.correspondences, source=canonical_mesh(), target=(t.V, t.F))
+            save_fitted(t.fitted, t.correspondences, t.V, t.F)
     return formats, targets, rigs, src
-
-
-def _with_unit(options, t):
-    """The method options with the target's unit where it was given or read (not guessed), so
-    the deformer's millimetre options mean millimetres on it."""
-    how = (t.scene.how.get("unit") if t.scene is not None else None) or "guessed"
-    if "unit" in options or how == "guessed":
-        return dict(options)
-    return {**options, "unit": float(t.scene.unit)}
 
 
 def _rig(t, source_neutral, method, options, controls="38", soft=None):

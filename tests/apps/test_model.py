@@ -5,14 +5,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from apps.model import AppModel, _axis, set_rig_controls
+from apps.model import AppModel, set_rig_controls
 from o3dface import sample
-
-
-def test_axis_names_and_vectors():
-    assert np.allclose(_axis("+Z"), [0, 0, 1]) and np.allclose(_axis("-y"), [0, -1, 0])
-    assert np.allclose(_axis([0, 3.0, 0]), [0, 1, 0])
-    assert _axis("front") is None and _axis(None) is None and _axis([0, 0, 0]) is None
 
 
 def test_a_z_up_obj_target_opens_facing_its_face(tmp_path):
