@@ -1,14 +1,16 @@
 """The `o3dface` command: thin sub-commands over the library, each imported only when run.
 
 Each entry names a module and a function `main(argv) -> int`. A sub-command's module owns its
-own argparse parser; errors a user can fix (bad files, bad names) come back as one line on
-stderr and exit code 2, never as a traceback.
+own argparse parser; errors a user can fix (bad files, bad names: any o3dface.errors.O3DFaceError)
+come back as one line on stderr and exit code 2, never as a traceback.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
+
+from .errors import O3DFaceError, UserError, message  # noqa: F401  (o3dface.cli.UserError still works)
 
 # command words -> (module, function, one-line help)
 COMMANDS = {
@@ -23,10 +25,6 @@ COMMANDS = {
     ("evaluate", "fit"): ("o3dface.evaluate.fit", "main", "zero-click fit accuracy and dense vs 38-point driving against ground truth"),
     ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
 }
-
-
-class UserError(Exception):
-    """An error the user can fix; printed as one line, exit code 2."""
 
 
 def _usage():
@@ -51,8 +49,8 @@ def main(argv=None):
             entry = getattr(importlib.import_module(module), func)
             try:
                 return int(entry(argv[len(words):]) or 0)
-            except UserError as exc:
-                print(f"o3dface {' '.join(words)}: error: {exc}", file=sys.stderr)
+            except O3DFaceError as exc:      # UserError and every library error: one line, exit 2
+                print(f"o3dface {' '.join(words)}: error: {message(exc)}", file=sys.stderr)
                 return 2
             except OSError as exc:  # unwritable output folder, full disk, permissions: the user's to fix
                 where = f": {exc.filename}" if exc.filename else ""

@@ -166,10 +166,9 @@ class TargetRig:
         c = self.correspondences
         if not c.complete:
             raise ValueError(f"{self.name}: correspondences are incomplete ({c.n_picked} / {len(c)} picked)")
-        if self.method is None:
-            from .deform import DEFAULT
+        from .deform import resolve
 
-            self.method, self.options = DEFAULT[0], {**DEFAULT[1], **(self.options or {})}
+        self.method, self.options = resolve(self.method, self.options)     # None: DEFAULT
         self.source_ids, self.target_ids = self._pairs(self.controls)
         self.set_soft(self.soft)
         self.set_source_neutral(self.source_neutral)

@@ -20,6 +20,8 @@ import os
 import stat
 from pathlib import Path
 
+from .errors import O3DFaceError
+
 __all__ = ["SafeReadError", "check_regular", "read_regular", "load_json", "loads_json",
            "JSON_MAX_BYTES", "JSON_MAX_DEPTH", "INT_MAX"]
 
@@ -28,7 +30,7 @@ JSON_MAX_DEPTH = 64
 INT_MAX = 2**63 - 1
 
 
-class SafeReadError(ValueError):
+class SafeReadError(O3DFaceError):
     """A file refused by a bounded reader (the default `error` class)."""
 
 

@@ -27,10 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import O3DFaceError
+
 __all__ = ["Frame", "Source", "SourceError", "open_source", "VIDEO_ENDINGS", "LANDMARK_ENDINGS"]
 
 
-class SourceError(ValueError):
+class SourceError(O3DFaceError):
     """A source that cannot be opened or read; the message says what and how to fix it."""
 
 

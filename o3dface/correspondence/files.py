@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import atomic, controls
 from ..mesh import mesh_identity, same_mesh
+from ..errors import O3DFaceError
 
 __all__ = ["CorrespondenceError", "Correspondences", "new_correspondences", "load_correspondences",
            "save_correspondences", "to_dict", "from_dict", "FORMAT", "SCHEMA_VERSION"]
@@ -28,7 +29,7 @@ FORMAT = "o3dface.correspondences"
 SCHEMA_VERSION = 1
 
 
-class CorrespondenceError(ValueError):
+class CorrespondenceError(O3DFaceError):
     """A correspondence file or edit that cannot be used, with a message that says why."""
 
 

@@ -32,12 +32,13 @@ import numpy as np
 
 from .. import atomic
 from ..mesh import snap_to_vertices  # noqa: F401  (re-exported)
+from ..errors import O3DFaceError
 
 __all__ = ["MeshlabPPError", "read_pp", "write_pp", "read_pptpl", "write_pptpl", "import_pp",
            "export_pp", "snap_to_vertices", "READERS", "WRITERS"]
 
 
-class MeshlabPPError(ValueError):
+class MeshlabPPError(O3DFaceError):
     """A MeshLab .pp / .pptpl file that cannot be used, with a message that says why."""
 
 

@@ -4,7 +4,8 @@
     d = make_deformer("rbf", V, F, controls, sigma=64)   # all heavy work happens here
     V_new = d(displacements)                              # (k, 3) -> (n, 3) float64, per frame
 
-Backends (the registry `DEFORMERS`, name -> class):
+Backends (the registry `o3dface.deform.registry`: `METHODS` name -> class, options, what it
+refuses; `DEFORMERS` name -> class; `resolve(name, options)` checks a name and resolves DEFAULT):
   'rbf'          global RBF, the paper's eqs. (1)-(3)                       (o3dface.deform.rbf)
   'rbf-regions'  RBF per top / middle / bottom region, seam-free blend      (o3dface.deform.regions)
   'laplacian'    Laplacian deformation, the paper's eqs. (4)-(7)            (o3dface.deform.laplacian)
@@ -31,17 +32,14 @@ from .base import LinearDeformer
 from .laplacian import LaplacianDeformer
 from .rbf import RBFDeformer
 from .regions import RegionRBFDeformer
+from .registry import DEFORMERS, METHODS, resolve
 
-__all__ = ["DEFORMERS", "DEFAULT", "make_deformer", "make_default", "DeformError", "LinearDeformer",
+__all__ = ["DEFORMERS", "METHODS", "DEFAULT", "resolve", "make_deformer", "make_default", "DeformError", "LinearDeformer",
            "RBFDeformer", "RegionRBFDeformer", "LaplacianDeformer"]
 
 DEFAULT = ("laplacian", {"weights": "convex", "falloff": "auto", "slivers": "hold"})
 
-DEFORMERS = {
-    "rbf": RBFDeformer,
-    "rbf-regions": RegionRBFDeformer,
-    "laplacian": LaplacianDeformer,
-}
+# the registry (name -> class, options, what it refuses) is o3dface.deform.registry
 
 
 def make_deformer(name, V, F, controls, **options):
@@ -51,11 +49,9 @@ def make_deformer(name, V, F, controls, **options):
     options : the backend's options (see each class). Returns a callable deformer.
     Raises DeformError (ValueError) for an unknown name, bad arguments or a mesh it cannot use.
     """
-    try:
-        cls = DEFORMERS[name]
-    except (KeyError, TypeError):
-        raise DeformError(f"unknown deformer {name!r}; known: {', '.join(map(repr, DEFORMERS))}") from None
-    return cls(V, F, controls, **options)
+    from .registry import method
+
+    return method(name).cls(V, F, controls, **options)
 
 
 def make_default(V, F, controls, **overrides):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..mesh import check_mesh
+from ..errors import O3DFaceError
 
 __all__ = ["DeformError", "check_inputs", "check_controls", "check_displacements", "check_options",
            "MIN_CONTROLS"]
@@ -15,7 +16,7 @@ __all__ = ["DeformError", "check_inputs", "check_controls", "check_displacements
 MIN_CONTROLS = 4
 
 
-class DeformError(ValueError):
+class DeformError(O3DFaceError):
     """A deformer cannot be built or called with these arguments; the message says why."""
 
 

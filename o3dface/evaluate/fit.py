@@ -168,12 +168,13 @@ def _load_extra(extra):
     """[(mesh path, Scene, Correspondences)] for --extra's (mesh, reference) pairs, checked."""
     from ..cli import UserError
     from ..correspondence import load_correspondences
-    from ..mesh import load_scene, mesh_identity
+    from ..mesh import mesh_identity
+    from ..target import load_target
 
     out = []
     for mesh, ref in extra:
         try:
-            scene = load_scene(mesh)
+            scene = load_target(mesh).scene                 # the defaults of retarget, fit and the app
             c = load_correspondences(ref)
         except (OSError, ValueError) as exc:
             raise UserError(f"evaluate fit --extra: {exc}") from None

@@ -14,10 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import O3DFaceError
+
 __all__ = ["MeshError", "read_mesh_bytes", "MAX_MESH_BYTES", "check_mesh", "save_mesh", "mesh_identity", "same_mesh", "snap_to_vertices", "vertex_normals"]
 
 
-class MeshError(ValueError):
+class MeshError(O3DFaceError):
     """A mesh that cannot be used, with a message that says why."""
 
 

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import O3DFaceError
+
 FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv")
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
@@ -14,7 +16,7 @@ WARMUP = 10                     # saved frames re-tracked (results dropped) when
 MANIFEST_FORMAT = "o3dface.manifest"
 
 
-class PipelineError(ValueError):
+class PipelineError(O3DFaceError):
     """A take that cannot run, with a message that says why (becomes UserError in main)."""
 
 
@@ -116,14 +118,14 @@ def load_target_spec(spec, out=None, controls="38"):
 
 
 def check_method(method, options):
-    from ..deform import DEFORMERS
+    """(method, options) resolved and checked by o3dface.deform.registry (None: DEFAULT), or
+    PipelineError with its message."""
+    from ..deform import DeformError, resolve
 
-    if method is None:                 # o3dface.deform.DEFAULT
-        return
-    if method not in DEFORMERS:
-        _fail(f"unknown method {method!r}; known: {', '.join(sorted(DEFORMERS))}")
-    if not isinstance(options, dict):
-        _fail("method options must be an object of name: value")
+    try:
+        return resolve(method, options)
+    except DeformError as exc:
+        _fail(str(exc))
 
 
 def check_formats(formats):
@@ -153,11 +155,7 @@ def prepare(spec):
 
     if spec.glb_basis not in BASES:
         _fail(f"unknown glTF basis {spec.glb_basis!r}; known: {', '.join(BASES)}")
-    if spec.method is None:
-        from ..deform import DEFAULT
-
-        spec.method, spec.options = DEFAULT[0], {**DEFAULT[1], **(spec.options or {})}
-    check_method(spec.method, spec.options)
+    spec.method, spec.options = check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
     if not (spec.face in (None, "largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)

@@ -22,12 +22,14 @@ import json
 
 import numpy as np
 
+from ..errors import O3DFaceError
+
 __all__ = ["snapshot", "restore_into", "to_fields", "from_fields", "CheckpointError"]
 
 _SCALARS = (type(None), bool, int, float, str)
 
 
-class CheckpointError(ValueError):
+class CheckpointError(O3DFaceError):
     """A saved state that cannot be restored (damaged, or from an incompatible version)."""
 
 

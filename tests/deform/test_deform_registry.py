@@ -33,7 +33,7 @@ def test_registry_names_exactly():
 def test_unknown_name_lists_known():
     with pytest.raises(ValueError) as e:
         make_deformer("arap", np.eye(3), [[0, 1, 2]], [0, 1, 2, 3])
-    assert str(e.value) == "unknown deformer 'arap'; known: 'rbf', 'rbf-regions', 'laplacian'"
+    assert str(e.value) == "unknown method 'arap'; known: laplacian, rbf, rbf-regions"
     assert isinstance(e.value, DeformError)
 
 
