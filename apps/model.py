@@ -340,7 +340,7 @@ def _open_target(name, V, F, regions, work, shipped, src, on_change):
 
 def _write_scene(path, t, seq, times):
     """The target's own scene animated (as `retarget` writes it): seq (T, n, 3) head frames."""
-    from o3dface.export.scene_glb import write_scene_glb
+    from o3dface.export.gltf import write_scene_glb
     from o3dface.target import part_frames
 
     c = t.session.c

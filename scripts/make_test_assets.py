@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from o3dface.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT8, UINT16, GlbBuilder  # noqa: E402
+from o3dface.export.gltf import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT8, UINT16, GlbBuilder  # noqa: E402
 from o3dface.mesh import frame_rotation, vertex_normals  # noqa: E402
 
 # iBUG-68 landmark (0-based) -> MediaPipe 468 vertex (as scripts/derive_sample_data.py)

@@ -101,7 +101,7 @@ def cell(mesh_name, T, writer, out):
     t0 = time.perf_counter()
     info = {}
     if writer in ("glb", "glb-frames"):
-        from o3dface.export.scene_glb import write_scene_glb
+        from o3dface.export.gltf import write_scene_glb
 
         path = path.with_suffix(".glb")
         info = write_scene_glb(path, scene, {0: frames}, times, basis="auto" if writer == "glb" else "frames")

@@ -12,9 +12,9 @@ final name. Plain arrays in, a path out; nothing here imports open3d, matplotlib
 from __future__ import annotations
 
 from .animation import load_animation, save_animation
-from .gltf import write_glb
+from .gltf import write_glb, write_scene_glb
 from .meshes import MESH_WRITERS, write_mesh, write_obj, write_ply
 from .table import write_csv
 
 __all__ = ["MESH_WRITERS", "write_mesh", "write_obj", "write_ply", "save_animation", "load_animation",
-           "write_glb", "write_csv"]
+           "write_glb", "write_scene_glb", "write_csv"]

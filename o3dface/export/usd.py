@@ -67,7 +67,7 @@ def _textures(scene, folder):
                     (folder / tex).write_bytes(data)
             out[m.get("name") or f"material_{i}"] = (rgb, tex)
     elif scene.format == "obj":
-        from .scene_glb import _materials
+        from .gltf.scene import _materials
 
         for name, (kd, path) in _materials(scene).items():
             tex = None
@@ -83,7 +83,7 @@ def _image_bytes(img, doc, bufs, base):
         v = doc["bufferViews"][img["bufferView"]]
         o = v.get("byteOffset", 0)
         return bufs[v["buffer"]][o:o + v["byteLength"]]
-    from .scene_glb import _image_data
+    from .gltf.scene import _image_data
 
     return _image_data(img.get("uri", ""), base)
 

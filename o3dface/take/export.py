@@ -119,7 +119,7 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     if "npz" in formats:
         files.append(str(save_animation(tdir / f"{t.name}.npz", t.V, t.F, head, times, idx, meta).relative_to(out)))
     if "glb" in formats:
-        from ..export.scene_glb import write_scene_glb
+        from ..export.gltf import write_scene_glb
 
         g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name="o3dface")
         files.append(str((tdir / f"{t.name}.glb").relative_to(out)))

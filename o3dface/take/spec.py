@@ -151,7 +151,7 @@ def open_recording(path):
 def prepare(spec):
     """Everything a take needs that can fail on bad input, before any file is written."""
     formats = check_formats(spec.formats)
-    from ..export.basis import BASES
+    from ..export.gltf import BASES
 
     if spec.glb_basis not in BASES:
         _fail(f"unknown glTF basis {spec.glb_basis!r}; known: {', '.join(BASES)}")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from o3dface.export.basis import choose_basis, pca_basis
+from o3dface.export.gltf import choose_basis, pca_basis
 
 
 def _chunks(X, size=7):

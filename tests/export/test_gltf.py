@@ -99,7 +99,7 @@ def test_glb_pca_basis_reproduces_frames(tmp_path):
 @pytest.mark.parametrize("kw, message", [
     (dict(times=[0.0, 0.0, 1.0]), "frame times must increase strictly"),
     (dict(times=[0.0, 1.0]), r"times must have shape \(3,\), got \(2,\)"),
-    (dict(basis="dct"), "unknown glTF basis 'dct'; known: 'frames', 'pca'"),
+    (dict(basis="dct"), "unknown glTF basis 'dct'; known: auto, frames, pca"),
 ])
 def test_glb_bad_input_messages(tmp_path, kw, message):
     t, frames, times = _take(3)
@@ -127,12 +127,24 @@ def test_glb_refuses_non_finite_values_and_bad_triangles(tmp_path):
 
 def test_the_unit_is_guessed_so_a_metre_face_stays_metres(tmp_path):
     t = load_target("target-a")
-    for scale, want in ((1.0, 0.001), (0.1, 0.01), (0.001, 1.0)):       # the face in mm, cm, m
+    for scale in (1.0, 0.1, 0.001):                                     # the face in mm, cm, m
         V = t.V * scale
         p = write_glb(tmp_path / "f.glb", V, t.F, V[None] + 0.0, [0.0])
         data = p.read_bytes()
         n = struct.unpack_from("<I", data, 12)[0]
         doc = json.loads(data[20:20 + n])
-        assert doc["extras"]["o3dface"]["unit_m"] == want
-        size_m = max(b - a for a, b in zip(doc["accessors"][1]["min"], doc["accessors"][1]["max"]))
+        pos = doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        size_m = max(b - a for a, b in zip(doc["accessors"][pos]["min"], doc["accessors"][pos]["max"]))
         assert abs(size_m - np.ptp(t.V, axis=0).max() / 1000.0) < 1e-4        # ~0.28 m whatever the unit
+
+
+def test_one_writer_writes_the_one_mesh_as_a_one_part_scene(tmp_path):
+    """write_glb is the scene writer on a one-part scene: the same bytes as write_scene_glb."""
+    from o3dface.export.gltf import write_scene_glb
+    from o3dface.mesh import Part, Scene
+
+    t, frames, times = _take(4)
+    a = write_glb(tmp_path / "a.glb", t.V, t.F, frames, times, name="head").read_bytes()
+    scene = Scene("head", "npz", [Part("head", t.V, t.F)], unit=1.0)
+    write_scene_glb(tmp_path / "b.glb", scene, {0: lambda: iter([frames])}, times, basis="frames", name="head")
+    assert a == (tmp_path / "b.glb").read_bytes()

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from o3dface.export.scene_glb import write_scene_glb
+from o3dface.export.gltf import write_scene_glb
 from o3dface.mesh import load_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "mesh"))

@@ -1,0 +1,310 @@
+"""The target as it came, animated: a .glb of the whole scene plus morph targets and an
+animation on each part that moves.
+
+    info = write_scene_glb("take.glb", scene, {scene.head_index: frames}, times, basis="auto")
+
+- A glTF source keeps its document: the same nodes, meshes, materials, textures, UVs, skins
+  and animations (buffers merged into the GLB's one buffer, image files embedded); the moving
+  parts' meshes get new morph targets (after any they had; animations that play their old
+  targets are padded with zero weights) and one new animation 'o3dface' plays them.
+- Any other source (OBJ, PLY, o3dface .npz) becomes a clean glTF scene: a node and mesh per
+  part, in metres, +Y up, +Z forward (the scene's unit / up / forward), UVs (split at OBJ
+  seams), normals, vertex colours, the OBJ's materials with their map_Kd textures.
+
+frames : {part index: callable} each returning a fresh iterator of (c, n, 3) float64 chunks of
+that part's vertex positions (the scene's units and frame), all T frames in order; it is
+called once per pass (the frame basis needs one, 'pca' three), so frames are never all held.
+"""
+
+from __future__ import annotations
+
+import base64
+import copy
+from pathlib import Path
+
+import numpy as np
+
+from ...mesh import frame_rotation, vertex_normals
+from .basis import choose_basis, pca_basis
+from .container import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT16, UINT32, GlbBuilder
+
+__all__ = ["write_scene_glb"]
+
+_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
+
+
+def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name="o3dface", normals=True):
+    """Write the animated scene (see the module docstring); returns an info dict:
+    {'basis': 'frames' | 'pca', 'targets': {part: K}, 'error_mm': {part: {'max', 'mean'}}}.
+    normals=False: a built (non-glTF) scene gets no normals and its morph targets none."""
+    times = np.asarray(times, np.float64)
+    T = len(times)
+    if T < 1:
+        raise ValueError("a glTF animation needs at least one frame")
+    if not np.isfinite(times).all() or (T > 1 and not np.all(np.diff(times) > 0)):
+        raise ValueError("frame times must be finite and increase strictly")
+    chosen = choose_basis(basis, T, n_basis)
+    folder = Path(path).parent
+    folder.mkdir(parents=True, exist_ok=True)
+    if scene.format == "gltf":
+        b, groups = _from_gltf(scene, folder)
+    else:
+        b, groups = _built(scene, name, folder, normals)
+    doc = b.doc
+    try:
+        t_in = b.accessor((times - times[0]).astype(np.float32), FLOAT, "SCALAR", minmax=True)
+        samplers, channels, info = [], [], {"basis": chosen, "targets": {}, "error_mm": {}}
+        for pi, part_frames in frames.items():
+            part = scene.parts[pi]
+            g = groups[pi]
+
+            def offsets(part_frames=part_frames, V=part.V):
+                for c in part_frames():
+                    yield np.asarray(c, np.float64) - V
+
+            if chosen == "frames":
+                weights = np.eye(T)
+                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
+                err = {"max": 0.0, "mean": 0.0}
+            else:
+                targets, weights, err = pca_basis(offsets, T, len(part.V), n_basis)
+                old, K = _add_targets(b, doc, g, iter(targets), "pc_")
+                weights = weights[:, :K]
+            # the channel drives every target of the mesh: its old ones stay at 0
+            weights = np.concatenate([np.zeros((T, old)), weights], axis=1)
+            samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
+                                                                  "SCALAR"), "interpolation": "LINEAR"})
+            channels.append({"sampler": len(samplers) - 1, "target": {"node": g["node"], "path": "weights"}})
+            info["targets"][part.name] = K
+            info["error_mm"][part.name] = {k: round(v * scene.unit, 4) for k, v in err.items()}
+        doc.setdefault("animations", []).append({"name": name, "samplers": samplers, "channels": channels})
+        if isinstance(doc.get("extras", {}), dict):
+            doc.setdefault("extras", {})["o3dface"] = {"basis": chosen, "frames": T,
+                                                       "start_time_s": float(times[0]),
+                                                       "error_mm": info["error_mm"]}
+        b.write(path)
+    finally:
+        b.close()
+    return info
+
+
+# ------------------------------------------------------------------------- morph targets
+
+def _add_targets(b, doc, g, target_iter, prefix):
+    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh;
+    returns (targets it had, targets added)."""
+    mesh = doc["meshes"][g["mesh"]]
+    prims = mesh["primitives"]
+    old = len(prims[0].get("targets", [])) if prims else 0
+    K = 0
+    for D in target_iter:
+        per_prim = {}
+        for grp in g["groups"]:
+            L = grp["to_local"]
+            Dv = D[grp["vmap"]]
+            Dl = Dv @ L.T if L.ndim == 2 else np.einsum("nij,nj->ni", L, Dv)
+            t = {"POSITION": b.accessor(Dl.astype(np.float32), FLOAT, "VEC3", ARRAY_BUFFER, minmax=True)}
+            if grp["normals"]:
+                P = grp["local_V"]
+                dn = vertex_normals(P + Dl, grp["F"], zero=(0.0, 0.0, 1.0)) - grp["rest_normals"]
+                t["NORMAL"] = b.accessor(dn.astype(np.float32), FLOAT, "VEC3", ARRAY_BUFFER)
+            for p in grp["primitives"]:
+                per_prim[p] = t
+        for j, prim in enumerate(prims):
+            t = per_prim.get(j)
+            if t is None:                      # lines/points or untouched primitives: zero offsets
+                n = doc["accessors"][prim["attributes"]["POSITION"]]["count"]
+                t = {"POSITION": b.zeros(n)}
+            prim.setdefault("targets", []).append(t)
+        K += 1
+    weights = list(mesh.get("weights") or [0.0] * old)
+    mesh["weights"] = weights + [0.0] * K
+    extras = mesh.get("extras")
+    if extras is None or isinstance(extras, dict):
+        mesh["extras"] = extras = extras or {}
+        names = list(extras.get("targetNames") or [f"target_{i}" for i in range(old)])
+        extras["targetNames"] = names + [f"{prefix}{i:06d}" if prefix == "frame_" else f"{prefix}{i:03d}"
+                                         for i in range(K)]
+    if old:
+        _pad_old_weight_animations(b, doc, g, old, K)
+    return old, K
+
+
+def _pad_old_weight_animations(b, doc, g, old, K):
+    """Existing animations of this mesh's old targets: K zero weights appended to each key."""
+    acc = g["accessors"]
+    nodes = {i for i, n in enumerate(doc.get("nodes", [])) if n.get("mesh") == g["mesh"]}
+    done = set()
+    for ai, anim in enumerate(doc.get("animations", [])):
+        for ch in anim.get("channels", []):
+            tgt = ch.get("target", {})
+            if tgt.get("path") != "weights" or tgt.get("node") not in nodes or (ai, ch["sampler"]) in done:
+                continue
+            done.add((ai, ch["sampler"]))             # a sampler two channels share is padded once
+            s = anim["samplers"][ch["sampler"]]
+            W = acc(s["output"]).reshape(-1, old)
+            s["output"] = b.accessor(np.concatenate([W, np.zeros((len(W), K))], axis=1).astype(np.float32).reshape(-1),
+                                     FLOAT, "SCALAR")
+
+
+# ------------------------------------------------------------------------- a glTF source
+
+def _from_gltf(scene, folder):
+    doc = copy.deepcopy(scene.extra["document"])
+    buffers = scene.extra["buffers"]
+    declared = doc.get("buffers") or []
+    if len(declared) == 1 and "uri" not in declared[0]:
+        binary = buffers[0]
+    else:                                    # one GLB buffer: concatenate, views shifted
+        offsets, parts, size = [], [], 0
+        for data in buffers:
+            offsets.append(size)
+            parts.append(data + b"\0" * ((-len(data)) % 4))
+            size += len(parts[-1])
+        binary = b"".join(parts)
+        for v in doc.get("bufferViews", []):
+            v["byteOffset"] = v.get("byteOffset", 0) + offsets[v["buffer"]]
+            v["buffer"] = 0
+    doc["buffers"] = [{"byteLength": len(binary)}]
+    b = GlbBuilder(doc, binary, folder=folder)
+    for img in doc.get("images", []):
+        uri = img.get("uri")
+        if uri is None:
+            continue
+        data = _image_data(uri, scene.extra["base"])
+        if data is not None:
+            img["bufferView"] = b.view(data)
+            img["mimeType"] = img.get("mimeType") or _MIME.get(Path(uri.split(";")[0]).suffix.lower(), "image/png")
+            del img["uri"]
+    groups = {}
+    for pi, part in enumerate(scene.parts):
+        src = part.source
+        grps = []
+        for pr in src["primitives"]:
+            s, c = pr["start"], pr["count"]
+            inside = (part.F >= s).all(axis=1) & (part.F < s + c).all(axis=1)
+            F = part.F[inside] - s
+            L = src["to_local"]
+            prim_ids = [j for j, p in enumerate(doc["meshes"][src["mesh"]]["primitives"])
+                        if p.get("attributes", {}).get("POSITION") == pr["position"] and p.get("mode", 4) in (4, 5, 6)]
+            has_n = all("NORMAL" in doc["meshes"][src["mesh"]]["primitives"][j]["attributes"] for j in prim_ids)
+            P = src["local_V"][s:s + c]
+            grps.append({"primitives": prim_ids, "vmap": np.arange(s, s + c), "local_V": P, "F": F,
+                         "to_local": L if L.ndim == 2 else L[s:s + c], "normals": has_n,
+                         "rest_normals": vertex_normals(P, F, zero=(0.0, 0.0, 1.0)) if has_n else None})
+        groups[pi] = {"mesh": src["mesh"], "node": src["node"], "groups": grps, "accessors": scene.extra["accessors"]}
+    return b, groups
+
+
+def _image_data(uri, base):
+    if uri.startswith("data:"):
+        try:
+            return base64.b64decode(uri.split(",", 1)[1])
+        except (ValueError, IndexError):
+            return None
+    try:
+        return (Path(base) / uri).read_bytes()
+    except OSError:
+        return None
+
+
+# ------------------------------------------------------------------------- any other source
+
+def _materials(scene):
+    """{name: (Kd (3,), texture path or None)} from the OBJ's mtllib files."""
+    out = {}
+    base = Path(scene.path).parent
+    for lib in scene.extra.get("mtllib", []):
+        try:
+            lines = (base / lib).read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        cur = None
+        for ln in lines:
+            t = ln.split()
+            if not t:
+                continue
+            if t[0] == "newmtl" and len(t) > 1:
+                cur = " ".join(t[1:])
+                out[cur] = [np.array([0.8, 0.62, 0.52]), None]
+            elif cur and t[0] == "Kd" and len(t) >= 4:
+                try:
+                    out[cur][0] = np.clip(np.array([float(x) for x in t[1:4]]), 0, 1)
+                except ValueError:
+                    pass
+            elif cur and t[0] == "map_Kd" and len(t) > 1:
+                out[cur][1] = base / t[-1]
+    return out
+
+
+def _built(scene, name, folder, normals=True):
+    b = GlbBuilder(folder=folder)
+    doc = b.doc
+    doc.update({"scene": 0, "scenes": [{"name": name, "nodes": []}], "nodes": [], "meshes": [], "materials": []})
+    R = frame_rotation(scene.up, scene.forward)
+    s = scene.unit / 1000.0
+    L = R * s
+    mtl = _materials(scene)
+    mat_index = {}
+
+    def material(mname):
+        key = mname or "default"
+        if key in mat_index:
+            return mat_index[key]
+        kd, tex = mtl.get(mname, [np.array([0.8, 0.62, 0.52]), None])
+        pbr = {"baseColorFactor": [float(x) for x in kd] + [1.0], "metallicFactor": 0.0, "roughnessFactor": 0.7}
+        if tex is not None and tex.suffix.lower() in _MIME and tex.is_file():
+            doc.setdefault("images", []).append({"name": tex.stem, "mimeType": _MIME[tex.suffix.lower()],
+                                                 "bufferView": b.view(tex.read_bytes())})
+            doc.setdefault("samplers", [{"magFilter": 9729, "minFilter": 9987}])
+            doc.setdefault("textures", []).append({"sampler": 0, "source": len(doc["images"]) - 1})
+            pbr["baseColorTexture"] = {"index": len(doc["textures"]) - 1}
+            pbr["baseColorFactor"] = [1.0, 1.0, 1.0, 1.0]
+        doc["materials"].append({"name": key, "pbrMetallicRoughness": pbr})
+        mat_index[key] = len(doc["materials"]) - 1
+        return mat_index[key]
+
+    groups = {}
+    for pi, part in enumerate(scene.parts):
+        if part.corner_uv is not None:
+            UV, Fuv = part.corner_uv
+            pairs = np.stack([part.F.reshape(-1), Fuv.reshape(-1)], axis=1)
+            uniq, inverse = np.unique(pairs, axis=0, return_inverse=True)
+            vmap, F = uniq[:, 0], inverse.reshape(-1, 3)
+            uv = UV[uniq[:, 1]]
+        else:
+            vmap, F, uv = np.arange(len(part.V)), part.F, part.uv
+        P = part.V[vmap] @ L.T
+        N0 = vertex_normals(P, F, zero=(0.0, 0.0, 1.0))
+        N = N0.copy()
+        if part.normals is not None:
+            given = part.normals[vmap] @ R.T
+            ok = np.linalg.norm(given, axis=1) > 1e-9
+            N[ok] = given[ok] / np.linalg.norm(given[ok], axis=1, keepdims=True)
+        attrs = {"POSITION": b.accessor(P.astype(np.float32), FLOAT, "VEC3", ARRAY_BUFFER, minmax=True)}
+        if normals:
+            attrs["NORMAL"] = b.accessor(N.astype(np.float32), FLOAT, "VEC3", ARRAY_BUFFER)
+        if uv is not None:
+            attrs["TEXCOORD_0"] = b.accessor(np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1).astype(np.float32), FLOAT,
+                                             "VEC2", ARRAY_BUFFER)
+        if part.colors is not None:
+            attrs["COLOR_0"] = b.accessor(np.clip(part.colors[vmap], 0, 1).astype(np.float32), FLOAT, "VEC3",
+                                          ARRAY_BUFFER)
+        names = part.source.get("materials") or [part.material]
+        fm = part.source.get("face_material")
+        fm = np.zeros(len(F), np.int64) if fm is None or len(fm) != len(F) else fm
+        prims = []
+        itype, dt = (UINT16, np.uint16) if len(P) < 65535 else (UINT32, np.uint32)
+        for k, mname in enumerate(names):
+            sel = F[fm == k]
+            if not len(sel):
+                continue
+            prims.append({"attributes": dict(attrs), "mode": 4, "material": material(mname),
+                          "indices": b.accessor(sel.reshape(-1).astype(dt), itype, "SCALAR", ELEMENT_ARRAY_BUFFER)})
+        doc["meshes"].append({"name": part.name, "primitives": prims})
+        doc["nodes"].append({"name": part.name, "mesh": len(doc["meshes"]) - 1})
+        doc["scenes"][0]["nodes"].append(len(doc["nodes"]) - 1)
+        groups[pi] = {"mesh": len(doc["meshes"]) - 1, "node": len(doc["nodes"]) - 1, "accessors": None,
+                      "groups": [{"primitives": list(range(len(prims))), "vmap": vmap, "local_V": P, "F": F,
+                                  "to_local": L, "normals": normals, "rest_normals": N0}]}
+    return b, groups
