@@ -79,11 +79,12 @@ def _copy_materials(scene, folder):
 
 
 def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", meta=None, report=None,
-                  resume=False):
+                  resume=False, take=None):
     """Write the target's outputs; returns (files relative to `out`, info for run.json).
 
     t : LoadedTarget (t.scene the whole target).  head : callable of (c, n, 3) chunks.
     times : (T,) s.  idx : (T,) recording frame numbers.  report : callable(done, total, s, what).
+    take : the take's name: the glb's animation is called so (None: 'o3dface').
     """
     from ..export import save_animation
     from ..export.meshes import SCENE_WRITERS
@@ -121,7 +122,7 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     if "glb" in formats:
         from ..export.gltf import write_scene_glb
 
-        g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name="o3dface")
+        g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name=take or "o3dface")
         files.append(str((tdir / f"{t.name}.glb").relative_to(out)))
         info["glb"] = g
     if "usd" in formats:

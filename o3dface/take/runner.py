@@ -265,7 +265,8 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         meta = {"target": t.name, "method": spec.method, "options": spec.options, "fps": fps,
                 "recording": config["recording"]}
         outputs[t.name], exports[t.name] = export_target(t, head, times, idx, formats, out / t.name, out,
-                                                         spec.glb_basis, meta, report, spec.resume)
+                                                         spec.glb_basis, meta, report, spec.resume,
+                                                         take=spec.name or Path(spec.out).name)
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])

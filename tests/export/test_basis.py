@@ -23,7 +23,7 @@ def test_pca_is_exact_on_low_rank_offsets_and_reports_what_it_leaves():
 
 
 def test_auto_keeps_frames_for_short_takes_only():
-    assert choose_basis("auto", 114) == "frames" and choose_basis("auto", 115) == "pca"
+    assert choose_basis("auto", 228) == "frames" and choose_basis("auto", 229) == "pca"    # two targets per component
     assert choose_basis("frames", 3000) == "frames"
     with pytest.raises(ValueError, match="unknown glTF basis 'x'; known: auto, frames, pca"):
         choose_basis("x", 10)

@@ -44,10 +44,10 @@ def test_a_gltf_source_keeps_its_document_and_plays_the_frames(tmp_path, basis):
     g = load_scene(tmp_path / "out" / "o.glb")
     doc = g.extra["document"]
     assert "uri" not in doc["images"][0] and doc["images"][0]["mimeType"] == "image/png"   # embedded
-    assert [a["name"] for a in doc["animations"]] == ["blink", "o3dface"]
+    assert [a["name"] for a in doc["animations"]] == ["o3dface", "blink"]      # ours first (Blender plays the first)
     K = len(doc["meshes"][0]["primitives"][0]["targets"])
     assert K == 1 + info["targets"]["Head"] == len(doc["meshes"][0]["primitives"][1]["targets"])
-    blink = g.extra["accessors"](doc["animations"][0]["samplers"][0]["output"]).reshape(2, K)
+    blink = g.extra["accessors"](doc["animations"][1]["samplers"][0]["output"]).reshape(2, K)
     assert blink[:, 0].tolist() == [0.0, 1.0] and not blink[:, 1:].any()   # the old clip: padded with zeros
     assert np.allclose(g.head.V, src.head.V, atol=1e-6)
     for key in range(T):

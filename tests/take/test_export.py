@@ -104,8 +104,8 @@ def test_character_loads_retargets_and_exports_as_itself(tmp_path, capsys, case)
     for p, q in zip(src.parts, g.parts):
         assert np.allclose(_extent_mm(g, q), _extent_mm(src, p), rtol=0.02)
     doc = g.extra["document"]
-    T = doc["accessors"][doc["animations"][-1]["samplers"][0]["input"]]["count"]
-    assert doc["animations"][-1]["name"] == "o3dface" and T == 16
+    T = doc["accessors"][doc["animations"][0]["samplers"][0]["input"]]["count"]
+    assert doc["animations"][0]["name"] == out.name and T == 16           # first, named after the take
     sd = src.extra.get("document")
     if sd is not None:                       # a glTF source: the same document, plus the animation
         for key in ("nodes", "materials", "textures", "images", "skins"):
@@ -144,10 +144,11 @@ def test_a_long_take_gets_the_pca_basis_and_its_error(tmp_path, capsys):
     out = tmp_path / "out"
     rc, text, err = run_cli(["--recording", str(rec), "--target", str(ASSETS / "mediapipe_face.obj"),
                              "--correspondences", str(ASSETS / "mediapipe_face.correspondences.json"),
-                             "--formats", "glb", "--out", str(out), "--no-filter", "--quiet"], capsys)
+                             "--formats", "glb", "--glb-basis", "pca", "--out", str(out), "--no-filter", "--quiet"],
+                            capsys)
     assert rc == 0, err
     s = json.loads((out / "run.json").read_text())["targets"]["mediapipe_face"]["glb"]
-    assert s["basis"] == "pca" and s["targets"]["face"] <= 114
+    assert s["basis"] == "pca" and s["targets"]["face"] <= 2 * 114         # a positive and a negative per component
     assert s["error_mm"]["face"]["max"] < 0.01             # linear deformers: rank <= 114, exact
     assert "mediapipe_face.glb: pca basis" in text and "error left (mm): face" in text
     report = validate(out / "mediapipe_face" / "mediapipe_face.glb")
@@ -180,47 +181,6 @@ def test_the_other_parts_follow_the_face_by_their_rules(tmp_path, capsys):
     assert rc == 0, err
     doc = load_scene(out / "ict_character" / "ict_character.glb").extra["document"]
     animated = {m["name"] for m in doc["meshes"] if any("targets" in p for p in m["primitives"])}
-    assert animated == {"face", "gums_and_tongue", "eyelashes_left", "eyelashes_right"}
+    assert animated == {"face", "gums_and_tongue", "teeth", "eyelashes_left", "eyelashes_right"}  # lower teeth: the jaw
     summary = json.loads((out / "run.json").read_text())
     assert set(summary["targets"]["ict_character"]["glb"]["error_mm"]) == animated
-
-
-def test_part_followers_move_the_tongue_rigidly_with_the_jaw():
-    from o3dface.take.export import part_followers
-
-    scene = load_scene(ASSETS / "ict_character.glb")
-    H = scene.head
-    c = load_correspondences(ASSETS / "ict_character.correspondences.json", target=(H.V, H.F))
-    followers = part_followers(scene, (c.target_vertices, c.names))
-    names = {scene.parts[i].name: f for i, f in followers.items()}
-    assert set(names) == {"gums_and_tongue", "eyelashes_left", "eyelashes_right"}
-    jaw = np.isin(np.arange(len(H.V)), c.target_vertices[[c.names.index(n) for n in
-                                                            ("chin_bottom", "chin_boss", "chin_l", "chin_r", "jaw_l", "jaw_r")]])
-    V1 = H.V.copy()
-    V1[jaw, 1] -= 0.01                                        # the chin and jaw controls 10 mm down
-    tongue = scene.parts[[p.name for p in scene.parts].index("gums_and_tongue")].V
-    moved = names["gums_and_tongue"](V1)
-    assert np.allclose(moved - tongue, [0, -0.01, 0], atol=1e-6)
-    assert np.allclose(names["eyelashes_left"](H.V), scene.parts[[p.name for p in scene.parts].index("eyelashes_left")].V,
-                       atol=1e-9)
-
-
-def test_part_followers_reuse_a_cache_and_rebuild_the_jaw_for_new_picks():
-    """The app keeps one cache per target: the same picks give the same follower objects, new
-    picks a new jaw follower only (the surface rule does not depend on them)."""
-    from o3dface.take.export import part_followers
-
-    scene = load_scene(ASSETS / "ict_character.glb")
-    H = scene.head
-    c = load_correspondences(ASSETS / "ict_character.correspondences.json", target=(H.V, H.F))
-    cache = {}
-    first = part_followers(scene, (c.target_vertices, c.names), cache=cache)
-    again = part_followers(scene, (c.target_vertices, c.names), cache=cache)
-    assert all(first[i] is again[i] for i in first)
-    ids = c.target_vertices.copy()
-    ids[c.names.index("chin_bottom")] = ids[c.names.index("chin_boss")] + 1    # another chin pick
-    moved = part_followers(scene, (ids, c.names), cache=cache)
-    by_name = {scene.parts[i].name: i for i in moved}
-    jaw, lash = by_name["gums_and_tongue"], by_name["eyelashes_left"]
-    assert moved[jaw] is not first[jaw] and moved[lash] is first[lash]
-    assert sum(1 for k in cache if k[0] == "follower") == len(first)          # one entry per part

@@ -5,7 +5,8 @@ the basis, not by the take's length).
              (frame minus rest), all frames in order. It is called once per pass.
 
 - 'frames': one target per frame (exact); weights one-hot (T, T): a file growing as T².
-- 'pca': the K leading principal directions by a randomized SVD in two passes over the
+- 'pca': the K leading principal directions (signed weights in [-1, 1]; the writer stores each
+  as a positive and a negative target so the file's weights lie in [0, 1]) by a randomized SVD in two passes over the
   frames (a sketch X @ Omega, then B = Q^T X); a third pass measures the error it leaves.
   For the linear deformers the offsets have rank <= 3 * 38 = 114, so K = 114 is exact up to
   float32.
@@ -18,9 +19,10 @@ import numpy as np
 __all__ = ["pca_basis", "BASES", "choose_basis", "AUTO_FRAMES_MAX"]
 
 BASES = ("auto", "frames", "pca")
-# 'auto' keeps one target per frame up to this many frames (a frame basis is then no larger
-# than the 114-component one; measured with `o3dface bench export`)
-AUTO_FRAMES_MAX = 114
+# 'auto' keeps one target per frame up to this many frames: the file's PCA basis holds up to two
+# targets per component (positive and negative, so weights stay in [0, 1]), so a frame basis is no
+# larger than the 114-component one up to 228 frames
+AUTO_FRAMES_MAX = 228
 
 
 def choose_basis(basis, T, n_basis=114):
@@ -28,7 +30,7 @@ def choose_basis(basis, T, n_basis=114):
     if basis not in BASES:
         raise ValueError(f"unknown glTF basis {basis!r}; known: {', '.join(BASES)}")
     if basis == "auto":
-        return "frames" if T <= max(AUTO_FRAMES_MAX, n_basis) else "pca"
+        return "frames" if T <= max(AUTO_FRAMES_MAX, 2 * n_basis) else "pca"
     return basis
 
 

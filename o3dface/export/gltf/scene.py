@@ -64,12 +64,12 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
             if chosen == "frames":
                 weights = np.eye(T)
-                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), "frame_")
+                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), [f"frame_{i:06d}" for i in range(T)])
                 err = {"max": 0.0, "mean": 0.0}
             else:
-                targets, weights, err = pca_basis(offsets, T, len(part.V), n_basis)
-                old, K = _add_targets(b, doc, g, iter(targets), "pc_")
-                weights = weights[:, :K]
+                targets, signed, err = pca_basis(offsets, T, len(part.V), n_basis)
+                weights, signs, names = _unsigned(signed)
+                old, K = _add_targets(b, doc, g, (s * targets[k] for k, s in signs), names)
             # the channel drives every target of the mesh: its old ones stay at 0
             weights = np.concatenate([np.zeros((T, old)), weights], axis=1)
             samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
@@ -77,7 +77,8 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
             channels.append({"sampler": len(samplers) - 1, "target": {"node": g["node"], "path": "weights"}})
             info["targets"][part.name] = K
             info["error_mm"][part.name] = {k: round(v * scene.unit, 4) for k, v in err.items()}
-        doc.setdefault("animations", []).append({"name": name, "samplers": samplers, "channels": channels})
+        # ours first: Blender's importer makes only the file's first animation active
+        doc["animations"] = [{"name": name, "samplers": samplers, "channels": channels}] + doc.get("animations", [])
         if isinstance(doc.get("extras", {}), dict):
             doc.setdefault("extras", {})["o3dface"] = {"basis": chosen, "frames": T,
                                                        "start_time_s": float(times[0]),
@@ -90,9 +91,29 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
 # ------------------------------------------------------------------------- morph targets
 
-def _add_targets(b, doc, g, target_iter, prefix):
-    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh;
-    returns (targets it had, targets added)."""
+def _unsigned(W):
+    """Signed PCA weights W (T, K) in [-1, 1] as weights in [0, 1] (T, J): each component k
+    becomes a positive target (+D_k, weight max(w, 0)) and a negative one (-D_k, weight
+    max(-w, 0)) where its weights take that sign. Returns (weights, [(k, +1 | -1)] per target,
+    names 'pc_003+' / 'pc_003-'). The blend is the same at every time, between keys too: LINEAR
+    keys interpolate each weight, and max(w, 0) - max(-w, 0) = w is linear in the pair.
+    Viewers that clamp weights to [0, 1] (Blender's importer) then play the take as written."""
+    cols, signs, names = [], [], []
+    for k in range(W.shape[1]):
+        for sgn, mark in ((1.0, "+"), (-1.0, "-")):
+            w = np.maximum(sgn * W[:, k], 0.0)
+            if w.max() > 0:
+                cols.append(w)
+                signs.append((k, sgn))
+                names.append(f"pc_{k:03d}{mark}")
+    if not cols:                           # no motion at all: one still target
+        return np.zeros((len(W), 1)), [(0, 1.0)], ["pc_000+"]
+    return np.stack(cols, axis=1), signs, names
+
+
+def _add_targets(b, doc, g, target_iter, new_names):
+    """Append one morph target per offset (n, 3) from `target_iter` to the group's mesh, named
+    `new_names` (mesh.extras.targetNames); returns (targets it had, targets added)."""
     mesh = doc["meshes"][g["mesh"]]
     prims = mesh["primitives"]
     old = len(prims[0].get("targets", [])) if prims else 0
@@ -123,8 +144,7 @@ def _add_targets(b, doc, g, target_iter, prefix):
     if extras is None or isinstance(extras, dict):
         mesh["extras"] = extras = extras or {}
         names = list(extras.get("targetNames") or [f"target_{i}" for i in range(old)])
-        extras["targetNames"] = names + [f"{prefix}{i:06d}" if prefix == "frame_" else f"{prefix}{i:03d}"
-                                         for i in range(K)]
+        extras["targetNames"] = names + list(new_names[:K])
     if old:
         _pad_old_weight_animations(b, doc, g, old, K)
     return old, K
