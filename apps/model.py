@@ -217,7 +217,7 @@ class AppModel:
         part of multi-part targets (default: found). Targets load through `o3dface.target`,
         with the defaults `retarget` and `fit` use (a TargetError, a ValueError, names the file)."""
         from o3dface.sample import TARGET_NAMES
-        from o3dface.target import correspondences_beside, load_target
+        from o3dface.target import axes_from_face, correspondences_beside, load_target
 
         out = []
         src = source_mesh()
@@ -231,6 +231,7 @@ class AppModel:
             else:
                 work = Path(cpath) if cpath else correspondences_beside(path)
                 state = _open_target(t.name, t.V, t.F, None, work, work if work.exists() else None, src, on_change)
+                axes_from_face(t, state.session.c)       # picked controls: the face's own axes win
                 state.forward, state.up, state.scene, state.file = t.forward, t.up, t.scene, Path(path)
             state.target = t
             out.append(state)

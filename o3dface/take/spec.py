@@ -92,7 +92,7 @@ def load_target_spec(spec, out=None, controls="38"):
     how it was read ("target: metres (glTF), ..."). With no correspondence file (or
     `controls="dense"` and none in it) the target is fitted (`o3dface.target.rig.take_controls`)."""
     from ..correspondence import CorrespondenceError
-    from ..target import TargetError, load_target, read_controls, take_controls
+    from ..target import TargetError, axes_from_face, load_target, read_controls, take_controls
 
     try:
         t = load_target(spec.target, spec.correspondences, spec.part, spec.unit, spec.up, spec.forward,
@@ -113,6 +113,7 @@ def load_target_spec(spec, out=None, controls="38"):
         import sys
 
         print(message, file=sys.stderr, flush=True)
+    axes_from_face(t, c)               # the face's own forward / up win over the guess
     return LoadedTarget(t.name, t.V, t.F, c, t.regions, spec.target, t.scene, fitted=fitted and str(fitted),
                         target=t)
 

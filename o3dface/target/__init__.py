@@ -12,11 +12,11 @@ targets here, with one set of defaults.
     parts.py   which part is the face, which parts follow it (jaw, surface) and which stay still
 """
 
-from .load import Target, TargetError, correspondences_beside, deform_options, load_target
+from .load import Target, TargetError, axes_from_face, correspondences_beside, deform_options, face_axes, load_target
 from .rig import needs_fit, read_controls, take_controls
 from .fitted import fit_and_save, fitted_path, load_fitted
 from .parts import part_followers, part_frames, part_rules, with_face
 
-__all__ = ["Target", "TargetError", "load_target", "correspondences_beside", "deform_options", "needs_fit",
+__all__ = ["Target", "TargetError", "load_target", "face_axes", "axes_from_face", "correspondences_beside", "deform_options", "needs_fit",
            "read_controls", "take_controls", "fit_and_save", "fitted_path", "load_fitted", "part_followers",
            "part_frames", "part_rules", "with_face"]

@@ -9,7 +9,9 @@ The defaults (each was decided differently by each command before):
                   found (`o3dface.mesh.scene.find_head`: the largest skin-like part near the top)
   unit            given, else glTF's metres, else guessed from the head's size (mm, cm or m);
                   samples are millimetres
-  up / forward    given, else glTF's +Y / +Z, else guessed from the head's symmetry
+  up / forward    given, else from the face where its controls are known (`axes_from_face`: the
+                  eye line, eyes over mouth, the nose in front; wins over any guess), else glTF's
+                  +Y / +Z, else guessed from the head's symmetry
   correspondences given, else the sample's own file, else `<mesh>.correspondences.json` beside
                   the mesh when there is one (what the app saves), else none: the target is
                   fitted when opened (`o3dface.target.rig`)
@@ -32,7 +34,8 @@ import numpy as np
 
 from ..mesh import MeshError, Part, Scene, axis_vector, load_scene
 
-__all__ = ["Target", "TargetError", "load_target", "correspondences_beside", "deform_options", "picked_positions"]
+__all__ = ["Target", "TargetError", "load_target", "correspondences_beside", "deform_options", "picked_positions",
+           "face_axes", "axes_from_face"]
 
 
 class TargetError(MeshError):
@@ -158,3 +161,59 @@ def deform_options(target, options):
     if "unit" in options or not target.unit_known:
         return options
     return {**options, "unit": target.unit}
+
+
+_EYE_L, _EYE_R = ("eye_outer_l", "eye_inner_l"), ("eye_outer_r", "eye_inner_r")
+_MOUTH = ("mouth_corner_l", "mouth_corner_r")
+
+
+def face_axes(V, c):
+    """(right, up, forward) (3,) float64 unit vectors of the face in V's frame from its controls,
+    or None where the eye, mouth and nose points are not all picked.
+
+    V : (n, 3) float the head.  c : Correspondences on it. right runs from the face's right eye
+    to its left (+X in glTF's frame), up from the mouth to the eyes, made square to right;
+    forward = right x up (+Z), and the nose tip lies in front of the eyes (checked).
+    """
+    names = _EYE_L + _EYE_R + _MOUTH + ("nose_tip",)
+    try:
+        ids = {n: int(c.target_vertices[c.index(n)]) for n in names}
+    except (ValueError, KeyError, AttributeError):
+        return None
+    if min(ids.values()) < 0:
+        return None
+    V = np.asarray(V, np.float64)
+    P = {n: V[i] for n, i in ids.items()}
+    left, right_eye = np.mean([P[n] for n in _EYE_L], 0), np.mean([P[n] for n in _EYE_R], 0)
+    x = left - right_eye
+    y = (left + right_eye) / 2 - np.mean([P[n] for n in _MOUTH], 0)
+    if np.linalg.norm(x) == 0:
+        return None
+    x = x / np.linalg.norm(x)
+    y = y - (y @ x) * x
+    if np.linalg.norm(y) == 0:
+        return None
+    y = y / np.linalg.norm(y)
+    z = np.cross(x, y)
+    if (P["nose_tip"] - (left + right_eye) / 2) @ z <= 0:      # a mirrored face or mislabelled points
+        return None
+    return x, y, z
+
+
+def axes_from_face(target, c):
+    """Take the target's up / forward from its controls c (`face_axes`, snapped to the nearest
+    axes) where they were not given; the scene says 'from the face'. Returns True if it did."""
+    from ..mesh import nearest_axis
+
+    how = target.scene.how
+    if target.is_sample or how.get("up") == "given" or c is None:
+        return False
+    axes = face_axes(target.V, c)
+    if axes is None:
+        return False
+    up, forward = nearest_axis(axes[1]), nearest_axis(axes[2])
+    if up[1] == forward[1]:                  # the face sits near 45 degrees: keep what there was
+        return False
+    target.scene.up, target.scene.forward = up, forward
+    target.scene.how = {**how, "up": "from the face"}
+    return True

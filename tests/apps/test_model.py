@@ -97,7 +97,7 @@ def test_the_other_parts_follow_the_face(tmp_path):
     assert t.follow(t.V) is V                               # no rig yet: at rest
     m.rebuild_rigs()
     assert t.rig is not None and {t.scene.parts[i].name for i in t.followers} == \
-        {"gums_and_tongue", "eyelashes_left", "eyelashes_right"}
+        {"gums_and_tongue", "teeth", "eyelashes_left", "eyelashes_right"}          # the lower teeth: the jaw
     src = m.source[0]
     jaw = np.zeros_like(src)
     jaw[[14, 17, 152, 199, 400, 176], 1] = -8.0             # lower lip, chin and jaw down (mm)
@@ -108,7 +108,11 @@ def test_the_other_parts_follow_the_face(tmp_path):
     assert np.abs(moved[gums] - V[gums]).max() > 1e-3        # metres: the jaw opened by millimetres
     rest = np.ones(len(V), bool)
     rest[gums] = False
-    for name in ("eyelashes_left", "eyelashes_right"):
+    for name in ("eyelashes_left", "eyelashes_right", "teeth"):
         j = [p.name for p in others].index(name)
         rest[sum(len(p.V) for p in others[:j]): sum(len(p.V) for p in others[:j + 1])] = False
-    assert np.array_equal(moved[rest], V[rest])             # the eyes, teeth and head stay
+    assert np.array_equal(moved[rest], V[rest])             # the eyes and head stay
+    j = [p.name for p in others].index("teeth")
+    teeth = slice(sum(len(p.V) for p in others[:j]), sum(len(p.V) for p in others[:j + 1]))
+    still = (np.abs(moved[teeth] - V[teeth]).max(axis=1) == 0).mean()
+    assert 0.3 < still < 0.7                                # the upper row stays, the lower drops

@@ -10,7 +10,7 @@ import pytest
 from o3dface.correspondence import load_correspondences, save_correspondences
 from o3dface.mesh import save_mesh
 from o3dface.sample import correspondences_path, load_target as load_sample
-from o3dface.target import TargetError, correspondences_beside, deform_options, load_target
+from o3dface.target import TargetError, axes_from_face, correspondences_beside, deform_options, load_target, read_controls
 
 ASSETS = Path(__file__).parents[1] / "assets"
 
@@ -69,6 +69,7 @@ def _app(target, corr, tmp_path):
 def test_five_kinds_of_target_agree_through_retarget_fit_and_the_app(tmp_path, monkeypatch, capsys):
     for kind, (target, corr) in _five(tmp_path).items():
         want = load_target(target, corr)
+        axes_from_face(want, read_controls(want))      # the picks beside it give the axes (retarget, app)
         rV, rF, rscene, rcorr = _retarget(target, corr)
         fV, fF = _fit(target, corr, monkeypatch, tmp_path)
         aV, aF, ascene, acorr, state = _app(target, corr, tmp_path)
@@ -111,3 +112,77 @@ def test_no_file_beside_means_no_correspondences_and_errors_name_the_file(tmp_pa
     with pytest.raises(TargetError, match=r"missing\.obj: no such file"):
         load_target(tmp_path / "missing.obj")
     assert issubclass(TargetError, ValueError)
+
+
+def _rotations():
+    """The 24 axis-aligned rotations (signed permutation matrices with determinant +1)."""
+    import itertools
+
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            R = np.zeros((3, 3))
+            R[range(3), perm] = signs
+            if np.linalg.det(R) > 0:
+                out.append(R)
+    return out
+
+
+def test_the_face_gives_the_axes_and_every_orientation_exports_facing_plus_z(tmp_path):
+    """target-b's scan turned to all 24 axis-aligned orientations, its picks beside it: the face's
+    own axes win over the symmetry guess, and the exported glb faces +Z with +Y up every time."""
+    from o3dface.export.gltf import write_scene_glb
+    from o3dface.mesh import load_scene
+    from o3dface.target import axes_from_face, face_axes, read_controls
+
+    s = load_sample("target-b")
+    c = load_correspondences(correspondences_path("target-b"))
+    rots = _rotations()
+    assert np.array_equal(rots[0], np.eye(3)) and len(rots) == 24 and len({tuple(R.ravel()) for R in rots}) == 24
+    guessed_wrong = 0
+    for k, R in enumerate(rots):
+        V = s.V @ R.T
+        path = save_mesh(tmp_path / f"scan{k}.ply", V, s.F)
+        save_correspondences(correspondences_beside(path), c, target=(V, s.F))
+        t = load_target(path)
+        want_up, want_fwd = R @ [0, 1.0, 0], R @ [0, 0, 1.0]
+        guessed_wrong += not (np.allclose(t.up, want_up) and np.allclose(t.forward, want_fwd))
+        assert axes_from_face(t, read_controls(t)) and t.scene.how["up"] == "from the face"
+        assert np.allclose(t.up, want_up) and np.allclose(t.forward, want_fwd), k
+        write_scene_glb(tmp_path / f"scan{k}.glb", t.scene, {t.scene.head_index: lambda t=t: iter([t.V[None]])}, [0.0])
+        g = load_scene(tmp_path / f"scan{k}.glb")
+        got = np.stack(face_axes(g.head.V, c))                       # the face in the file, read back
+        first = got if k == 0 else first
+        assert np.allclose(got, first, atol=1e-6), k                  # the same way every time:
+        assert got[2] @ [0, 0, 1] > 0.95 and got[1] @ [0, 1, 0] > 0.95, k   # +Z (the face leans 14 deg), +Y up
+    assert guessed_wrong > 0                  # the symmetry guess alone gets some of them wrong
+    sample = load_target("target-b")
+    assert not axes_from_face(sample, c)      # a sample's axes are its own
+    given = load_target(tmp_path / "scan0.ply", up="+Z", forward="+X")
+    assert not axes_from_face(given, c) and given.scene.up == "+Z"   # given axes are kept
+
+
+def test_retarget_exports_a_turned_scan_facing_plus_z(tmp_path, capsys):
+    """Through `retarget`: a scan the symmetry guess turns the wrong way, its picks beside it."""
+    import sys
+
+    from o3dface import cli
+    from o3dface.mesh import load_scene, nearest_axis
+    from o3dface.mesh.scene import guess_axes
+    from o3dface.target import face_axes
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "take"))
+    from test_take import make_stream
+
+    s = load_sample("target-b")
+    c = load_correspondences(correspondences_path("target-b"))
+    R = next(R for R in _rotations() if guess_axes(s.V @ R.T) != (nearest_axis(R @ [0, 1, 0]), nearest_axis(R @ [0, 0, 1])))
+    V = s.V @ R.T
+    path = save_mesh(tmp_path / "scan.ply", V, s.F)
+    save_correspondences(correspondences_beside(path), c, target=(V, s.F))
+    rec, _ = make_stream(tmp_path / "take.npz", T=12)
+    assert cli.main(["retarget", "--recording", str(rec), "--target", str(path), "--out", str(tmp_path / "out"),
+                     "--formats", "glb", "--no-filter", "--quiet"]) == 0
+    assert "(from the face)" in capsys.readouterr().out
+    got = np.stack(face_axes(load_scene(tmp_path / "out" / "scan" / "scan.glb").head.V, c))
+    assert np.allclose(got, np.stack(face_axes(s.V, c)), atol=1e-6)           # as the upright sample faces
