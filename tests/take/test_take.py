@@ -121,7 +121,8 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
 def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsys):
     rec, _ = make_stream(tmp_path / "take.npz", T=40)
     monkeypatch.setattr(runner, "CHUNK", 8)
-    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "a"),
+    # the same take name in two folders (the glb's animation is named after the take)
+    spec = take_spec.TakeSpec(str(rec), [take_spec.TargetSpec("target-a")], str(tmp_path / "a" / "take"),
                              formats=("obj", "npz", "glb", "csv"))
     full = runner.run_take(spec)
 
@@ -129,10 +130,10 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
         if done == 21:
             raise KeyboardInterrupt
 
-    spec_b = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b")})
+    spec_b = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "b" / "take")})
     with pytest.raises(KeyboardInterrupt):
         runner.run_take(spec_b, report=stop_at_21)
-    b = tmp_path / "b"
+    b = tmp_path / "b" / "take"
     assert not (b / "run.json").exists() and not (b / "target-a" / "target-a.npz").exists()
     chunks = sorted((b / take_spec.PARTIAL).glob("track-*.npz"))
     assert [c.name for c in chunks] == ["track-0000000.npz", "track-0000008.npz", "track-0000016.npz"]
@@ -143,16 +144,16 @@ def test_interrupted_run_resumes_to_the_same_result(tmp_path, monkeypatch, capsy
     assert "resumed after 21 saved frames" in text
     s = json.loads((b / "run.json").read_text())
     assert s["resumed_from_frame"] == 21 and s["tracked"] == 40
-    A = load_animation(tmp_path / "a" / "target-a" / "target-a.npz")
+    A = load_animation(tmp_path / "a" / "take" / "target-a" / "target-a.npz")
     B = load_animation(b / "target-a" / "target-a.npz")
     assert np.array_equal(A["frame_index"], B["frame_index"])
     assert np.array_equal(A["frames"], B["frames"])      # the tracker's filter state was restored
-    objs = sorted((tmp_path / "a" / "target-a" / "frames").glob("*.obj"))
+    objs = sorted((tmp_path / "a" / "take" / "target-a" / "frames").glob("*.obj"))
     assert len(objs) == 40
     assert all(p.read_bytes() == (b / "target-a" / "frames" / p.name).read_bytes() for p in objs)
     glb = "target-a/target-a.glb"
-    assert (tmp_path / "a" / glb).read_bytes() == (b / glb).read_bytes()
-    assert (tmp_path / "a" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
+    assert (tmp_path / "a" / "take" / glb).read_bytes() == (b / glb).read_bytes()
+    assert (tmp_path / "a" / "take" / "frames.csv").read_text().count("\n") == (b / "frames.csv").read_text().count("\n")
     # a finished run resumed again does nothing; other settings refuse to resume
     assert runner.run_take(take_spec.TakeSpec(**{**spec_b.__dict__, "resume": True}))["resumed"] == "already complete"
     spec_c = take_spec.TakeSpec(**{**spec.__dict__, "out": str(tmp_path / "c")})
@@ -307,8 +308,8 @@ def test_rendered_rgbd_recording_end_to_end(short_recording, tmp_path, capsys):
     still = np.linalg.norm(a["frames"][:18] - t.V, axis=2)         # the still neutral frames stay put,
     assert still.mean() < 0.5 and still.max() < 4.0                 # up to the tracker's jitter
     g = pygltflib.GLTF2().load(str(out / "target-b" / "target-b.glb"))
-    assert 1 <= len(g.meshes[0].primitives[0].targets) <= 36
-    assert g.meshes[0].extras["targetNames"][0] == "pc_000"
+    assert 1 <= len(g.meshes[0].primitives[0].targets) <= 2 * 36           # a + and a - target per component
+    assert g.meshes[0].extras["targetNames"][0] in ("pc_000+", "pc_000-")
     rows = (out / "frames.csv").read_text().splitlines()
     assert len(rows) == 37 and all(r.split(",")[2] == "1" for r in rows[1:])
 
