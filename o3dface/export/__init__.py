@@ -5,7 +5,8 @@ final name. Plain arrays in, a path out; nothing here imports open3d, matplotlib
 
     write_mesh("f_000012.obj", V, F)                 # .obj | .ply (MESH_WRITERS by ending)
     save_animation("take.npz", V, F, frames, times)  # all frames, compact; load_animation()
-    write_glb("take.glb", V, F, frames, times)       # morph targets + an animation
+    write_glb("take.glb", V, F, frames, times)       # morph targets + an animation (o3dface.export.gltf,
+    write_scene_glb("take.glb", scene, frames, times)  # the one glTF writer: one mesh or a whole scene)
     write_csv("frames.csv", rows, columns)           # per-frame status, pose, timings
 """
 

@@ -90,7 +90,9 @@ def test_glb_pca_basis_reproduces_frames(tmp_path):
     D = np.stack([acc(tg["POSITION"]) for tg in prim.targets]).astype(np.float64)
     s = g.animations[0].samplers[0]
     W = acc(s.output).reshape(12, len(D)).astype(np.float64)
-    assert len(D) <= 12 and np.abs(W).max() <= 1.0 + 1e-6
+    assert len(D) <= 2 * 12 and W.min() >= 0.0 and W.max() <= 1.0 + 1e-6     # + and - targets: weights in [0, 1]
+    names = g.meshes[0].extras["targetNames"]
+    assert all(n[:3] == "pc_" and n[-1] in "+-" for n in names) and len(set(names)) == len(names)
     rebuilt = (rest + np.tensordot(W, D, 1)) * 1e3
     assert np.abs(rebuilt - frames).max() < 1e-3   # mm
     assert "NORMAL" not in prim.targets[0]
