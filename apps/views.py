@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from o3dface.mesh import vertex_normals  # noqa: F401  (re-exported)
+from o3dface.mesh.graph import unique_edges
 
 __all__ = ["OrbitCamera", "OrbitMouse", "render", "render_parts", "render_snapshot", "others_color", "project", "pick_vertex", "vertex_normals",
            "FaceView", "BACKGROUND"]
@@ -495,5 +496,4 @@ class FaceView(OrbitMouse):
 
 def _edges(F):
     F = np.asarray(F, np.int64)
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    return np.unique(E, axis=0)
+    return unique_edges(F, int(F.max()) + 1 if F.size else 0)

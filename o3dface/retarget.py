@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .mesh.graph import boundary_vertices, farthest_points, grow_rings
 from .transform import similarity_fit
 
 __all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "DENSE_RIM", "DENSE_SOFT", "dense_limit",
@@ -64,12 +65,8 @@ def rim_vertices(rings=DENSE_RIM):
     from .tracking import canonical_mesh
 
     F = np.asarray(canonical_mesh()[1], np.int64)
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    edges, count = np.unique(E, axis=0, return_counts=True)
-    out = np.unique(edges[count == 1]) if rings > 0 else np.zeros(0, np.int64)
-    for _ in range(int(rings) - 1):
-        out = np.unique(edges[np.isin(edges, out).any(axis=1)])
-    return out.astype(np.int64)
+    n = int(F.max()) + 1
+    return grow_rings(F, n, boundary_vertices(F, n), rings)
 
 
 def control_pairs(c, controls="38", V=None, max_k=None, rim=DENSE_RIM):
@@ -97,20 +94,8 @@ def control_pairs(c, controls="38", V=None, max_k=None, rim=DENSE_RIM):
         return src, dst
     e = np.array(extra, np.int64)
     if max_k is not None and V is not None and len(src) + len(e) > max_k:
-        e = e[_farthest(np.asarray(V, np.float64), dst, e[:, 1], max(0, int(max_k) - len(src)))]
+        e = e[np.sort(farthest_points(V, max(0, int(max_k) - len(src)), fixed=dst, candidates=e[:, 1]))]
     return np.concatenate([src, e[:, 0]]), np.concatenate([dst, e[:, 1]])
-
-
-def _farthest(V, fixed, candidates, k):
-    """Indices into candidates of k vertices picked farthest-first from `fixed` (sorted)."""
-    d = np.min(np.linalg.norm(V[candidates][:, None] - V[fixed][None], axis=2), axis=1)
-    out = []
-    for _ in range(min(k, len(candidates))):
-        i = int(np.argmax(d))
-        out.append(i)
-        d = np.minimum(d, np.linalg.norm(V[candidates] - V[candidates[i]], axis=1))
-        d[i] = -1.0
-    return np.sort(np.array(out, np.int64))
 
 
 def smoothing_matrix(F, n, soft):

@@ -53,6 +53,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from derive_sample_data import read_canonical  # noqa: E402
 
 from o3dface import atomic  # noqa: E402
+from o3dface.mesh.graph import boundary_loops  # noqa: E402
 
 OUTPUTS = {"target-a": "mediapipe-a.npz", "target-b": "mediapipe-b.npz"}
 UPPER = (78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308)     # inner lip contours, right corner -> left
@@ -65,25 +66,6 @@ UNTANGLE_ROUNDS = 30
 
 def _face_normals(X, F):
     return np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
-
-
-def _boundary_loops(F, n):
-    """Boundary loops of F, each a list of vertex ids in order."""
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    key = np.minimum(E[:, 0], E[:, 1]) * n + np.maximum(E[:, 0], E[:, 1])
-    uniq, counts = np.unique(key, return_counts=True)
-    once = set(uniq[counts == 1].tolist())
-    nxt = {int(a): int(b) for a, b in E if min(a, b) * n + max(a, b) in once}
-    loops, seen = [], set()
-    for start in sorted(nxt):
-        loop, v = [], start
-        while v not in seen and v in nxt:
-            seen.add(v)
-            loop.append(v)
-            v = nxt[v]
-        if loop:
-            loops.append(loop)
-    return loops
 
 
 def split_loop(V, loop, corner_a, corner_b, upper_point):
@@ -108,7 +90,7 @@ def mouth_rims(t, controls):
 
     at = dict(zip(names(), controls))
     centre = t.V[[at[n] for n in ("inner_lip_corner_r", "inner_lip_corner_l", "inner_upper_lip", "inner_lower_lip")]]
-    loop = min(_boundary_loops(t.F, len(t.V)), key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre.mean(axis=0)))
+    loop = min(boundary_loops(t.F, len(t.V)), key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre.mean(axis=0)))
     up, lo = split_loop(t.V, loop, centre[0], centre[1], centre[2])
     return [(up, UPPER), (lo, LOWER)]
 

@@ -94,13 +94,9 @@ def main(argv=None):
 
 def farthest_point_controls(V, k=K_CONTROLS, seed=0):
     """(k,) int64 vertex ids by farthest-point sampling from a seeded random start."""
-    V = np.asarray(V, np.float64)
-    ids = [int(np.random.default_rng(seed).integers(len(V)))]
-    d = np.linalg.norm(V - V[ids[0]], axis=1)
-    for _ in range(k - 1):
-        ids.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[ids[-1]], axis=1))
-    return np.array(ids, np.int64)
+    from o3dface.mesh.graph import farthest_points
+
+    return farthest_points(V, k, seed=seed)
 
 
 def sample_controls(name, V):

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh.graph import surface_distance   # re-exported: the fall-off's distance along the surface
 from ._checks import DeformError
-from ._graph import unique_edges
 
 __all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_falloff", "AUTO_FALLOFF",
            "INNER"]
@@ -34,23 +34,6 @@ def control_spread(V, controls):
     """
     C = np.asarray(V, np.float64)[np.asarray(controls)]
     return float(np.sqrt(((C - C.mean(axis=0)) ** 2).sum(axis=1).mean()))
-
-
-def surface_distance(V, F, sources, limit=np.inf):
-    """(n,) float64 graph distance along the edges of F from the nearest of `sources`.
-
-    V : (n, 3) float64.  F : (m, 3) int64.  sources : (s,) int.  Unreached vertices (other
-    mesh pieces, or beyond `limit`) are inf.
-    """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import dijkstra
-
-    V = np.asarray(V, np.float64)
-    n = len(V)
-    E = unique_edges(F, n)
-    w = np.maximum(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1), 1e-12)
-    G = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
-    return dijkstra(G, directed=False, indices=np.asarray(sources, np.int64), min_only=True, limit=limit)
 
 
 def fade_weights(d, d1):

@@ -68,8 +68,8 @@ import time
 
 import numpy as np
 
+from ..mesh.graph import boundary_vertices, components, unique_edges
 from ._checks import DeformError, check_choice, check_options, check_positive
-from ._graph import boundary_vertices, unique_edges
 from ._surface import resolve_surface
 from .base import LinearDeformer, prepare
 from .units import resolve_unit
@@ -226,7 +226,6 @@ class LaplacianDeformer(LinearDeformer):
 
     def __init__(self, V, F, controls, **options):
         import scipy.sparse as sp
-        from scipy.sparse.csgraph import connected_components
 
         check_options(self.name, options, self.OPTIONS)
         V, F, controls = prepare(V, F, controls, self.name)
@@ -252,9 +251,7 @@ class LaplacianDeformer(LinearDeformer):
         S = sliver_rows(V, Fc) if slivers == "hold" else None
         if S is not None:
             L = sp.vstack([L, S]).tocsr()      # (n + s, n): hard_response only needs L^T L
-        # the triangles' own edges (duplicates are harmless here): no unique_edges sort needed
-        A = sp.coo_matrix((np.ones(Fc.size), (Fc.ravel(), Fc[:, [1, 2, 0]].ravel())), shape=(n, n))
-        _, comp = connected_components(A, directed=False)
+        comp = components(Fc, n)
         movable = np.isin(comp, comp[controls])
         is_ctrl = np.zeros(n, bool)
         is_ctrl[controls] = True

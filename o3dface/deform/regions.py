@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..mesh.graph import edge_graph
 from ._checks import DeformError, check_choice, check_options, check_positive
-from ._graph import unique_edges
 from .base import LinearDeformer, prepare
 from .rbf import RBF_OPTIONS, check_amplification, rbf_response, resolve_rbf_options, surface_response
 
@@ -50,17 +50,6 @@ def default_regions(V, controls):
     return np.where(y > t1, 0, np.where(y > t2, 1, 2)).astype(np.int64)
 
 
-def _edge_graph(V, F, scale):
-    import scipy.sparse as sp
-
-    E = unique_edges(F, len(V))
-    w = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1) * scale
-    w = np.maximum(w, 1e-12)  # zero-length edges: coincident vertices are at distance ~0
-    n = len(V)
-    G = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n))
-    return G.tocsr()
-
-
 def blend_weights(V, F, labels, overlap=25.0, unit=1.0):
     """(n, r) float64 partition of unity over the regions (rows sum to 1).
 
@@ -72,7 +61,7 @@ def blend_weights(V, F, labels, overlap=25.0, unit=1.0):
 
     labels = np.asarray(labels)
     n_regions = int(labels.max()) + 1
-    G = _edge_graph(np.asarray(V, np.float64), np.asarray(F), unit)
+    G = edge_graph(np.asarray(V, np.float64), np.asarray(F), unit)
     S = np.zeros((len(V), n_regions))
     for r in range(n_regions):
         src = np.flatnonzero(labels == r)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from o3dface.mesh.graph import farthest_points
 from o3dface.sample import load_target
 
 
@@ -13,17 +14,6 @@ def grid_mesh(nx=16, ny=20, size=200.0):
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
     return V, F.astype(np.int64)
-
-
-def farthest_points(V, k, seed=0):
-    """(k,) int64 vertex ids by seeded farthest-point sampling."""
-    rng = np.random.default_rng(seed)
-    ids = [int(rng.integers(len(V)))]
-    d = np.linalg.norm(V - V[ids[0]], axis=1)
-    for _ in range(k - 1):
-        ids.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[ids[-1]], axis=1))
-    return np.array(ids, np.int64)
 
 
 @pytest.fixture(scope="session")

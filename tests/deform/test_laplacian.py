@@ -118,7 +118,7 @@ def test_boundary_anchors_are_refused_where_the_rim_moves_with_the_face(face, gr
     V, F, _ = grid
     mid = np.flatnonzero(np.linalg.norm(V[:, :2], axis=1) < 25)[::3]
     held = make_deformer("laplacian", V, F, mid, anchors="boundary", falloff="none")
-    from o3dface.deform._graph import boundary_vertices
+    from o3dface.mesh.graph import boundary_vertices
 
     rim = boundary_vertices(F, len(V))
     out = held(np.ones((len(mid), 3)))

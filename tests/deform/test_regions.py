@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from o3dface.deform import DeformError, make_deformer
-from o3dface.deform._graph import unique_edges
+from o3dface.mesh.graph import unique_edges
 from o3dface.deform.regions import blend_weights, default_regions
 from o3dface.sample import EXPRESSIONS, TARGET_NAMES, load_target
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from o3dface.deform import DeformError, make_deformer
-from o3dface.deform._graph import boundary_vertices
+from o3dface.mesh.graph import boundary_vertices
 from o3dface.deform.falloff import control_spread, surface_distance
 from o3dface.evaluate import quality as q
 from o3dface.evaluate.quality.figures import frame_figures
@@ -139,7 +139,7 @@ def test_default_turns_no_mouth_triangle_over(name):
     "Sliver": rest height under 10% of the mesh's median edge; "speck": the area turned over
     under 10% of its median triangle's (at most 1.7 mm² of 24 mm²)."""
     from o3dface.deform import DEFAULT, make_default
-    from o3dface.deform._graph import unique_edges
+    from o3dface.mesh.graph import unique_edges
     from o3dface.evaluate.quality.cases import cross_target_cases, true_target_cases
     from o3dface.evaluate.quality.figures import FigureSets, turned_triangles
 

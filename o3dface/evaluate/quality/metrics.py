@@ -69,7 +69,7 @@ def umbrella_laplacian(n, F):
 
 def region_edges(F, regions):
     """(e, 2) int64 edges whose two ends carry different region labels (the seams)."""
-    from ...deform._graph import unique_edges
+    from ...mesh.graph import unique_edges
 
     r = np.asarray(regions)
     E = unique_edges(F, len(r))

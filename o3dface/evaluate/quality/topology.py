@@ -67,17 +67,14 @@ def _subset(target, keep_v, F, name):
 def crop_mask(target, controls, reach=MASK_REACH):
     """(SampleTarget, controls) of the vertices within reach x spread of a control (surface
     distance), the largest connected piece."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
     from ...deform.falloff import control_spread, surface_distance
+    from ...mesh.graph import components
 
     d = surface_distance(target.V, target.F, controls)
     keep = d <= reach * control_spread(target.V, controls)
     F = target.F[keep[target.F].all(axis=1)]
     n = len(target.V)
-    A = sp.coo_matrix((np.ones(3 * len(F)), (F.ravel(), np.roll(F, 1, axis=1).ravel())), shape=(n, n))
-    _, comp = connected_components(A, directed=False)
+    comp = components(F, n)
     main = np.bincount(comp[controls]).argmax()
     keep &= comp == main
     keep &= np.bincount(F.ravel(), minlength=n) > 0
@@ -89,31 +86,13 @@ def crop_mask(target, controls, reach=MASK_REACH):
 def _mouth_loop(target, controls):
     """Vertex ids of the boundary loop nearest the inner lips, in loop order."""
     from ...controls import names
+    from ...mesh.graph import boundary_loops
 
-    F = target.F
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    key = np.minimum(E[:, 0], E[:, 1]) * len(target.V) + np.maximum(E[:, 0], E[:, 1])
-    uniq, counts = np.unique(key, return_counts=True)
-    once = set(uniq[counts == 1].tolist())
-    nxt = {}
-    for a, b in E:   # boundary half-edges in triangle order: a -> b
-        if (min(a, b) * len(target.V) + max(a, b)) in once:
-            nxt[int(a)] = int(b)
     at = dict(zip(names(), controls))
     mid = 0.5 * (target.V[at["inner_upper_lip"]] + target.V[at["inner_lower_lip"]])
-    seen, best = set(), None
-    for start in list(nxt):
-        if start in seen:
-            continue
-        loop, v = [], start
-        while v not in seen and v in nxt:
-            seen.add(v)
-            loop.append(v)
-            v = nxt[v]
-        c = np.linalg.norm(target.V[loop].mean(axis=0) - mid)
-        if best is None or c < best[0]:
-            best = (c, loop)
-    return np.array(best[1], np.int64), at
+    loop = min(boundary_loops(target.F, len(target.V)),
+               key=lambda lp: np.linalg.norm(target.V[lp].mean(axis=0) - mid))
+    return np.array(loop, np.int64), at
 
 
 def stitch_mouth(target, controls):
@@ -216,18 +195,17 @@ def dense_controls(V, F, controls, k=DENSE_K, reach=MASK_REACH):
     Stands in for the fit issue's 468 dense correspondences on the targets with ground truth."""
     from ...controls import names
     from ...deform.falloff import control_spread, surface_distance
+    from ...mesh.graph import farthest_points
 
     V = np.asarray(V, np.float64)
     pool = np.flatnonzero(surface_distance(V, F, controls) <= reach * control_spread(V, controls))
-    ids = list(np.asarray(controls, np.int64))
-    d = np.min(np.linalg.norm(V[pool][:, None] - V[ids][None], axis=2), axis=1)
-    while len(ids) < k:
-        j = int(np.argmax(d))
-        if d[j] <= 0:
-            raise ValueError(f"only {len(ids)} distinct vertices near the controls; need {k}")
-        ids.append(int(pool[j]))
-        d = np.minimum(d, np.linalg.norm(V[pool] - V[pool[j]], axis=1))
-    return np.array(ids, np.int64), list(names()) + [None] * (k - len(controls))
+    controls = np.asarray(controls, np.int64)
+    need = max(0, k - len(controls))
+    picked, dist = farthest_points(V, need, fixed=controls, candidates=pool, return_distances=True)
+    distinct = int(np.argmin(dist > 0)) if (dist <= 0).any() else len(picked)
+    if distinct < need:
+        raise ValueError(f"only {len(controls) + distinct} distinct vertices near the controls; need {k}")
+    return np.concatenate([controls, pool[picked]]), list(names()) + [None] * (k - len(controls))
 
 
 def dense_counterpart(V, ids, n_named, V_other, F_other, named_other):
