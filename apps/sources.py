@@ -17,7 +17,6 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
 
 import numpy as np
 
@@ -27,21 +26,9 @@ __all__ = ["source_mesh", "FrameData", "ExpressionSource", "TrackedRecording"]
 @lru_cache(maxsize=None)
 def source_mesh():
     """(V (468, 3) float64 mm, F (898, 3) int64): the source tracking mesh at rest."""
-    try:
-        from o3dface.tracking import canonical_mesh
-    except ImportError:
-        canonical_mesh = None
-    if canonical_mesh is not None:
-        V, F = canonical_mesh()
-        return np.asarray(V, np.float64), np.asarray(F, np.int64)
-    text = resources.files("o3dface").joinpath("data", "mediapipe", "canonical_face_model.obj").read_text()
-    V, F = [], []
-    for line in text.splitlines():
-        if line.startswith("v "):
-            V.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            F.append([int(t.split("/")[0]) - 1 for t in line.split()[1:4]])
-    return np.array(V) * 10.0, np.array(F, np.int64)   # the OBJ is in cm
+    from o3dface.tracking.canonical import canonical_mesh
+
+    return canonical_mesh()
 
 
 @dataclass

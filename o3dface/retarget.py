@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh.graph import boundary_vertices, farthest_points, grow_rings
+from .mesh.graph import farthest_points, grow_rings
 from .transform import similarity_fit
 
 __all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "DENSE_RIM", "DENSE_SOFT", "dense_limit",
@@ -62,11 +62,9 @@ def rim_vertices(rings=DENSE_RIM):
     """(r,) int64 sorted source vertices within `rings` rings of the tracking mesh's outline:
     ring 1 its boundary (MediaPipe's 36-point face oval), each further ring adds their
     neighbours; rings=0: none."""
-    from .tracking import canonical_mesh
+    from .tracking.canonical import NUM_LANDMARKS, canonical_mesh, face_oval
 
-    F = np.asarray(canonical_mesh()[1], np.int64)
-    n = int(F.max()) + 1
-    return grow_rings(F, n, boundary_vertices(F, n), rings)
+    return grow_rings(canonical_mesh()[1], NUM_LANDMARKS, face_oval(), rings)
 
 
 def control_pairs(c, controls="38", V=None, max_k=None, rim=DENSE_RIM):

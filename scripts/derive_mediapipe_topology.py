@@ -54,12 +54,11 @@ from derive_sample_data import read_canonical  # noqa: E402
 
 from o3dface import atomic  # noqa: E402
 from o3dface.mesh.graph import boundary_loops  # noqa: E402
+from o3dface.tracking.canonical import EYE_CONTOURS, INNER_LIP_LOWER, INNER_LIP_UPPER  # noqa: E402
 
 OUTPUTS = {"target-a": "mediapipe-a.npz", "target-b": "mediapipe-b.npz"}
-UPPER = (78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308)     # inner lip contours, right corner -> left
-LOWER = (78, 95, 88, 178, 87, 14, 317, 402, 318, 324, 308)
-EYES = (7, 33, 133, 144, 145, 153, 154, 155, 157, 158, 159, 160, 161, 163, 173, 246,   # the eye contours
-        249, 263, 362, 373, 374, 380, 381, 382, 384, 385, 386, 387, 388, 390, 398, 466)
+UPPER, LOWER = INNER_LIP_UPPER, INNER_LIP_LOWER     # inner lip contours, right corner -> left
+EYES = EYE_CONTOURS
 LAMBDA = 1.0
 UNTANGLE_ROUNDS = 30
 

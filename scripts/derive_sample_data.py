@@ -24,13 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from o3dface import atomic  # noqa: E402
+from o3dface.tracking.canonical import IBUG_TO_MEDIAPIPE, parse_canonical_obj  # noqa: E402
 
 TARGETS = {"target-a": dict(seed=11, vertices=2994), "target-b": dict(seed=22, vertices=3324)}
 CM_TO_MM = 10.0
-
-# iBUG-68 landmark (0-based) -> MediaPipe 468 vertex, for points both define the same way.
-IBUG_TO_MEDIAPIPE = {36: 33, 39: 133, 42: 362, 45: 263, 30: 4, 48: 61, 54: 291, 8: 152,
-                     51: 0, 57: 17, 27: 168, 17: 70, 21: 107, 22: 336, 26: 300, 33: 2}
 
 
 def load_ict(shared):
@@ -94,13 +91,7 @@ def region_split(V_full, landmarks68):
 
 def read_canonical(path):
     """MediaPipe's canonical face mesh: (468, 3) mm vertices, (898, 3) triangles."""
-    V, F = [], []
-    for line in Path(path).read_text().splitlines():
-        if line.startswith("v "):
-            V.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
-    return np.array(V) * CM_TO_MM, np.array(F, np.int64)
+    return parse_canonical_obj(Path(path).read_text())
 
 
 def write_sample_correspondences(path, V, F, anchors, canonical_obj):

@@ -33,10 +33,8 @@ sys.path.insert(0, str(ROOT))
 
 from o3dface.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT8, UINT16, GlbBuilder  # noqa: E402
 from o3dface.mesh import frame_rotation, vertex_normals  # noqa: E402
+from o3dface.tracking.canonical import IBUG_TO_MEDIAPIPE  # noqa: E402
 
-# iBUG-68 landmark (0-based) -> MediaPipe 468 vertex (as scripts/derive_sample_data.py)
-IBUG_TO_MEDIAPIPE = {36: 33, 39: 133, 42: 362, 45: 263, 30: 4, 48: 61, 54: 291, 8: 152,
-                     51: 0, 57: 17, 27: 168, 17: 70, 21: 107, 22: 336, 26: 300, 33: 2}
 MATERIALS = {  # name: (base colour RGBA, texture or None, alpha mode)
     "skin": ((1.0, 1.0, 1.0, 1.0), "skin", None),
     "mouth": ((0.55, 0.18, 0.2, 1.0), None, None),

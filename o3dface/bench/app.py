@@ -36,7 +36,7 @@ def subdivided_target(n, folder):
 
     import open3d as o3d
 
-    from o3dface.bench.deform import meshes
+    from o3dface.bench.common import meshes
     from o3dface.correspondence import load_correspondences, save_correspondences
     from o3dface.sample import correspondences_path
 

@@ -21,7 +21,7 @@ FIELDS = ("mesh", "vertices", "k", "method", "setup_s", "setup_runs", "setup_ste
 
 
 def _meshes(max_subdiv, quick):
-    from o3dface.bench.deform import meshes
+    from o3dface.bench.common import meshes
 
     ms = [m for m in meshes(max_subdiv) if m["mesh"] != "target-b"]
     keep = {"target-a", "target-a/loop1"} if quick else {"target-a", "target-a/loop2", "target-a/loop3"}
@@ -35,7 +35,7 @@ def run(quick=False, frames=None, log=print, controls=None, methods=None, repeat
     assembly, factorisation, solve), seconds, of the last setup."""
     from scipy.spatial import cKDTree
 
-    from o3dface.bench.deform import _time_frames, motion
+    from o3dface.bench.common import motion, time_frames
     from o3dface.deform import DEFAULT, make_deformer
     from o3dface.evaluate.quality.topology import dense_controls
 
@@ -65,7 +65,7 @@ def run(quick=False, frames=None, log=print, controls=None, methods=None, repeat
                     runs.append(time.perf_counter() - t0)
                 setup = float(np.median(runs))
                 steps = " ".join(f"{s[:-2]}={v:.2f}" for s, v in d.info.get("setup_times", {}).items())
-                t = _time_frames(d, Ds, 3.0)
+                t = time_frames(d, Ds, 3.0)
                 rows.append(dict(mesh=m["mesh"], vertices=len(m["V"]), k=k, method=label, setup_s=setup,
                                  setup_runs=" ".join(f"{r:.2f}" for r in runs), setup_steps=steps,
                                  frame_ms=float(np.median(t)) * 1e3, frames=len(t),

@@ -80,7 +80,7 @@ def motion(T, k=38, seed=0):
 
 def cell(mesh_name, T, writer, out):
     """Run one cell in this process; returns its row."""
-    from o3dface.bench.deform import farthest_point_controls
+    from o3dface.bench.common import farthest_point_controls
     from o3dface.deform import make_deformer
     from o3dface.mesh import Part, Scene
 

@@ -121,10 +121,9 @@ def _canonical():
 
 def _mirror_index():
     """(468,) the landmark that mirrors each one about the canonical's x = 0 plane."""
-    from scipy.spatial import cKDTree
+    from ..tracking.canonical import mirror_index
 
-    C = _canonical()[0]
-    return cKDTree(C).query(C * [-1.0, 1.0, 1.0])[1]
+    return mirror_index()
 
 
 # ------------------------------------------------------------------------- steps

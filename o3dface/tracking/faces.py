@@ -21,14 +21,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from o3dface.tracking.canonical import SKIN_LANDMARKS, canonical_mesh
+
 __all__ = ["find_performer", "find_performer_in", "candidates", "parse_choice", "choose_face", "continues", "same_place", "find_faces",
            "tile_origins", "face_px", "shape_distance", "appearance", "Identity", "frame_signature",
            "cut_distance", "TILE_PX"]
 
 TILE_PX = 256
-# skin: forehead, cheeks, nose, chin (a point above the forehead, for the hair, fell on the
-# background of small faces: more change for the same face than between two people)
-_SKIN = (10, 151, 9, 50, 280, 205, 425, 117, 346, 4, 195, 152, 199, 101, 330)
 
 
 def tile_origins(width, height, tile, overlap=0.4):
@@ -103,8 +102,6 @@ def face_px(landmarks_px):
 def _shape_ids():
     """Landmarks of the identity shape: all but the lips, mouth and lower jaw (canonical y
     below the nose's base, within 55 mm of the midline), which an expression moves most."""
-    from o3dface.tracking.tracker import canonical_mesh
-
     V, _ = canonical_mesh()
     ids = np.nonzero((V[:, 1] > V[2, 1]) | (np.abs(V[:, 0]) > 55))[0]
     ids.setflags(write=False)
@@ -130,7 +127,7 @@ def appearance(rgb, landmarks_px):
     cancels; hue and the light/dark pattern stay."""
     H, W = rgb.shape[:2]
     P = np.asarray(landmarks_px, np.float64)[:, :2]
-    pts = P[list(_SKIN)]
+    pts = P[list(SKIN_LANDMARKS)]
     r = max(1, int(round(face_px(landmarks_px) / 40)))
     out = []
     for x, y in pts:

@@ -7,84 +7,20 @@ thread); it holds the ROI, filter and neutral state of one performer.
 from __future__ import annotations
 
 import copy
-import re
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
 from o3dface.tracking import faces, geometry
+# the canonical face and its landmark facts live in o3dface.tracking.canonical (re-exported here)
+from o3dface.tracking.canonical import (NUM_LANDMARKS, STABLE_LANDMARKS, _canonical, canonical_mesh,
+                                        pose_weights, procrustes_weights)
+from o3dface.tracking.canonical import canonical_normals as _canonical_normals
 from o3dface.tracking.filters import OneEuroFilter
-from o3dface.tracking.models import model_path
 
 __all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "pose_weights",
            "STABLE_LANDMARKS", "NUM_LANDMARKS"]
-
-NUM_LANDMARKS = 468
-
-
-@lru_cache(maxsize=None)
-def _canonical():
-    V, F = [], []
-    for line in model_path("canonical_face_model.obj").read_text().splitlines():
-        if line.startswith("v "):
-            V.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
-    V = np.array(V, np.float64) * 10.0  # cm -> mm
-    F = np.array(F, np.int64)
-    V.setflags(write=False)
-    F.setflags(write=False)
-    return V, F
-
-
-@lru_cache(maxsize=None)
-def _canonical_normals():
-    N = geometry.vertex_normals(*_canonical())
-    N.setflags(write=False)
-    return N
-
-
-def canonical_mesh():
-    """MediaPipe's canonical face: (V (468, 3) float64 mm, head space; F (898, 3) int64).
-
-    Vertex i is landmark i: this is the topology of the source tracking mesh.
-    """
-    V, F = _canonical()
-    return V.copy(), F.copy()
-
-
-@lru_cache(maxsize=None)
-def _procrustes():
-    text = model_path("geometry_pipeline_metadata_landmarks.pbtxt").read_text()
-    w = np.zeros(NUM_LANDMARKS)
-    for i, x in re.findall(r"landmark_id:\s*(\d+)\s+weight:\s*([0-9.eE+-]+)", text):
-        w[int(i)] = float(x)
-    return w
-
-
-def procrustes_weights():
-    """(468,) float64: MediaPipe's Procrustes landmark weights (head pose), 0 elsewhere."""
-    return _procrustes().copy()
-
-
-# Landmarks that expressions hardly move: forehead, temples, nose bridge and tip, eye corners.
-STABLE_LANDMARKS = (10, 151, 9, 8, 168, 6, 197, 195, 5, 4, 3, 248, 33, 133, 362, 263, 103, 67, 109,
-                    338, 297, 332, 127, 356, 234, 454, 162, 389, 21, 251, 71, 301, 193, 417, 122, 351,
-                    196, 419)
-
-
-def pose_weights():
-    """(468,) float64 weights of the head-pose fit (sum 1): 2/3 spread evenly over
-    STABLE_LANDMARKS, 1/3 MediaPipe's Procrustes weights without the jaw and cheek landmarks
-    (136, 365, 205, 425) that the mouth moves. On the sample this halves the pose's share of
-    the control-point error against MediaPipe's weights alone (`o3dface evaluate tracking`)."""
-    w = procrustes_weights()
-    w[[136, 365, 205, 425]] = 0.0
-    s = np.zeros(NUM_LANDMARKS)
-    s[list(STABLE_LANDMARKS)] = 1.0
-    return (2.0 / 3.0) * s / s.sum() + (1.0 / 3.0) * w / w.sum()
 
 
 @dataclass
