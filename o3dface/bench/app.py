@@ -72,26 +72,24 @@ def _parser():
     return p
 
 
-def _rss_mb(pid):
+def _proc_mb(path, key):
+    """The `key` line of a /proc file (a size in kB) in MB, or None where there is none."""
     try:
-        with open(f"/proc/{pid}/status") as f:
+        with open(path) as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(key):
                     return int(line.split()[1]) / 1024
     except OSError:
         pass
     return None
+
+
+def _rss_mb(pid):
+    return _proc_mb(f"/proc/{pid}/status", "VmRSS:")
 
 
 def _available_mb():
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return None
+    return _proc_mb("/proc/meminfo", "MemAvailable:")
 
 
 def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=False, extra=(), backend="auto",
