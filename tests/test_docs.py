@@ -126,3 +126,17 @@ def test_relative_links_resolve(doc):
         elif fragment and path.suffix == ".md" and fragment not in anchors(path):
             broken.append(f"{target}: no heading gives #{fragment}")
     assert not broken, f"{doc.name}: " + "; ".join(broken)
+
+
+def test_readme_is_a_front_door():
+    """At most 250 lines; its Quick start holds the two commands (install + open the app on the
+    sample, then the tests), and it links every doc in docs/ written for users."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 250
+    quick = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = [line.strip() for line in quick.splitlines() if line.startswith("    ")]
+    assert len(commands) == 2, commands
+    assert commands[0].startswith("apt-get update && ") and commands[0].endswith(' pip install -e ".[test]" && o3dface app')
+    assert commands[1] == "python -m pytest -q"
+    for doc in ("guide", "formats", "methods", "benchmarks", "reliability", "architecture"):
+        assert f"](docs/{doc}.md)" in text, doc
