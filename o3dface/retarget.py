@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh.graph import farthest_points, grow_rings
+from .mesh.graph import adjacency, farthest_points, grow_rings
 from .transform import similarity_fit
 
 __all__ = ["Retargeter", "TargetRig", "CONTROLS", "DENSE_BUDGET", "DENSE_RIM", "DENSE_SOFT", "dense_limit",
@@ -98,9 +98,7 @@ def control_pairs(c, controls="38", V=None, max_k=None, rim=DENSE_RIM):
 
 def smoothing_matrix(F, n, soft):
     """(n, n) float64 (I + soft * L)^-1, L the uniform graph Laplacian of triangles F (m, 3)."""
-    A = np.zeros((n, n))
-    for i, j in ((0, 1), (1, 2), (2, 0)):
-        A[F[:, i], F[:, j]] = A[F[:, j], F[:, i]] = 1.0
+    A = adjacency(np.asarray(F, np.int64), n).toarray()
     L = np.diag(A.sum(1)) - A
     return np.linalg.inv(np.eye(n) + float(soft) * L)
 

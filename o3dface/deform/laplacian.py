@@ -68,7 +68,7 @@ import time
 
 import numpy as np
 
-from ..mesh.graph import boundary_vertices, components, unique_edges
+from ..mesh.graph import adjacency, boundary_vertices, components, unique_edges
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._surface import resolve_surface
 from .base import LinearDeformer, prepare
@@ -97,9 +97,7 @@ def edge_weights(V, F, weights="convex"):
     n = len(V)
 
     def uniform():
-        E = unique_edges(F, n)
-        return sp.coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-                             shape=(n, n)).tocsr()
+        return adjacency(F, n)
 
     if weights == "uniform":
         return uniform()

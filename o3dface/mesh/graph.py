@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["unique_edges", "boundary_edges", "boundary_vertices", "boundary_loops", "grow_rings", "components", "edge_graph",
+__all__ = ["unique_edges", "boundary_edges", "boundary_vertices", "boundary_loops", "grow_rings", "components", "adjacency", "edge_graph",
            "surface_distance", "farthest_points"]
 
 
@@ -87,6 +87,15 @@ def components(F, n):
     F = np.asarray(F, np.int64)
     A = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(n, n))
     return connected_components(A, directed=False)[1]
+
+
+def adjacency(F, n):
+    """(n, n) scipy.sparse CSR float64: 1 where two vertices share an edge of F (both ways), else 0."""
+    import scipy.sparse as sp
+
+    E = unique_edges(F, n)
+    return sp.coo_matrix((np.ones(2 * len(E)), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                         shape=(n, n)).tocsr()
 
 
 def edge_graph(V, F, scale=1.0):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from o3dface.mesh.graph import (boundary_edges, boundary_loops, boundary_vertices, components, edge_graph,
+from o3dface.mesh.graph import (adjacency, boundary_edges, boundary_loops, boundary_vertices, components, edge_graph,
                                 farthest_points, grow_rings, surface_distance, unique_edges)
 
 
@@ -36,6 +36,13 @@ def test_grow_rings_adds_edge_neighbours():
     assert grow_rings(F, len(V), [0], 0).tolist() == []
     assert grow_rings(F, len(V), [0], 1).tolist() == [0]
     assert grow_rings(F, len(V), [0], 2).tolist() == [0, 1, 4, 5]   # 5: the diagonal 0-5
+
+
+def test_adjacency_is_symmetric_ones_on_the_edges():
+    F = np.array([[0, 1, 2], [0, 2, 3], [3, 3, 0]])
+    A = adjacency(F, 5).toarray()
+    assert (A == A.T).all() and A.diagonal().sum() == 0 and A[4].sum() == 0
+    assert A.sum() == 2 * len(unique_edges(F, 5)) and A[0, 3] == 1 and A[1, 3] == 0
 
 
 def test_components_label_separate_pieces():
