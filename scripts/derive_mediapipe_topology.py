@@ -53,37 +53,18 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from derive_sample_data import read_canonical  # noqa: E402
 
 from o3dface import atomic  # noqa: E402
+from o3dface.mesh.graph import boundary_loops  # noqa: E402
+from o3dface.tracking.canonical import EYE_CONTOURS, INNER_LIP_LOWER, INNER_LIP_UPPER  # noqa: E402
 
 OUTPUTS = {"target-a": "mediapipe-a.npz", "target-b": "mediapipe-b.npz"}
-UPPER = (78, 191, 80, 81, 82, 13, 312, 311, 310, 415, 308)     # inner lip contours, right corner -> left
-LOWER = (78, 95, 88, 178, 87, 14, 317, 402, 318, 324, 308)
-EYES = (7, 33, 133, 144, 145, 153, 154, 155, 157, 158, 159, 160, 161, 163, 173, 246,   # the eye contours
-        249, 263, 362, 373, 374, 380, 381, 382, 384, 385, 386, 387, 388, 390, 398, 466)
+UPPER, LOWER = INNER_LIP_UPPER, INNER_LIP_LOWER     # inner lip contours, right corner -> left
+EYES = EYE_CONTOURS
 LAMBDA = 1.0
 UNTANGLE_ROUNDS = 30
 
 
 def _face_normals(X, F):
     return np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
-
-
-def _boundary_loops(F, n):
-    """Boundary loops of F, each a list of vertex ids in order."""
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    key = np.minimum(E[:, 0], E[:, 1]) * n + np.maximum(E[:, 0], E[:, 1])
-    uniq, counts = np.unique(key, return_counts=True)
-    once = set(uniq[counts == 1].tolist())
-    nxt = {int(a): int(b) for a, b in E if min(a, b) * n + max(a, b) in once}
-    loops, seen = [], set()
-    for start in sorted(nxt):
-        loop, v = [], start
-        while v not in seen and v in nxt:
-            seen.add(v)
-            loop.append(v)
-            v = nxt[v]
-        if loop:
-            loops.append(loop)
-    return loops
 
 
 def split_loop(V, loop, corner_a, corner_b, upper_point):
@@ -108,7 +89,7 @@ def mouth_rims(t, controls):
 
     at = dict(zip(names(), controls))
     centre = t.V[[at[n] for n in ("inner_lip_corner_r", "inner_lip_corner_l", "inner_upper_lip", "inner_lower_lip")]]
-    loop = min(_boundary_loops(t.F, len(t.V)), key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre.mean(axis=0)))
+    loop = min(boundary_loops(t.F, len(t.V)), key=lambda lp: np.linalg.norm(t.V[lp].mean(axis=0) - centre.mean(axis=0)))
     up, lo = split_loop(t.V, loop, centre[0], centre[1], centre[2])
     return [(up, UPPER), (lo, LOWER)]
 
