@@ -266,6 +266,10 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                 "recording": config["recording"]}
         outputs[t.name], exports[t.name] = export_target(t, head, times, idx, formats, out / t.name, out,
                                                          spec.glb_basis, meta, report, spec.resume)
+    if "glb" in formats:               # the tracked source and the 38 for `o3dface view`
+        from .viewdata import write_view_data
+
+        write_view_data(out, neutral, heads[ok], times, targets, spec.glb_basis)
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])
