@@ -15,6 +15,7 @@ COMMANDS = {
     ("app",): ("apps.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
     ("retarget",): ("o3dface.take.cli", "main", "headless retargeting of recordings onto targets, with export"),
     ("fit",): ("o3dface.correspondence.cli", "main", "find the 38 control points (and --dense, all 468) on a target mesh with no clicks"),
+    ("view",): ("o3dface.view.cli", "main", "look at a take in a web browser (served from here, or one --html file)"),
     ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
     ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),
     ("bench", "app"): ("o3dface.bench.app", "main", "the app's frame rate and memory over a long playback (soak)"),
