@@ -42,6 +42,8 @@ def _page(info, glbs):
     for rel, data in glbs.items():
         head += (f'<script type="text/plain" data-glb="{html.escape(rel)}">'
                  f"{base64.b64encode(data).decode('ascii')}</script>\n")
+    licence = html.escape((STATIC / "LICENSE-three.txt").read_text(encoding="utf-8"))
+    head += f'<script type="text/plain" id="three-licence">{licence}</script>\n'
     head += f"<script>{_script((STATIC / 'three.min.js').read_text(encoding='utf-8'))}</script>\n"
     head += f"<script>{_script((STATIC / 'view.js').read_text(encoding='utf-8'))}</script>"
     return page_html(head).encode("utf-8")

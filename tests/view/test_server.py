@@ -165,3 +165,17 @@ def test_cli_host_is_announced_and_errors_are_one_line(take, tmp_path):
     r = subprocess.run([sys.executable, "-m", "o3dface", "view", str(tmp_path / "nope")], capture_output=True,
                        text=True, env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "no such take folder" in r.stderr
+
+
+def test_open_take_for_the_desktop_app(take):
+    from urllib.request import urlopen
+
+    from o3dface.view import _servers, open_take
+
+    url = open_take(take)
+    try:
+        assert url.startswith("http://127.0.0.1:")
+        with urlopen(url + "take.json", timeout=10) as r:
+            assert json.loads(r.read())["name"] == "fixture"
+    finally:
+        _servers.pop().stop()
