@@ -311,6 +311,8 @@ def _start_over(out, targets):
     (run.json, the partial state, this run's targets' frame files and animations)."""
     (out / "run.json").unlink(missing_ok=True)
     shutil.rmtree(out / PARTIAL, ignore_errors=True)
+    for p in (out / "view.json", out / "source" / "source.glb"):      # `o3dface view`'s (viewdata.py)
+        p.unlink(missing_ok=True)
     for t in targets:
         for p in (out / t.name / "frames").glob("frame_*.*") if (out / t.name / "frames").is_dir() else ():
             if p.suffix in (".obj", ".ply"):
@@ -324,7 +326,7 @@ def _drop_temp_files(out, targets):
     """Remove the temp files (o3dface.atomic's '.<name>.<random>.tmp<ending>') a killed writer
     left in the folders a take writes to; never a finished name, never another folder's files
     (--out may be a folder that holds other things)."""
-    folders = [out, out / PARTIAL] + [out / t.name / sub for t in targets for sub in ("", "frames", f"{t.name}.clips")]
+    folders = [out, out / PARTIAL, out / "source"] + [out / t.name / sub for t in targets for sub in ("", "frames", f"{t.name}.clips")]
     for d in folders:
         for p in d.glob(".*.tmp*") if d.is_dir() else ():
             p.unlink(missing_ok=True)

@@ -4,7 +4,8 @@ animated .glb and where the 38 controls sit on every character.
     write_view_data(out, neutral, heads, times, targets)
     -> OUT/source/source.glb   the tracked source mesh (468 vertices, MediaPipe's topology),
                                one morph target per frame (or 114 principal components past
-                               114 frames), in metres, head space (+Y up, faces +Z)
+                               114 frames), in metres, head space (+Y up, faces +Z);
+                               _source/ if a target is called 'source'
     -> OUT/view.json           {"format": "o3dface.view", "version": 1, "source": {...},
                                "targets": {name: {"glb", "controls"}}, "control_names": [38]}
 
@@ -44,16 +45,18 @@ def write_view_data(out, neutral, heads, times, targets, basis="auto"):
 
     _, F = canonical_mesh()
     chosen = choose_basis(basis, len(times), 114)
-    write_glb(out / "source" / "source.glb", np.asarray(neutral, np.float64), F, np.asarray(heads, np.float64),
+    folder = "source"
+    while folder in {t.name for t in targets}:          # a target called 'source' keeps its folder
+        folder = "_" + folder
+    write_glb(out / folder / "source.glb", np.asarray(neutral, np.float64), F, np.asarray(heads, np.float64),
               times, name="source", basis=chosen, n_basis=114 if chosen == "pca" else None, unit=0.001)
     ids = source_vertices()
     doc = {"format": "o3dface.view", "version": 1, "control_names": names(),
-           "source": {"glb": "source/source.glb", "controls": _round(np.asarray(neutral)[ids] * 0.001)},
+           "source": {"glb": f"{folder}/source.glb", "controls": _round(np.asarray(neutral)[ids] * 0.001)},
            "targets": {}}
     for t in targets:
         P = t.scene.head.V[np.asarray(t.correspondences.target_vertices)]
         doc["targets"][t.name] = {"glb": f"{t.name}/{t.name}.glb", "controls": _round(glb_coordinates(t.scene, P))}
-    (out / "source").mkdir(parents=True, exist_ok=True)
     atomic.write_json(out / "view.json", doc)
     return doc
 
