@@ -66,7 +66,7 @@ def write_html(take_dir, out, max_mb=DEFAULT_MAX_MB):
         except OSError as exc:
             raise TakeError(f"{root / rel}: {exc.strerror or exc}") from None
     cap = max_mb * 1e6
-    dropped = []
+    dropped, full = [], None
     for normals, keep in _STEPS:
         glbs, what = {}, []
         for rel, data in raw.items():
@@ -79,7 +79,9 @@ def write_html(take_dir, out, max_mb=DEFAULT_MAX_MB):
                 glbs[rel], w = data, [f"could not be made smaller ({exc})"]
             what += [f"{rel}: {x}" for x in w]
         page = _page(info, glbs)
-        dropped = what
+        full = full or len(page)
+        dropped = ([f"the whole take would be {full / 1e6:.1f} MB, over --max-mb {max_mb:g}; dropped to fit:"]
+                   + what if what else [])
         if len(page) <= cap:
             break
     else:

@@ -28,7 +28,9 @@ def test_one_file_with_everything_in_it(take, tmp_path):
 def test_cap_drops_normals_then_frames_and_says_so(take, tmp_path):
     full, _ = write_html(take, tmp_path / "a.html")
     size, dropped = write_html(take, tmp_path / "b.html", max_mb=(full - 0.2 * (full - 1e6)) / 1e6)
-    assert size < full and dropped and all("normals" in d for d in dropped)
+    assert size < full and dropped[0] == f"the whole take would be {full / 1e6:.1f} MB, over --max-mb " \
+        f"{(full - 0.2 * (full - 1e6)) / 1e6:g}; dropped to fit:"
+    assert len(dropped) == 3 and all("normals" in d for d in dropped[1:])
     size2, dropped2 = write_html(take, tmp_path / "c.html", max_mb=(size - 1) / 1e6)
     assert size2 < size and "face/face.glb: mesh 'face': 5 of 11 morph targets (frames" in " ".join(dropped2)
     size3, dropped3 = write_html(take, tmp_path / "d.html", max_mb=0.5)          # three.js alone is 0.75 MB
