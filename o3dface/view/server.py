@@ -70,6 +70,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
     server_version = "o3dface-view"
     sys_version = ""
     protocol_version = "HTTP/1.1"
+    timeout = 60                              # an idle connection's thread ends after a minute
 
     def log_message(self, fmt, *args):       # quiet: errors only
         if self.server.verbose:

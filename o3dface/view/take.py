@@ -162,6 +162,9 @@ def describe_take(folder):
         rows = {k: [] for k in ("frame", "timestamp", "ok", "reason", "face_px", "shot", "flags")}
         notes.append("no frames.csv in the take (made without csv in --formats): no status strip")
     fps = _num((run or {}).get("fps")) or 30.0
+    unread = int(_num((run or {}).get("frames"))) - len(rows["frame"])
+    if rows["frame"] and unread > 0:
+        notes.append(f"{unread} frames of the recording could not be read: not on the strip (run.json's skipped)")
     targets, source = [], None
     if run is not None:
         vt = (view or {}).get("targets") if isinstance((view or {}).get("targets"), dict) else {}

@@ -10,7 +10,7 @@ import pytest
 
 from o3dface.view.slim import read_glb, slim_glb
 
-from .conftest import SKIPPED, T
+from .conftest import T
 
 ROOT = Path(__file__).resolve().parents[2]
 VALIDATOR = ROOT / "tests" / "node" / "node_modules" / "gltf-validator"

@@ -23,6 +23,7 @@ def test_describe_fixture_take(take):
     assert t[SKIPPED] == t[SKIPPED - 1]
     assert np.allclose(t[SKIPPED + 1:], np.arange(SKIPPED + 1, T) / 30.0)
     assert info["control_names"][0] == "chin_bottom" and len(info["control_names"]) == 38
+    assert info["notes"] == []
 
 
 def test_missing_take_and_not_a_take(tmp_path):
@@ -70,3 +71,10 @@ def test_an_older_take_without_source(take):
     info = describe_take(take)
     assert info["source"] is None and info["targets"][0]["controls"] is None
     assert any("no source/source.glb" in n for n in info["notes"])
+
+
+def test_frames_the_recording_could_not_give_are_noted(take):
+    run = json.loads((take / "run.json").read_text())
+    run["frames"] = T + 2                                   # two unreadable frames never reached the tracker
+    (take / "run.json").write_text(json.dumps(run))
+    assert "2 frames of the recording could not be read" in " ".join(describe_take(take)["notes"])
