@@ -17,6 +17,8 @@ Output of a take (DIR, or DIR/<take> for many):
     <target>/<target>.npz       the head part, all frames (o3dface.export.save_animation)
     <target>/<target>.glb       glTF 2.0: the target's own scene plus morph targets and an animation
     <target>/<target>.usdc      USD with time-sampled points (--formats usd; usd-core)
+    source/source.glb, view.json  with glb: the tracked performer and the 38 on each character,
+                                for `o3dface view` (viewdata.py)
     run.json                    the summary, written last: its presence means "complete"
     .o3dface-partial/           tracking state in chunks while running (removed at the end)
 
@@ -40,6 +42,7 @@ GUI and shares no state. Only `main` prints.
     spec.py      TakeSpec / TargetSpec, loading targets, correspondences and the recording
     runner.py    run_take: one take, chunked tracking state, frames.csv
     export.py    a target's outputs, frames streamed in chunks
+    viewdata.py  the performer's .glb and view.json for `o3dface view`
     manifest.py  many takes: manifests, folders of recordings, local pool or Dask
     cli.py       the `o3dface retarget` command
 """

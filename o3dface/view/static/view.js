@@ -234,7 +234,7 @@
     strip.onpointerdown = (e) => { go(e); strip.setPointerCapture(e.pointerId); strip.onpointermove = go; };
     strip.onpointerup = () => { strip.onpointermove = null; };
     window.addEventListener("keydown", (e) => {
-      if (e.target.tagName === "INPUT" && e.target.type !== "checkbox" && e.target.type !== "range") return;
+      if (e.target.tagName === "SELECT" || (e.target.tagName === "INPUT" && e.target.type !== "checkbox" && e.target.type !== "range")) return;
       if (e.key === " ") { e.preventDefault(); togglePlay(); }
       else if (e.key === "ArrowLeft") { togglePlay(false); setFrame(state.i - 1); }
       else if (e.key === "ArrowRight") { togglePlay(false); setFrame(state.i + 1); }
