@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _parser():
@@ -48,6 +53,7 @@ def main(argv=None):
         raise UserError(f"--port {args.port}: not a port (0-65535)")
     from .server import ViewServer
 
+    signal.signal(signal.SIGTERM, _stop)          # `kill` stops it as cleanly as Ctrl-C
     srv = ViewServer(args.take, args.host, args.port)
     print(f"o3dface view: {srv.url}  (Ctrl-C stops)", flush=True)
     if args.open:

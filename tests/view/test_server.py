@@ -149,6 +149,12 @@ def test_cli_serves_and_stops_on_ctrl_c(take):
         assert "stopped" in p.stderr.read()
     finally:
         p.kill() if p.poll() is None else None
+    p, line = _start_cli([str(take)])                 # and on SIGTERM (kill, a service manager)
+    try:
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=20) == 0 and "stopped" in p.stderr.read()
+    finally:
+        p.kill() if p.poll() is None else None
 
 
 def test_cli_host_is_announced_and_errors_are_one_line(take, tmp_path):
