@@ -100,8 +100,17 @@ def test_served_page(browser, take):
         browser.execute_script("window.o3dview.setFrame(0); window.o3dview.togglePlay(true)")
         time.sleep(1.0)
         assert browser.execute_script("return window.o3dview.state.i") > 0          # play moves the timeline
+        browser.execute_script("window.o3dview.togglePlay(false); window.o3dview.setFrame(3)")
+        before = canvases(browser)
+        browser.find_element("id", "wire").click()                            # the toggles redraw
+        wired = canvases(browser)
         browser.find_element("id", "wire").click()
-        assert browser.execute_script("return window.o3dview.state.wire") is True
+        browser.find_element("id", "markers").click()
+        plain = canvases(browser)
+        for a, b, c in zip(before, wired, plain):
+            assert (np.abs(a - b).max(axis=2) > 30).mean() > 0.01                # lines, not surfaces
+            cyan = lambda im: ((im[..., 0] < 80) & (im[..., 1] > 170) & (im[..., 2] > 220)).sum()
+            assert cyan(a) > 50 and cyan(c) == 0                                # the 38 drawn, then hidden
     finally:
         srv.stop()
 
