@@ -54,14 +54,17 @@ def main(argv=None):
     from .server import ViewServer
 
     signal.signal(signal.SIGTERM, _stop)          # `kill` stops it as cleanly as Ctrl-C
-    srv = ViewServer(args.take, args.host, args.port)
-    print(f"o3dface view: {srv.url}  (Ctrl-C stops)", flush=True)
-    if args.open:
-        import webbrowser
-
-        webbrowser.open(srv.url)
+    srv = None
     try:
+        srv = ViewServer(args.take, args.host, args.port)
+        print(f"o3dface view: {srv.url}  (Ctrl-C stops)", flush=True)
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(srv.url)
         srv.serve_forever()
     except KeyboardInterrupt:
+        if srv is not None:
+            srv.httpd.server_close()
         print("o3dface view: stopped", file=sys.stderr)
     return 0

@@ -6,7 +6,8 @@
 What it answers (GET and HEAD only; anything else 501 from http.server):
     /                  the page                 /static/NAME   the page's script, style, three.js
     /take.json         o3dface.view.take.describe_take of the folder, fresh on every request
-    /take/REL          a regular file of the take, REL relative (.glb .json .csv .png .jpg)
+    /take/REL          a regular file of the take, REL relative (.glb .json .csv .png .jpg),
+                       none hidden (no segment starting with '.')
 Everything else is 404, and a path with '..', '.', empty or backslash segments, a NUL or an
 absolute name (before or after %-decoding) is 403, as is a file whose real path (symlinks
 followed) leaves the take's folder. No directory is ever listed. Every answer carries a
@@ -124,7 +125,7 @@ class _Handler(http.server.BaseHTTPRequestHandler):
             return self._send(200, "application/json", json.dumps(doc, separators=(",", ":")).encode())
         if len(segs) >= 2 and segs[0] == "take":
             mime = TAKE_TYPES.get(Path(segs[-1]).suffix.lower())
-            if mime is None:
+            if mime is None or any(x.startswith(".") for x in segs):      # no hidden files (partial state, lock)
                 return self._error(404, "not found")
             root = self.server.take.resolve()
             p = root.joinpath(*segs[1:])

@@ -64,8 +64,12 @@ def test_traversal_is_refused(server, path):
 
 
 def test_no_directory_listing_and_only_known_files(server, take):
+    (take / ".o3dface-partial").mkdir()
+    (take / ".o3dface-partial" / "config.json").write_text("{}")
+    (take / ".secret.json").write_text("{}")
     for path in ("/take/", "/take/face", "/take/face/", "/static/", "/static/index.html", "/static/LICENSE-three.txt",
-                 "/take/source/.hidden.py", "/favicon.ico", "/take/.o3dface-partial/track-0000000.npz"):
+                 "/take/source/.hidden.py", "/favicon.ico", "/take/.o3dface-partial/track-0000000.npz",
+                 "/take/.o3dface-partial/config.json", "/take/.secret.json"):
         code, _, body = get(server, path)
         assert code in (403, 404), path
 
