@@ -160,3 +160,41 @@ def test_live_take_shows_new_frames(browser, tmp_path):
         assert errors(browser) == []
     finally:
         srv.stop()
+
+
+@pytest.mark.slow
+def test_a_retargeted_multi_part_textured_character(browser, tmp_path):
+    """A real take (`o3dface retarget`) onto the ICT test character (17 parts, textured), served
+    and as one file: performer and character drawn, moving, the 38 on both, no console errors."""
+    from pathlib import Path
+
+    from o3dface import cli
+    from o3dface.capture.landmarks import write_landmark_stream
+    from o3dface.tracking import canonical_mesh
+
+    assets = Path(__file__).resolve().parents[1] / "assets"
+    V, _ = canonical_mesh()
+    low = np.clip((V[:, 1].max() - V[:, 1]) / np.ptp(V[:, 1]) - 0.55, 0, None) / 0.45      # 0 above the nose
+    cam = np.diag([1.0, -1.0, -1.0])
+    drop = np.r_[np.zeros(12), 10.0 * np.sin(np.linspace(0, np.pi, 12))]                   # the jaw opens 10 mm
+    write_landmark_stream(tmp_path / "rec.npz", np.stack([(V - np.outer(low * a, [0, 1, 0])) @ cam.T + [0, 0, 550]
+                                                          for a in drop]), fps=30.0)
+    out = tmp_path / "take"
+    assert cli.main(["retarget", "--recording", str(tmp_path / "rec.npz"), "--target", str(assets / "ict_character.glb"),
+                     "--correspondences", str(assets / "ict_character.correspondences.json"), "--out", str(out),
+                     "--no-filter", "--quiet"]) == 0
+    srv = ViewServer(out).start()
+    try:
+        load(browser, srv.url)
+        assert errors(browser) == [] and browser.find_element("id", "error").text == ""
+        assert browser.execute_script("return window.o3dview.views.map(v => v.picks.length)") == [38, 38]
+        a, b = frame(browser, 0), frame(browser, 17)
+        for x, y in zip(a, b):
+            assert x.reshape(-1, 3).std(axis=0).max() > 20 and (np.abs(x - y).max(axis=2) > 30).mean() > 0.002
+        skin = a[1][a[1].shape[0] // 3, a[1].shape[1] // 2]
+        assert skin[0] > skin[2] + 20                                          # the skin texture, not grey
+    finally:
+        srv.stop()
+    write_html(out, tmp_path / "t.html")
+    load(browser, (tmp_path / "t.html").as_uri())
+    assert errors(browser) == [] and len(canvases(browser)) == 2
