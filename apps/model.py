@@ -76,6 +76,7 @@ class TargetState:
     _others: tuple | None = field(default=None, repr=False)
     _follow_cache: dict = field(default_factory=dict, repr=False)
     _axes: tuple | None = field(default=None, repr=False)
+    _looks: tuple | None = field(default=None, repr=False)
 
     def view_axes(self):
         """(right, up, forward) unit (3,) axes of the face for the initial view
@@ -147,6 +148,16 @@ class TargetState:
             f = followers.get(i)
             out.append(p.V if f is None else f(head_V))
         return np.concatenate(out)
+
+    def looks(self):
+        """([apps.looks.Piece], [note]) of this target's file with this head part (cached), or
+        ([], []) for a sample target or a file without materials."""
+        key = None if self.scene is None else self.scene.head_index
+        if self._looks is None or self._looks[0] != key:
+            from .looks import scene_pieces
+
+            self._looks = (key, scene_pieces(self.scene))
+        return self._looks[1]
 
     def _followers(self, c):
         """{part index: PartFollower} of the parts that move with this face for the controls c,

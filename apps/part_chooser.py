@@ -59,6 +59,7 @@ class PartChooser:
         t = self.model.targets[k]
         self.target_views[k].set_mesh(t.V, t.F, axes=t.view_axes())
         self.target_views[k].set_others(t.other_parts())
+        self.target_views[k].set_looks(t.looks()[0])
         self.model.active = k
         self.w["target"].selected_index = k
         self._message = msg

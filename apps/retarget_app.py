@@ -211,6 +211,11 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         self.inset.visible = False
         win.add_child(self.inset)
         self._build_part_choosers()
+        looks_notes = []
+        for t, v in zip(self.model.targets, self.target_views):     # materials and textures (apps.looks)
+            pieces, found = t.looks()
+            v.set_looks(pieces)
+            looks_notes += [f"{t.name}: {n}" for n in found]
         self.panel, self.w = build_panel(gui, self, em)
         win.add_child(self.panel)
         win.set_on_layout(self._on_layout)
@@ -225,7 +230,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         from .autofit import AutoFit
 
         self.autofit = AutoFit(lambda fn: app.post_to_main_thread(win, lambda: self._guard(fn)))
-        notes = [t.note for t in self.model.targets if t.note]
+        notes = [t.note for t in self.model.targets if t.note] + looks_notes
         self._message = "; ".join(notes)
         self._refresh_picking()
         if not self.start_paused:            # --measure --paused: an idle window

@@ -9,11 +9,20 @@ frame gets new positions and colours through
 (measured here: re-adding a legacy mesh stalls the window; `UPDATE_NORMALS_FLAG` raises
 IndexError in 0.20, so shading is done on the CPU: `shade(V, F, cam, color)` gives Gouraud
 vertex colours with the same lights as the CPU ray caster). The arrays handed to Filament stay
-alive in a ring of the last RING updates (freed too early, frames show stray triangles). The
+alive in a ring of the last RING updates per geometry (freed too early, frames show stray
+triangles and, seen with 18 pieces and one shared ring of 64, half a head in garbage colours). The
 view's post-processing, antialiasing, shadows and ambient occlusion are off: on software
 Vulkan they cost most of the frame. Markers are 3D geometry: one mesh of small spheres (a
 radius from the head's size, the selected one twice as big and yellow), updated in place like
-the face; the selected point's name is a 3D label.
+the face, added spread over the head's box (Filament culls a geometry by the box it had when
+added: spheres added at the origin were never drawn on a head far from it, such as a metres
+avatar's at 1.6 m); the selected point's name is a 3D label.
+
+A target whose file has materials (`set_looks`, apps.looks) is drawn piece by piece: one
+geometry per part and material, with the material's base-colour texture as `albedo_img`
+(defaultUnlit multiplies it by the vertex colours: the CPU shading in white times the base
+colour; the texture sRGB-encoded once more, see _srgb_encode_lut), the texture coordinates set
+once (updates move positions and colours only).
 
 The camera is the same `OrbitCamera` as the CPU path, copied into Filament's camera, so a
 click is cast as a ray exactly as before (`RaycastingScene` on the shown vertices).
@@ -34,7 +43,7 @@ from .views import BACKGROUND, SELECTED, OrbitCamera, OrbitMouse, Snapshot, _edg
 
 __all__ = ["shade", "SceneFaceView", "RING", "sphere"]
 
-RING = 64                 # updates kept alive until Filament has read them
+RING = 64                 # updates kept alive per updated geometry until Filament has read them
 CLOUD_POINTS = 4096       # the point-cloud overlay keeps one size (update in place)
 LABEL_BASELINE_PX = 5     # the window draws a 3D label's text about this far below its point
 
@@ -78,6 +87,20 @@ def _incidence(F, n):
         _INCIDENCE.pop(next(iter(_INCIDENCE), None), None)   # the worker and main threads both shade
     _INCIDENCE[(id(F), n)] = (F, A)
     return A
+
+
+def _srgb_encode_lut():
+    """(256,) uint8: a texel value sRGB-encoded once more. Measured in this window (OpenGL):
+    Filament decodes an albedo texture from sRGB and shows texel x vertex colour without
+    encoding it back (plain vertex colours show as given), so a texture handed over as it is
+    came out darker and more saturated; encoded once more it shows as texel x light, like the
+    plain colours and the CPU view."""
+    x = np.arange(256) / 255.0
+    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    return np.clip(np.round(y * 255), 0, 255).astype(np.uint8)
+
+
+_SRGB_ENCODE = _srgb_encode_lut()
 
 
 def sphere(subdivisions=1):
@@ -140,11 +163,13 @@ class SceneFaceView(OrbitMouse):
         self._n_markers = int(n_markers)
         MF = (self._sF[None] + k * np.arange(self._n_markers)[:, None, None]).reshape(-1, 3)
         self._marker_F = MF
-        self._add("markers", np.zeros((k * self._n_markers, 3)), MF, np.zeros((k * self._n_markers, 3)))
+        self._add_markers()
         self._cloud_on = False
         self.others_F = None
         self.others_n = 0
         self.others_P = None           # (q, 3) their positions as last shown (picking)
+        self.pieces = []               # apps.looks.Piece drawn (set_looks), [] = plain colours
+        self._piece_names = []
         w.set_on_mouse(self._on_mouse)
 
     # ---- geometry ------------------------------------------------------------------------
@@ -157,10 +182,28 @@ class SceneFaceView(OrbitMouse):
         m.vertex.colors = o3d.core.Tensor(np.ascontiguousarray(C, np.float32))
         return m
 
-    def _add(self, name, V, F, C):
+    def _add(self, name, V, F, C, material=None, uv=None):
+        import open3d as o3d
+
         m = self._tensor_mesh(V, F, C)
+        if uv is not None:
+            m.vertex.texture_uvs = o3d.core.Tensor(np.ascontiguousarray(uv, np.float32))
         self._ring.append(m)
-        self.widget.scene.add_geometry(name, m, self._mat)
+        self.widget.scene.add_geometry(name, m, material or self._mat)
+
+    def _add_markers(self):
+        """(Re)add the marker mesh: every vertex at one corner of the head's box grown by half
+        its size, one at the other corner (Filament's culling box for it; every triangle has no
+        area, so nothing shows until set_markers)."""
+        sc = self.widget.scene
+        if sc.has_geometry("markers"):
+            sc.remove_geometry("markers")
+        n = len(self._sV) * self._n_markers
+        lo, hi = self.rest.min(axis=0), self.rest.max(axis=0)
+        pad = 0.5 * (hi - lo) + 4.0 * self.marker_radius
+        P = np.tile(lo - pad, (n, 1))
+        P[0] = hi + pad
+        self._add("markers", P, self._marker_F, np.zeros((n, 3)))
 
     def _update(self, name, P, C):
         """Positions P (k, 3) and colours C (k, 3) of geometry `name`, in place."""
@@ -179,15 +222,80 @@ class SceneFaceView(OrbitMouse):
         f = self.widget.frame
         return max(int(f.width), 8), max(int(f.height), 8)
 
+    def _shade_color(self):
+        """The colour the worker shades in: white for pieces (their base colour and texture
+        multiply it here and in Filament), else the view's own."""
+        return (1.0, 1.0, 1.0) if self.pieces else self.color
+
     def snapshot(self):
-        return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
+        c = self._shade_color()
+        return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), c, self.wireframe,
                         self.markers, self.show_cloud, self.marker_radius, 1.0, self.others_F, self.others_n,
-                        others_color(self.color))
+                        c if self.pieces else others_color(self.color))
+
+    def set_looks(self, pieces):
+        """pieces : [apps.looks.Piece] of this target (indices into the face's vertices followed
+        by the other parts' as set_others has them), or [] for the face and the other parts in
+        their own colours. Main thread; call it after set_others / set_mesh (they clear it)."""
+        import open3d as o3d
+        import open3d.visualization.rendering as rendering
+
+        sc = self.widget.scene
+        for name in self._piece_names:
+            if sc.has_geometry(name):
+                sc.remove_geometry(name)
+        self.pieces, self._piece_names = [], []
+        n = len(self.rest) + self.others_n
+        pieces = [p for p in (pieces or []) if not p.look.hidden and len(p.F)]
+        if any(p.index.max() >= n for p in pieces):
+            pieces = []                     # made for another head part: plain colours
+        if pieces:
+            P = self._all_positions(self.V, None)
+            S = shade(P, self._all_F(), self.cam, (1.0, 1.0, 1.0))
+        for k, p in enumerate(pieces):
+            mat = rendering.MaterialRecord()
+            mat.shader = "defaultUnlit"
+            uv = None
+            if p.uv is not None and p.look.image is not None:
+                mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(_SRGB_ENCODE[p.look.image]))
+                uv = np.stack([p.uv[:, 0], 1.0 - p.uv[:, 1]], axis=1)   # Filament's v runs up
+            name = f"piece-{k}"
+            self._add(name, P[p.index], p.F, S[p.index] * np.float32(p.look.color), mat, uv)
+            self._piece_names.append(name)
+        self.pieces = pieces
+        self._ring = deque(self._ring, maxlen=RING * (len(pieces) + 4))   # face, others, markers, cloud
+        self._show_plain()
+        self.widget.force_redraw()
+        self._changed()
+
+    def _all_positions(self, V, others):
+        """(n + q, 3) the face's vertices V then the other parts' (others, else as last shown)."""
+        P = others if others is not None and len(others) == self.others_n else self.others_P
+        return np.asarray(V, np.float64) if not self.others_n or P is None else np.concatenate([V, P])
+
+    def _all_F(self):
+        """The triangles of the face and the other parts over _all_positions' vertices."""
+        if not self.others_n or self.others_F is None:
+            return self.F
+        return np.concatenate([self.F, self.others_F + len(self.rest)])
+
+    def _show_plain(self):
+        """Which geometries show: the plain face and other parts, or the pieces, or the edges."""
+        sc = self.widget.scene
+        plain = not self.wireframe and not self.pieces
+        sc.show_geometry("face", plain)
+        if sc.has_geometry("others"):
+            sc.show_geometry("others", plain)
+        for name in self._piece_names:
+            sc.show_geometry(name, not self.wireframe)
+        if sc.has_geometry("wire"):
+            sc.show_geometry("wire", self.wireframe)
 
     def set_others(self, others):
         """others : (V (q, 3), F (r, 3)) the target's other parts at rest (one mesh, added anew:
         its vertex count changes with the face part), moved every frame by `show`; or None."""
         sc = self.widget.scene
+        self.set_looks([])
         if sc.has_geometry("others"):
             sc.remove_geometry("others")
         self.others_F, self.others_n = None, 0
@@ -195,7 +303,7 @@ class SceneFaceView(OrbitMouse):
             V, F = np.asarray(others[0], np.float64), np.asarray(others[1], np.int64)
             self.others_F, self.others_n, self.others_P = F, len(V), V
             self._add("others", V, F, shade(V, F, self.cam, others_color(self.color)))
-            sc.show_geometry("others", not self.wireframe)
+        self._show_plain()
         self.widget.force_redraw()
         self._changed()
 
@@ -222,6 +330,7 @@ class SceneFaceView(OrbitMouse):
         face): the face geometry is added anew (its vertex count changes), markers are cleared
         until the next set_markers, and the camera is reframed on it."""
         sc = self.widget.scene
+        self.set_looks([])
         self.V = self.rest = np.asarray(V, np.float64)
         self.F = np.asarray(F, np.int64)
         self.edges = _edges(self.F)
@@ -232,6 +341,7 @@ class SceneFaceView(OrbitMouse):
             if sc.has_geometry(name):
                 sc.remove_geometry(name)
         self._add("face", self.V, self.F, shade(self.V, self.F, self.cam, self.color))
+        self._add_markers()                  # its culling box follows the new head
         self.set_wireframe(self.wireframe)
         self.reset_camera()
         self._draw_markers()
@@ -254,11 +364,7 @@ class SceneFaceView(OrbitMouse):
             k = len(self.edges)
             F = (np.array([[0, 1, 2], [2, 1, 3]]) + 4 * np.arange(k)[:, None, None]).reshape(-1, 3)
             self._add("wire", self._ribbons(self.V), F, np.tile(np.float32(self.color), (4 * k, 1)))
-        if sc.has_geometry("wire"):
-            sc.show_geometry("wire", self.wireframe)
-        sc.show_geometry("face", not self.wireframe)
-        if sc.has_geometry("others"):
-            sc.show_geometry("others", not self.wireframe)
+        self._show_plain()
         self.widget.force_redraw()
         self._changed()
 
@@ -279,18 +385,36 @@ class SceneFaceView(OrbitMouse):
         if len(V) != len(self.rest):
             return
         self.V = np.asarray(V, np.float64)
-        C = shade(self.V, self.F, self.cam, self.color) if colors is None else colors
+        C = shade(self.V, self.F, self.cam, self._shade_color()) if colors is None else colors
         if self.wireframe:
             P = self._ribbons(self.V)
             self._update("wire", P, np.tile(np.float32(self.color), (len(P), 1)))
+        elif self.pieces:
+            self._show_pieces(C, others)
         else:
             self._update("face", self.V, C)
-        if others is not None and self.others_n and len(others[0]) == self.others_n and not self.wireframe:
+        if others is not None and self.others_n and len(others[0]) == self.others_n and not self.wireframe \
+                and not self.pieces:
             P, OC = others
             self.others_P = P
             self._update("others", P, shade(P, self.others_F, self.cam, others_color(self.color)) if OC is None else OC)
         self._draw_markers()
         self._show_cloud(cloud)
+
+    def _show_pieces(self, C, others):
+        """Every piece's positions and colours (shading x base colour) from the face's colours
+        C (n, 3) and others = (positions (q, 3), colours (q, 3) or None) or None."""
+        P = self._all_positions(self.V, None if others is None else others[0])
+        S = C
+        if self.others_n and len(P) == len(self.V) + self.others_n:
+            self.others_P = P[len(self.V):]
+            OC = others[1] if others is not None and others[1] is not None and len(others[1]) == self.others_n \
+                else shade(self.others_P, self.others_F, self.cam, (1.0, 1.0, 1.0))
+            S = np.concatenate([C, OC])
+        elif len(P) != len(C):
+            return
+        for name, p in zip(self._piece_names, self.pieces):
+            self._update(name, P[p.index], S[p.index] * np.float32(p.look.color))
 
     def _show_cloud(self, cloud):
         want = self.show_cloud and cloud is not None and len(cloud) > 0

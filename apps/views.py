@@ -25,10 +25,11 @@ import numpy as np
 
 from o3dface.mesh import vertex_normals  # noqa: F401  (re-exported)
 
-__all__ = ["OrbitCamera", "OrbitMouse", "render", "render_parts", "render_snapshot", "others_color", "project", "pick_vertex", "vertex_normals",
+from .raycast import BACKGROUND, _edges, project, render, render_pieces  # noqa: F401  (re-exported)
+
+__all__ = ["OrbitCamera", "OrbitMouse", "render", "render_parts", "render_pieces", "render_snapshot", "others_color", "project", "pick_vertex", "vertex_normals",
            "FaceView", "BACKGROUND"]
 
-BACKGROUND = (33, 36, 41)
 SELECTED = (255, 242, 26)
 
 
@@ -108,15 +109,6 @@ class OrbitCamera:
         return replace(self, distance=self.distance * factor)
 
 
-def project(K, E, P):
-    """(k, 2) pixel positions and (k,) camera z of world points P (k, 3)."""
-    P = np.asarray(P, np.float64).reshape(-1, 3)
-    C = P @ E[:3, :3].T + E[:3, 3]
-    z = C[:, 2]
-    uv = (C @ K.T)[:, :2] / np.where(np.abs(z) < 1e-9, 1e-9, z)[:, None]
-    return uv - 0.5, z
-
-
 def pick_vertex(V, F, origin, direction, occluders=None):
     """Vertex id (int) nearest the first hit of a ray on mesh (V (n,3), F (m,3)), or None.
 
@@ -138,76 +130,6 @@ def pick_vertex(V, F, origin, direction, occluders=None):
     return int(tri[np.argmin(np.linalg.norm(np.asarray(V)[tri] - hit, axis=1))])
 
 
-def render(V, F, cam, w, h, color=(0.82, 0.72, 0.64), wireframe=False, edges=None, face_ids=None):
-    """Ray-cast image of a mesh. Returns rgb (h, w, 3) uint8 and z (h, w) float32 (inf = none).
-
-    V : (n, 3) float.  F : (m, 3) int.  cam : OrbitCamera.  color : RGB in [0, 1].
-    face_ids : a list that gets (hit (h, w) bool, triangle ids of the hit pixels) appended.
-    """
-    import open3d as o3d
-
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
-    K, E = cam.intrinsic(w, h), cam.extrinsic()
-    img = np.empty((h, w, 3), np.uint8)
-    img[:] = BACKGROUND
-    z = np.full((h, w), np.inf, np.float32)
-    # cast rays only inside the mesh's projected bounding box: the background costs nothing
-    lo, hi = V.min(0), V.max(0)
-    corners = np.array([[x, y, zz] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for zz in (lo[2], hi[2])])
-    uvc, zc = project(K, E, corners)
-    if (zc <= 0).any():
-        x0, y0, x1, y1 = 0, 0, w, h
-    else:
-        x0, y0 = np.clip(np.floor(uvc.min(0)).astype(int) - 1, 0, [w, h])
-        x1, y1 = np.clip(np.ceil(uvc.max(0)).astype(int) + 2, 0, [w, h])
-    if x1 <= x0 or y1 <= y0:
-        return img, z
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(V.astype(np.float32), F.astype(np.uint32))
-    R = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
-        o3d.core.Tensor(K), o3d.core.Tensor(E), w, h).numpy()[y0:y1, x0:x1]
-    ans = scene.cast_rays(o3d.core.Tensor(np.ascontiguousarray(R)))
-    t = ans["t_hit"].numpy()
-    sub = np.isfinite(t)
-    hit = np.zeros((h, w), bool)
-    hit[y0:y1, x0:x1] = sub
-    # pinhole rays have camera-space z = 1 per unit of t, so t is the camera z of the hit
-    z[hit] = t[sub]
-    if wireframe:
-        import cv2
-
-        uv, zz = project(K, E, V)
-        pts = np.round(uv).astype(np.int32)
-        E2 = edges if edges is not None else _edges(F)
-        lines = pts[E2][(zz[E2] > 0).all(axis=1)]
-        col = tuple(int(255 * c) for c in color)
-        cv2.polylines(img, list(lines.reshape(-1, 2, 2)), False, col, 1, cv2.LINE_AA)
-        return img, z
-    # Gouraud shading: light each vertex (normal turned towards the camera: two-sided), then
-    # interpolate that one number across the hit triangle (measured 2-3x faster per view than
-    # interpolating and renormalising normals per pixel, and alike at these mesh densities).
-    N = vertex_normals(V, F)
-    towards = np.einsum("ij,ij->i", N, cam.eye() - V) < 0
-    N[towards] *= -1
-    Rc = E[:3, :3]
-    key = Rc.T @ np.array([-0.35, -0.55, -0.75])   # a key light from the upper left front
-    key /= np.linalg.norm(key)
-    fill = Rc.T @ np.array([0.5, 0.1, -0.85])      # and a soft fill
-    fill /= np.linalg.norm(fill)
-    shade_v = (0.22 + 0.68 * np.clip(N @ key, 0, 1) + 0.18 * np.clip(N @ fill, 0, 1)).astype(np.float32)
-    pid = ans["primitive_ids"].numpy()[sub]
-    if face_ids is not None:
-        face_ids.append((hit, pid))
-    uv = ans["primitive_uvs"].numpy()[sub]
-    tri = F[pid]
-    shade = ((1 - uv[:, 0] - uv[:, 1]) * shade_v[tri[:, 0]] + uv[:, 0] * shade_v[tri[:, 1]]
-             + uv[:, 1] * shade_v[tri[:, 2]])
-    lut = np.clip(np.outer(np.linspace(0, 1.3, 256), color) * 255, 0, 255).astype(np.uint8)
-    img[hit] = lut[np.clip((shade * (255 / 1.3)).astype(np.int32), 0, 255)]
-    return img, z
-
-
 def others_color(color):
     """The colour of a target's other parts: its own, a little greyer (the face stands out)."""
     return tuple(float(0.75 * c + 0.25 * 0.55) for c in color)
@@ -225,7 +147,7 @@ def render_parts(meshes, cam, w, h):
     grey, z = render(V, F, cam, w, h, color=(1 / 1.3,) * 3, face_ids=ids)    # shade / 1.3, never clipped
     img = grey.copy()
     if ids:
-        hit, pid = ids[0]
+        hit, pid = ids[0][:2]
         which = np.searchsorted(fbase, pid, side="right") - 1
         shade = grey[hit].astype(np.float32) * 1.3
         out = np.zeros_like(shade)
@@ -254,6 +176,7 @@ class Snapshot:
     others_F: np.ndarray | None = None    # (r, 3) the target's other parts (drawn, never picked)
     others_n: int = 0                     # their vertex count
     others_color: tuple = (0.7, 0.66, 0.62)
+    pieces: tuple = ()                    # apps.looks.Piece of the face then the other parts (textured)
 
 
 def render_snapshot(s, V=None, cloud=None, others=None):
@@ -264,7 +187,11 @@ def render_snapshot(s, V=None, cloud=None, others=None):
 
     V = s.V if V is None else np.asarray(V, np.float64)
     w, h = s.size
-    if others is not None and s.others_F is not None and len(others) == s.others_n and not s.wireframe:
+    n_all = len(V) + (s.others_n if others is not None and len(others) == s.others_n else 0)
+    if s.pieces and not s.wireframe and all(p.index.max() < n_all for p in s.pieces if len(p.index)):
+        P = V if n_all == len(V) else np.concatenate([V, np.asarray(others, np.float64)])
+        img, z = render_pieces(P, s.pieces, s.cam, w, h)
+    elif others is not None and s.others_F is not None and len(others) == s.others_n and not s.wireframe:
         img, z = render_parts([(V, s.F, s.color), (np.asarray(others, np.float64), s.others_F, s.others_color)],
                               s.cam, w, h)
     else:
@@ -429,6 +356,7 @@ class FaceView(OrbitMouse):
         self.others_F = None
         self.others_n = 0
         self.others_P = None           # (q, 3) their positions as last shown (picking)
+        self.pieces = ()               # apps.looks.Piece drawn textured (set_looks)
         self.widget = gui.ImageWidget(o3d.geometry.Image(np.zeros((8, 8, 3), np.uint8)))
         self.widget.set_on_mouse(self._on_mouse)
 
@@ -440,7 +368,14 @@ class FaceView(OrbitMouse):
     def snapshot(self):
         return Snapshot(self.V, self.F, self.edges, self.cam, self.image_size(), self.color, self.wireframe,
                         self.markers, self.show_cloud, self.marker_radius, self.scale, self.others_F, self.others_n,
-                        others_color(self.color))
+                        others_color(self.color), self.pieces)
+
+    def set_looks(self, pieces):
+        """pieces : [apps.looks.Piece] (the face's vertices, then the other parts' as set_others
+        has them) drawn with their materials and textures, or [] for plain colours. Main
+        thread; call it after set_others / set_mesh (they clear it)."""
+        self.pieces = tuple(p for p in (pieces or ()) if not p.look.hidden and len(p.F))
+        self._changed()
 
     def set_others(self, others):
         """others : (V (q, 3), F (r, 3)) the target's other parts at rest, drawn around the face
@@ -448,6 +383,7 @@ class FaceView(OrbitMouse):
         self.others_F = None if others is None else np.asarray(others[1], np.int64)
         self.others_n = 0 if others is None else len(others[0])
         self.others_P = None if others is None else np.asarray(others[0], np.float64)
+        self.pieces = ()
         self._changed()
 
     def set_axes(self, axes):
@@ -466,6 +402,7 @@ class FaceView(OrbitMouse):
         self.marker_radius = marker_radius(self.V)
         self.axes = axes
         self.markers = (None, None, None, None)
+        self.pieces = ()
         self.reset_camera()
 
     def set_markers(self, ids, colors, selected=None, labels=None):
@@ -491,9 +428,3 @@ class FaceView(OrbitMouse):
         self.V = np.asarray(V, np.float64)
         self.last_image = np.ascontiguousarray(image)
         self.widget.update_image(widget_image(self.last_image))
-
-
-def _edges(F):
-    F = np.asarray(F, np.int64)
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    return np.unique(E, axis=0)

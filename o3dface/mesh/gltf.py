@@ -322,7 +322,7 @@ def read_gltf(path, name):
 
 
 def _part(gltf, acc, world, ni, node, mesh, name):
-    Vs, Fs, UVs, Ns, prims, mats = [], [], [], [], [], []
+    Vs, Fs, UVs, Ns, prims, mats, fmat = [], [], [], [], [], [], []
     by_accessor = {}
     n = 0
     for pi, prim in enumerate(mesh.primitives or []):
@@ -356,6 +356,7 @@ def _part(gltf, acc, world, ni, node, mesh, name):
         T = _triangles(mode, idx) + start
         Fs.append(T)
         mats.append(_material_name(gltf, prim.material))
+        fmat.append(np.full(len(T), prim.material if isinstance(prim.material, int) else -1, np.int64))
     if not Vs or not sum(len(f) for f in Fs):
         return None
     V = np.concatenate(Vs)
@@ -404,7 +405,8 @@ def _part(gltf, acc, world, ni, node, mesh, name):
     return Part(pname, Vw, F, uv=uv, normals=nn, material=next((m for m in mats if m), None),
                 ids=np.arange(len(Vw)),
                 source={"node": ni, "mesh": node.mesh, "primitives": prims, "to_local": to_local,
-                        "local_V": V, "skinned": node.skin is not None})
+                        "local_V": V, "skinned": node.skin is not None,
+                        "face_material": np.concatenate(fmat)})      # (m,) glTF material index, -1: none
 
 
 READERS = {".gltf": read_gltf, ".glb": read_gltf}
