@@ -138,6 +138,7 @@ class PickingActions:
             k = self.model.targets.index(t)
             self.target_views[k].set_axes(t.view_axes())     # the fit says where the face looks
         self._after_edit()
+        self._fit_next_on_open()                             # a target queued on open waits for this one
 
     def _on_clear(self):
         self._edit(lambda s: s.clear())

@@ -59,6 +59,9 @@ def _parser():
     p.add_argument("--measure", type=float, default=0.0, metavar="SECONDS",
                    help="play for SECONDS, print the frame rate and where the time goes, then quit")
     p.add_argument("--paused", action="store_true", help="start paused")
+    p.add_argument("--no-fit", action="store_true",
+                   help="do not fit a --target that has no correspondence file when the app opens it (default: "
+                        "fitted automatically and saved to <out>/<name>/<name>.correspondences.json, as retarget does)")
     p.add_argument("--renderer", default="auto", choices=("auto", "scene", "cpu"),
                    help="scene: Open3D's renderer (SceneWidgets, meshes updated in place; the GPU on a "
                         "desktop); cpu: ray-cast on the CPU into image widgets; auto (default): scene "
@@ -107,7 +110,8 @@ def main(argv=None):
     backend = select_backend(args.backend)
     app = RetargetApp(model, player, title, out=Path(args.out), size=(w, h), measure=args.measure,
                       paused=args.paused, render_scale=args.render_scale, renderer=resolve_renderer(args.renderer),
-                      report_memory=args.report_memory, backend=backend, on_exit=lambda: stop_xvfb(xvfb))
+                      report_memory=args.report_memory, backend=backend, on_exit=lambda: stop_xvfb(xvfb),
+                      fit_on_open=not args.no_fit)
     code = app.run()
     leave(code, xvfb)
 
@@ -141,8 +145,11 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
     part chooser in apps.part_chooser, the Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
     def __init__(self, model, player, source_title, out, size=(1280, 800), measure=0.0, paused=False,
-                 render_scale=1.0, renderer="scene", report_memory=False, backend=None, on_exit=None):
+                 render_scale=1.0, renderer="scene", report_memory=False, backend=None, on_exit=None,
+                 fit_on_open=True):
         self.model = model
+        self.fit_on_open = bool(fit_on_open)
+        self._fit_queue = []
         self.player = player
         self.source_title = source_title
         self.out = Path(out)
@@ -231,8 +238,15 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
 
         self.autofit = AutoFit(lambda fn: app.post_to_main_thread(win, lambda: self._guard(fn)))
         notes = [t.note for t in self.model.targets if t.note] + looks_notes
+        if self.fit_on_open:                 # apps.fit_on_open: a target with no correspondences
+            from .fit_on_open import targets_to_fit
+
+            self._fit_queue, lines = targets_to_fit(self.model, self.out)
+            notes += lines
+            self.worker.rebuild()
         self._message = "; ".join(notes)
         self._refresh_picking()
+        self._fit_next_on_open()
         if not self.start_paused:            # --measure --paused: an idle window
             self.clock.play()
         self._t_start = time.perf_counter()
@@ -240,6 +254,25 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         app.run()
         self._shutdown()
         return 0
+
+    def _fit_next_on_open(self):
+        """Start the fit of the next target queued on open (main thread); one at a time."""
+        while self._fit_queue:
+            t = self._fit_queue[0]
+            if t not in self.model.targets:           # another part was chosen as its face meanwhile
+                self._fit_queue.pop(0)
+                continue
+            if not self.autofit.start(t, on_done=lambda msg, t=t: self._fit_on_open_done(t, msg), dense=True):
+                return                                # a fit the user started runs: after it
+            self._fit_queue.pop(0)
+            self._message = f"{t.name}: no correspondence file: fitting it automatically (--no-fit turns this off)"
+            self._refresh_picking()
+            return
+
+    def _fit_on_open_done(self, t, message):
+        from .fit_on_open import keep_fit
+
+        self._autofit_done(t, keep_fit(t, self.out, message))      # and the next queued fit starts
 
     def _shutdown(self):
         self.worker.stop()
