@@ -34,7 +34,8 @@ def needs_fit(t):
 
 def targets_to_fit(model, out):
     """([TargetState to fit], [line for the user]): every target that needs a fit, less those
-    whose file fitted by an earlier run in `out` loads complete (taken, and Save writes to it)."""
+    whose file fitted by an earlier run in `out` loads complete (taken). Every one of them saves
+    and autosaves to that file from now on."""
     from o3dface.correspondence import CorrespondenceError
     from o3dface.correspondence.cli import fitted_path
     from o3dface.correspondence.session import autosave_path_for
@@ -55,6 +56,8 @@ def targets_to_fit(model, out):
                     t.session.autosave_path = autosave_path_for(path)
                     lines.append(f"{t.name}: using {path} (fitted when it was first opened; delete it to fit again)")
                     continue
+        t.path = path                               # Save and the autosave go beside the output too,
+        t.session.autosave_path = autosave_path_for(path)   # never beside the user's file
         queue.append(t)
     return queue, lines
 

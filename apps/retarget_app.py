@@ -425,6 +425,9 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
                  "last_pick": self._last_pick, "saved": self._saved, "screenshot": self._screenshot, "message": self._message,
                  "method": self.model.method, "views": views, "wireframe": self.source_view.wireframe,
                  "parts": {t.name: t.part for t in self.model.targets if t.part is not None},
+                 "drawn": {v.name: {"parts": sorted({p.part for p in v.pieces}),
+                                    "textured": sorted({p.part for p in v.pieces if p.uv is not None
+                                                        and p.look.image is not None})} for v in self.target_views},
                  "part_widgets": {self.model.targets[k].name: rect(cb) for k, cb in self.part_combos.items()},
                  "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
                                                             "screenshot", "export_seq")},
