@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Look", "Piece", "scene_pieces", "read_texture", "HIDE_ALPHA", "MAX_SIDE", "MAX_TEXTURE_BYTES"]
+__all__ = ["Look", "Piece", "scene_pieces", "read_texture", "HIDE_ALPHA", "MAX_SIDE", "MAX_TEXTURE_BYTES",
+           "SRGB_ENCODE"]
 
 HIDE_ALPHA = 0.5
 MAX_SIDE = 2048
@@ -224,3 +225,17 @@ def scene_pieces(scene, face_color=(0.82, 0.72, 0.64), other_color=(0.75, 0.7, 0
             pieces.append(_piece(p, tri, base, looks.get(key, plain)))
         base += len(p.V)
     return pieces, notes
+
+
+def _srgb_encode_lut():
+    """(256,) uint8: a texel value sRGB-encoded once more. Measured in this window (OpenGL):
+    Filament decodes an albedo texture from sRGB and shows texel x vertex colour without
+    encoding it back (plain vertex colours show as given), so a texture handed over as it is
+    came out darker and more saturated; encoded once more it shows as texel x light, like the
+    plain colours and the CPU view."""
+    x = np.arange(256) / 255.0
+    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    return np.clip(np.round(y * 255), 0, 255).astype(np.uint8)
+
+
+SRGB_ENCODE = _srgb_encode_lut()   # the texture as the scene view hands it to Filament

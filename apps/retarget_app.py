@@ -272,7 +272,11 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
     def _fit_on_open_done(self, t, message):
         from .fit_on_open import keep_fit
 
-        self._autofit_done(t, keep_fit(t, self.out, message))      # and the next queued fit starts
+        line = keep_fit(t, self.out, message)
+        print(f"o3dface app: {line}", file=sys.stderr, flush=True)
+        if t is self.target:
+            self.w["file_label"].text = f"fitted: {t.path}"     # in view; the status line is further down
+        self._autofit_done(t, line)                               # and the next queued fit starts
 
     def _shutdown(self):
         self.worker.stop()

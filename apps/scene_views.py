@@ -18,11 +18,9 @@ the face, added spread over the head's box (Filament culls a geometry by the box
 added: spheres added at the origin were never drawn on a head far from it, such as a metres
 avatar's at 1.6 m); the selected point's name is a 3D label.
 
-A target whose file has materials (`set_looks`, apps.looks) is drawn piece by piece: one
-geometry per part and material, with the material's base-colour texture as `albedo_img`
-(defaultUnlit multiplies it by the vertex colours: the CPU shading in white times the base
-colour; the texture sRGB-encoded once more, see _srgb_encode_lut), the texture coordinates set
-once (updates move positions and colours only).
+A target whose file has materials (`set_looks`, apps.looks) is drawn as one geometry per part
+and material, its base-colour texture as `albedo_img` (apps.looks.SRGB_ENCODE), which
+defaultUnlit multiplies by the vertex colours (the CPU shading in white times the base colour).
 
 The camera is the same `OrbitCamera` as the CPU path, copied into Filament's camera, so a
 click is cast as a ray exactly as before (`RaycastingScene` on the shown vertices).
@@ -39,6 +37,7 @@ import numpy as np
 
 
 from .framing import face_axes, marker_radius
+from .looks import SRGB_ENCODE
 from .views import BACKGROUND, SELECTED, OrbitCamera, OrbitMouse, Snapshot, _edges, others_color
 
 __all__ = ["shade", "SceneFaceView", "RING", "sphere"]
@@ -87,20 +86,6 @@ def _incidence(F, n):
         _INCIDENCE.pop(next(iter(_INCIDENCE), None), None)   # the worker and main threads both shade
     _INCIDENCE[(id(F), n)] = (F, A)
     return A
-
-
-def _srgb_encode_lut():
-    """(256,) uint8: a texel value sRGB-encoded once more. Measured in this window (OpenGL):
-    Filament decodes an albedo texture from sRGB and shows texel x vertex colour without
-    encoding it back (plain vertex colours show as given), so a texture handed over as it is
-    came out darker and more saturated; encoded once more it shows as texel x light, like the
-    plain colours and the CPU view."""
-    x = np.arange(256) / 255.0
-    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
-    return np.clip(np.round(y * 255), 0, 255).astype(np.uint8)
-
-
-_SRGB_ENCODE = _srgb_encode_lut()
 
 
 def sphere(subdivisions=1):
@@ -257,7 +242,7 @@ class SceneFaceView(OrbitMouse):
             mat.shader = "defaultUnlit"
             uv = None
             if p.uv is not None and p.look.image is not None:
-                mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(_SRGB_ENCODE[p.look.image]))
+                mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(SRGB_ENCODE[p.look.image]))
                 uv = np.stack([p.uv[:, 0], 1.0 - p.uv[:, 1]], axis=1)   # Filament's v runs up
             name = f"piece-{k}"
             self._add(name, P[p.index], p.F, S[p.index] * np.float32(p.look.color), mat, uv)
