@@ -274,8 +274,11 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
 
         line = keep_fit(t, self.out, message)
         print(f"o3dface app: {line}", file=sys.stderr, flush=True)
-        if t is self.target:
-            self.w["file_label"].text = f"fitted: {t.path}"     # in view; the status line is further down
+        if t is self.target:                                      # in view; the status line is further down
+            from .actions import wrap_status
+
+            self.w["file_label"].text = wrap_status(f"fitted, saved to {t.path}", 44, 3)
+            self.window.set_needs_layout()                        # the label grew: the sections below move
         self._autofit_done(t, line)                               # and the next queued fit starts
 
     def _shutdown(self):
