@@ -35,7 +35,8 @@ def needs_fit(t):
 def targets_to_fit(model, out):
     """([TargetState to fit], [line for the user]): every target that needs a fit, less those
     whose file fitted by an earlier run in `out` loads complete (taken). Every one of them saves
-    and autosaves to that file from now on."""
+    and autosaves to that file from now on, or to the file --correspondences named for it (a
+    file to be made: the user chose where)."""
     from o3dface.correspondence import CorrespondenceError
     from o3dface.correspondence.cli import fitted_path
     from o3dface.correspondence.session import autosave_path_for
@@ -43,6 +44,9 @@ def targets_to_fit(model, out):
     queue, lines = [], []
     for t in model.targets:
         if not needs_fit(t):
+            continue
+        if Path(t.path) != Path(t.file).with_suffix(".correspondences.json"):
+            queue.append(t)                         # --correspondences named a file still to make: there
             continue
         path = fitted_path(out, t.name)
         if path.is_file():
@@ -66,8 +70,6 @@ def keep_fit(t, out, message):
     """After a fit on open was applied to t (apps.autofit.apply_fit_result gave `message`):
     accept and save it where retarget keeps fitted files when all points were placed; returns
     the line for the status bar."""
-    from o3dface.correspondence.cli import fitted_path
-
     s = t.session
     if not s.suggested or not s.c.complete:
         if s.suggested:
@@ -75,7 +77,7 @@ def keep_fit(t, out, message):
                     "accept or re-pick the pale suggestions and pick the rest")
         return message                      # the fit failed: its own line says why
     s.accept_all()
-    path = fitted_path(out, t.name)
+    path = Path(t.path)                             # targets_to_fit chose it: beside the output, or given
     try:
         s.save(path)
     except OSError as exc:

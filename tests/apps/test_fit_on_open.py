@@ -97,3 +97,15 @@ def test_a_stale_fitted_file_for_another_mesh_is_fitted_again(tmp_path):
     shutil.copy(ASSETS / "target_b_strips.correspondences.json", want)          # made for another mesh
     queue, lines = targets_to_fit(m, out)
     assert queue == [m.targets[0]] and len(lines) == 1 and "is not for this mesh" in lines[0], lines
+
+
+def test_a_correspondence_file_named_but_missing_is_where_the_fit_goes(tmp_path):
+    shutil.copy(ASSETS / "ict_character.glb", tmp_path / "ict_character.glb")
+    mine = tmp_path / "picks" / "mine.json"
+    m = AppModel.from_args([tmp_path / "ict_character.glb"], [mine])
+    t = m.targets[0]
+    queue, _ = targets_to_fit(m, tmp_path / "out")
+    assert queue == [t] and t.path == mine
+    apply_fit_result(t, _fit_of(t))
+    assert f"saved to {mine};" in keep_fit(t, tmp_path / "out", "ignored")
+    assert corr.load_correspondences(mine, target=(t.V, t.F)).complete and not (tmp_path / "out").exists()
