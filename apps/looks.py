@@ -7,7 +7,9 @@
 A piece is the triangles of one part that share one material, with its own vertex list (an
 index into the drawn vertices, split where an OBJ's texture seams need two UVs on one vertex),
 its UVs and its `Look`: the material's base colour (glTF `baseColorFactor`, OBJ `Kd`) and
-its base-colour texture (glTF `baseColorTexture`, OBJ `map_Kd`) as an RGB picture. A material
+its base-colour texture (glTF `baseColorTexture`, OBJ `map_Kd`; the diffuse ones of
+KHR_materials_pbrSpecularGlossiness) as an RGB picture (KHR_texture_transform is not
+applied). A material
 that is nearly transparent (glTF alphaMode BLEND with a base alpha under HIDE_ALPHA: an eye's
 wet film, a cornea, an occlusion shell) is `hidden`: drawn opaque it would hide the eye
 behind it, and neither view draws transparency, so it is not drawn.
@@ -132,9 +134,13 @@ def _gltf_looks(scene, notes):
     for i, m in enumerate(doc.get("materials") or []):
         name = m.get("name") or f"material_{i}"
         pbr = m.get("pbrMetallicRoughness") or {}
-        rgba = [float(x) for x in (pbr.get("baseColorFactor") or [1.0, 1.0, 1.0, 1.0])][:4] + [1.0] * 4
+        factor, texture = pbr.get("baseColorFactor"), pbr.get("baseColorTexture")
+        sg = (m.get("extensions") or {}).get("KHR_materials_pbrSpecularGlossiness")
+        if isinstance(sg, dict) and not pbr:         # older exports: the diffuse colour and texture
+            factor, texture = sg.get("diffuseFactor"), sg.get("diffuseTexture")
+        rgba = [float(x) for x in (factor or [1.0, 1.0, 1.0, 1.0])][:4] + [1.0] * 4
         image = None
-        ti = (pbr.get("baseColorTexture") or {}).get("index")
+        ti = (texture or {}).get("index")
         if isinstance(ti, int) and 0 <= ti < len(textures):
             src = textures[ti].get("source")
             if src is None:

@@ -95,3 +95,16 @@ def test_the_srgb_table_inverts_srgb_decoding():
     x = np.arange(256) / 255.0
     dec = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
     assert np.abs(dec[SRGB_ENCODE] * 255 - np.arange(256)).max() < 1.6      # decode(encode(v)) = v
+
+
+def test_a_specular_glossiness_material_gives_its_diffuse_colour():
+    from types import SimpleNamespace
+
+    from apps.looks import _gltf_looks
+
+    doc = {"materials": [{"name": "old", "extensions": {"KHR_materials_pbrSpecularGlossiness": {
+        "diffuseFactor": [0.3, 0.6, 0.9, 1.0]}}}, {"name": "film", "alphaMode": "BLEND",
+                                                 "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.2]}}]}
+    looks = _gltf_looks(SimpleNamespace(extra={"document": doc}, path="x.glb"), [])
+    assert looks[0].color == pytest.approx((0.3, 0.6, 0.9)) and not looks[0].hidden
+    assert looks[1].hidden and looks[1].image is None
