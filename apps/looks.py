@@ -9,9 +9,9 @@ index into the drawn vertices, split where an OBJ's texture seams need two UVs o
 its UVs and its `Look`: the material's base colour (glTF `baseColorFactor`, OBJ `Kd`) and
 its base-colour texture (glTF `baseColorTexture`, OBJ `map_Kd`; the diffuse ones of
 KHR_materials_pbrSpecularGlossiness) as an RGB picture (KHR_texture_transform is not
-applied). A material that is nearly transparent (glTF alphaMode BLEND with a base alpha under HIDE_ALPHA: an eye's
-wet film, a cornea, an occlusion shell) is `hidden`: drawn opaque it would hide the eye
-behind it, and neither view draws transparency, so it is not drawn.
+applied). A material that is nearly transparent (glTF alphaMode BLEND with a base alpha
+under HIDE_ALPHA: an eye's wet film, a cornea, an occlusion shell) is `hidden`: drawn opaque
+it would hide the eye behind it, and neither view draws transparency, so it is not drawn.
 
 Textures are read from the file (a glTF buffer view or data URI) or from beside it: a name
 that leaves the asset's folder, that is not a regular file or larger than MAX_TEXTURE_BYTES
