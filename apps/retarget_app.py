@@ -150,6 +150,8 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         self.model = model
         self.fit_on_open = bool(fit_on_open)
         self._fit_queue = []
+        self._created = time.perf_counter()
+        self.fit_on_open_s = {}        # {target: seconds from the window's creation to its fit on open}
         self.player = player
         self.source_title = source_title
         self.out = Path(out)
@@ -273,6 +275,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         from .fit_on_open import keep_fit
 
         line = keep_fit(t, self.out, message)
+        self.fit_on_open_s[t.name] = round(time.perf_counter() - self._created, 1)
         print(f"o3dface app: {line}", file=sys.stderr, flush=True)
         if t is self.target:                                      # in view; the status line is further down
             from .actions import wrap_status
@@ -404,7 +407,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
                 "median_tracking_ms": med(st["track"]), "recording_fps": self.player.fps,
                 "targets": [f"{t.name} ({len(t.V)} vertices)" for t in self.model.targets],
                 "method": self.model.method, "window": list(self.size), "renderer": self.renderer,
-                "backend": self.backend,
+                "backend": self.backend, **({"fit_on_open_s": self.fit_on_open_s} if self.fit_on_open_s else {}),
                 **({"memory": memory_report(self.memory)} if self.report_memory else {})}
 
     def _report_measure(self):
