@@ -54,6 +54,12 @@ def test_a_file_without_correspondences_is_fitted_and_saved_beside_the_output(tm
     saved = corr.load_correspondences(want, target=(t.V, t.F))
     assert saved.complete and list(saved.target_vertices) == list(t.session.c.target_vertices)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ict_character.glb", "out"]
+    # retarget with the same --out takes the app's fit (and the app takes retarget's): one place
+    from o3dface.correspondence.cli import correspondences_for_take
+
+    c, again, msg = correspondences_for_take(t.V, t.F, "ict_character", out)
+    assert again is None and msg == f"ict_character: using {want} (fitted by an earlier run; delete it to fit again)"
+    assert list(c.target_vertices) == list(saved.target_vertices)
     # opened again: the fitted file is used, nothing is queued
     m2 = AppModel.from_args([tmp_path / "ict_character.glb"])
     queue, lines = targets_to_fit(m2, out)
