@@ -108,3 +108,43 @@ def test_a_specular_glossiness_material_gives_its_diffuse_colour():
     looks = _gltf_looks(SimpleNamespace(extra={"document": doc}, path="x.glb"), [])
     assert looks[0].color == pytest.approx((0.3, 0.6, 0.9)) and not looks[0].hidden
     assert looks[1].hidden and looks[1].image is None
+
+
+def test_a_gltf_mesh_of_two_primitives_gets_a_piece_per_material(tmp_path):
+    """One node, one mesh, two primitives with their own materials: a texture in a data URI on
+    one (v runs down in glTF: kept), a plain colour on the other, and a texture file outside."""
+    import base64
+
+    from o3dface.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT16, GlbBuilder
+
+    b = GlbBuilder()
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], np.float32)
+    UV = np.array([[0, 1], [1, 1], [1, 0], [0, 0], [1, 1], [1, 0]], np.float32)
+    pos = b.accessor(V, FLOAT, "VEC3", ARRAY_BUFFER, minmax=True)
+    uv = b.accessor(UV, FLOAT, "VEC2", ARRAY_BUFFER)
+    prims = [{"attributes": {"POSITION": pos, "TEXCOORD_0": uv}, "mode": 4, "material": m,
+              "indices": b.accessor(np.array(f, np.uint16), UINT16, "SCALAR", ELEMENT_ARRAY_BUFFER)}
+             for m, f in ((0, [0, 1, 2, 0, 2, 3]), (1, [1, 4, 5, 1, 5, 2]))]
+    png = cv2.imencode(".png", np.tile(np.uint8([255, 0, 0]), (2, 2, 1)))[1].tobytes()      # BGR blue
+    b.doc.update({"meshes": [{"name": "m", "primitives": prims}], "nodes": [{"name": "face", "mesh": 0}],
+                  "scenes": [{"nodes": [0]}], "scene": 0,
+                  "images": [{"uri": "data:image/png;base64," + base64.b64encode(png).decode()}],
+                  "textures": [{"source": 0}],
+                  "materials": [{"name": "tex", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}},
+                                {"name": "plain", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 0.25, 1, 1]}}]})
+    b.write(tmp_path / "two.glb")
+    pieces, notes = scene_pieces(load_scene(tmp_path / "two.glb"))
+    assert notes == [] and [p.look.name for p in pieces] == ["tex", "plain"]
+    tex, plain = pieces
+    assert tuple(tex.look.image[0, 0]) == (0, 0, 255) and len(tex.F) == 2
+    np.testing.assert_allclose(tex.uv[tex.F[0]], UV[[0, 1, 2]])
+    assert plain.look.color == pytest.approx((0.5, 0.25, 1.0)) and plain.uv is None
+    np.testing.assert_array_equal(plain.index[plain.F], [[1, 4, 5], [1, 5, 2]])
+    (tmp_path / "secret.png").write_bytes(png)
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    shutil.copy(tmp_path / "two.glb", sub / "two.glb")
+    s = load_scene(sub / "two.glb")
+    s.extra["document"]["images"][0] = {"uri": "../secret.png"}        # a name leading out of its folder
+    pieces, notes = scene_pieces(s)
+    assert pieces[0].look.image is None and len(notes) == 1 and "'../secret.png' lies outside" in notes[0], notes
