@@ -277,7 +277,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         line = keep_fit(t, self.out, message)
         self.fit_on_open_s[t.name] = round(time.perf_counter() - self._created, 1)
         print(f"o3dface app: {line}", file=sys.stderr, flush=True)
-        if t is self.target:                                      # in view; the status line is further down
+        if t is self.target and Path(t.path).is_file():           # in view; the status line is further down
             from .actions import wrap_status
 
             self.w["file_label"].text = wrap_status(f"fitted, saved to {t.path}", 44, 3)
