@@ -1,18 +1,71 @@
 """Atomic file writes: a temp file in the same folder, flushed, fsynced, then renamed.
 
 A reader never sees a half-written file, and a crash or kill leaves the old file (or none),
-never a truncated one. Every writer in o3dface goes through here.
+never a truncated one. Every writer in o3dface goes through here, and so every write is
+confined: inside `confine_writes(out)` (a take's run) a destination that lies outside `out`,
+symlinks resolved, is refused with `OutsideOutput` before anything is created. Names that come
+from an input (texture files, part, take and target names) become one path component with
+`safe_name` first.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 import os
+import re
 import tempfile
+import unicodedata
 from pathlib import Path
 
-__all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "save_npz"]
+__all__ = ["atomic_path", "write_bytes", "write_text", "write_json", "save_npz", "confine_writes", "check_output",
+           "safe_name", "OutsideOutput"]
+
+_ROOT = contextvars.ContextVar("o3dface_output_root", default=None)
+
+
+class OutsideOutput(ValueError):
+    """A write refused because its destination lies outside the output folder."""
+
+
+@contextlib.contextmanager
+def confine_writes(root):
+    """Within the block every write through this module must land inside folder `root`
+    (symlinks resolved: a link in `root` pointing elsewhere is refused too)."""
+    token = _ROOT.set(os.path.realpath(os.path.abspath(root)))
+    try:
+        yield
+    finally:
+        _ROOT.reset(token)
+
+
+def check_output(path):
+    """`path` as a Path, or OutsideOutput when a `confine_writes` root is set and `path`
+    (its folders' symlinks and '..' resolved) lies outside it."""
+    root = _ROOT.get()
+    path = Path(path)
+    if root is not None:
+        real = os.path.realpath(os.path.abspath(path))
+        if real != root and not real.startswith(root.rstrip(os.sep) + os.sep):
+            raise OutsideOutput(f"{path}: refused, outside the output folder {root} (to {real})")
+    return path
+
+
+_RESERVED = {"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(1, 10)), *(f"LPT{i}" for i in range(1, 10))}
+
+
+def safe_name(name, default="unnamed", max_len=80):
+    """One safe path component from a name an input chose: letters, digits, '-', '_', '.' and
+    spaces kept (Unicode letters too), everything else (separators, NUL, control characters,
+    lone surrogates) an '_'; no leading '.', not '..', not a Windows device name, at most
+    `max_len` characters; `default` when nothing is left."""
+    s = unicodedata.normalize("NFC", str(name).encode("utf-8", "replace").decode("utf-8"))
+    s = re.sub(r"[^\w.\- ]", "_", s).strip(" .")
+    s = s[:max_len].strip(" ") or default
+    if s.split(".")[0].upper() in _RESERVED:
+        s = "_" + s
+    return s
 
 
 def _umask():
@@ -33,7 +86,7 @@ def atomic_path(path, suffix=None):
     never looks like a finished output. On error the temp file is removed and `path` is
     untouched.
     """
-    path = Path(path)
+    path = check_output(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix if suffix is None else suffix
     fd, tmp = tempfile.mkstemp(prefix="." + path.stem + ".", suffix=".tmp" + suffix, dir=path.parent)

@@ -31,6 +31,8 @@ from .glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT16, UINT32, GlbB
 __all__ = ["write_scene_glb"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
+# a 1x1 grey PNG: stands in for an image the resolver refused (the glb never points outside itself)
+_BLANK_PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAIAAACQd1PeAAAADElEQVR4nGPYsmULAAQ8Ah36QelnAAAAAElFTkSuQmCC")
 
 
 def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name="o3dface"):
@@ -170,8 +172,11 @@ def _from_gltf(scene, folder):
         uri = img.get("uri")
         if uri is None:
             continue
-        data = _image_data(uri, scene.extra["base"])
-        if data is not None:
+        data = _image_data(uri, scene.extra["base"]) if isinstance(uri, str) else None
+        if data is None:                     # refused (one warning said why): never a reference out
+            img.pop("uri")
+            img["bufferView"], img["mimeType"] = b.view(_BLANK_PNG), "image/png"
+        else:
             img["bufferView"] = b.view(data)
             img["mimeType"] = img.get("mimeType") or _MIME.get(Path(uri.split(";")[0]).suffix.lower(), "image/png")
             del img["uri"]
@@ -196,44 +201,24 @@ def _from_gltf(scene, folder):
 
 
 def _image_data(uri, base):
-    if uri.startswith("data:"):
-        try:
-            return base64.b64decode(uri.split(",", 1)[1])
-        except (ValueError, IndexError):
-            return None
-    try:
-        return (Path(base) / uri).read_bytes()
-    except OSError:
-        return None
+    """An image's bytes through o3dface.resolve (beside the glTF, capped), or None (one warning)."""
+    from ..resolve import Resolver
+
+    return Resolver(base, uri=True, folder=True).read_or_skip(uri, "texture")
 
 
 # ------------------------------------------------------------------------- any other source
 
 def _materials(scene):
-    """{name: (Kd (3,), texture path or None)} from the OBJ's mtllib files."""
-    out = {}
-    base = Path(scene.path).parent
-    for lib in scene.extra.get("mtllib", []):
-        try:
-            lines = (base / lib).read_text(errors="replace").splitlines()
-        except OSError:
-            continue
-        cur = None
-        for ln in lines:
-            t = ln.split()
-            if not t:
-                continue
-            if t[0] == "newmtl" and len(t) > 1:
-                cur = " ".join(t[1:])
-                out[cur] = [np.array([0.8, 0.62, 0.52]), None]
-            elif cur and t[0] == "Kd" and len(t) >= 4:
-                try:
-                    out[cur][0] = np.clip(np.array([float(x) for x in t[1:4]]), 0, 1)
-                except ValueError:
-                    pass
-            elif cur and t[0] == "map_Kd" and len(t) > 1:
-                out[cur][1] = base / t[-1]
-    return out
+    """{name: (Kd (3,), texture path or None)} from the OBJ's mtllib files (read and checked
+    at load: o3dface.mesh.obj.read_materials)."""
+    return {k: [m["Kd"], m["texture"]] for k, m in (scene.extra.get("materials") or {}).items()}
+
+
+def _texture_bytes(scene, tex):
+    from ..resolve import Resolver
+
+    return Resolver(scene.path).read_or_skip(tex, "texture")
 
 
 def _built(scene, name, folder):
@@ -252,9 +237,10 @@ def _built(scene, name, folder):
             return mat_index[key]
         kd, tex = mtl.get(mname, [np.array([0.8, 0.62, 0.52]), None])
         pbr = {"baseColorFactor": [float(x) for x in kd] + [1.0], "metallicFactor": 0.0, "roughnessFactor": 0.7}
-        if tex is not None and tex.suffix.lower() in _MIME and tex.is_file():
+        data = _texture_bytes(scene, tex) if tex is not None and tex.suffix.lower() in _MIME else None
+        if data is not None:
             doc.setdefault("images", []).append({"name": tex.stem, "mimeType": _MIME[tex.suffix.lower()],
-                                                 "bufferView": b.view(tex.read_bytes())})
+                                                 "bufferView": b.view(data)})
             doc.setdefault("samplers", [{"magFilter": 9729, "minFilter": 9987}])
             doc.setdefault("textures", []).append({"sampler": 0, "source": len(doc["images"]) - 1})
             pbr["baseColorTexture"] = {"index": len(doc["textures"]) - 1}

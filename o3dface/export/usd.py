@@ -47,45 +47,71 @@ def _ident(name, used):
 
 
 def _textures(scene, folder):
-    """{material name: (rgb, texture file name or None)}, texture files written into `folder`."""
-    out = {}
+    """{material name: (rgb, texture file name or None)}, texture files written into `folder`
+    (names made safe: o3dface.atomic.safe_name; bytes through o3dface.resolve)."""
+    from .. import atomic
+
+    out, used = {}, set()
     if scene.format == "gltf":
         doc, bufs = scene.extra["document"], scene.extra["buffers"]
-        images = doc.get("images", [])
-        for i, m in enumerate(doc.get("materials", [])):
-            pbr = m.get("pbrMetallicRoughness", {})
+        images = doc.get("images") or []
+        textures = doc.get("textures") or []
+        for i, m in enumerate(doc.get("materials") or []):
+            m = m if isinstance(m, dict) else {}
+            pbr = m.get("pbrMetallicRoughness") or {}
             rgb = [float(x) for x in (pbr.get("baseColorFactor") or [1, 1, 1, 1])[:3]]
             tex = None
             ti = (pbr.get("baseColorTexture") or {}).get("index")
-            if ti is not None and ti < len(doc.get("textures", [])):
-                src = doc["textures"][ti].get("source")
-                img = images[src] if src is not None and src < len(images) else None
+            if _is_index(ti, textures) and isinstance(textures[ti], dict):
+                src = textures[ti].get("source")
+                img = images[src] if _is_index(src, images) and isinstance(images[src], dict) else None
                 data = _image_bytes(img, doc, bufs, scene.extra["base"]) if img else None
                 if data:
                     ext = ".jpg" if img.get("mimeType") == "image/jpeg" else ".png"
                     tex = f"texture_{src}{ext}"
-                    (folder / tex).write_bytes(data)
+                    atomic.write_bytes(folder / tex, data)
             out[m.get("name") or f"material_{i}"] = (rgb, tex)
     elif scene.format == "obj":
-        from .scene_glb import _materials
+        from .scene_glb import _materials, _texture_bytes
 
         for name, (kd, path) in _materials(scene).items():
             tex = None
-            if path is not None and path.is_file():
-                tex = path.name
-                (folder / tex).write_bytes(path.read_bytes())
+            data = _texture_bytes(scene, path) if path is not None else None
+            if data is not None:
+                tex = _unique(atomic.safe_name(path.name, "texture"), used)
+                atomic.write_bytes(folder / tex, data)
             out[name] = ([float(x) for x in kd], tex)
     return out
 
 
+def _unique(name, used):
+    stem, dot, ext = name.rpartition(".") if "." in name else (name, "", "")
+    k, s = 1, name
+    while s in used:
+        s, k = f"{stem}_{k}{dot}{ext}", k + 1
+    used.add(s)
+    return s
+
+
+def _is_index(i, seq):
+    return isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(seq)
+
+
 def _image_bytes(img, doc, bufs, base):
+    """An image's bytes (from its buffer view, checked, or its uri through o3dface.resolve), or None."""
     if "bufferView" in img:
-        v = doc["bufferViews"][img["bufferView"]]
-        o = v.get("byteOffset", 0)
-        return bufs[v["buffer"]][o:o + v["byteLength"]]
+        views = doc.get("bufferViews") or []
+        v = views[img["bufferView"]] if _is_index(img["bufferView"], views) else None
+        if not isinstance(v, dict) or not _is_index(v.get("buffer"), bufs):
+            return None
+        o, n = v.get("byteOffset", 0), v.get("byteLength")
+        if not (isinstance(o, int) and isinstance(n, int) and 0 <= o and 0 <= n and o + n <= len(bufs[v["buffer"]])):
+            return None
+        return bufs[v["buffer"]][o:o + n]
     from .scene_glb import _image_data
 
-    return _image_data(img.get("uri", ""), base)
+    uri = img.get("uri")
+    return _image_data(uri, base) if isinstance(uri, str) else None
 
 
 def write_usd(path, scene, frames, times, fps=30.0, root="Target"):

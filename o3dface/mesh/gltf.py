@@ -15,8 +15,8 @@ space (where morph targets live).
 
 from __future__ import annotations
 
-import base64
 import json
+import os
 import struct
 import warnings
 from pathlib import Path
@@ -81,26 +81,22 @@ def _parse(doc, name):
         raise MeshError(f"{name}: not a glTF document pygltflib can read ({type(exc).__name__})") from None
 
 
-def _buffers(gltf, binary, base, name):
+def _buffers(gltf, binary, path, name):
+    from ..resolve import RefusedReference, Resolver
+
     out = []
+    resolver = Resolver(path, uri=True)
     for i, b in enumerate(gltf.buffers or []):
         uri = b.uri
         if uri is None:
             if binary is None:
                 raise MeshError(f"{name}: buffer {i} has no uri and the file has no BIN chunk")
             data = binary
-        elif isinstance(uri, str) and uri.startswith("data:"):
-            try:
-                data = base64.b64decode(uri.split(",", 1)[1], validate=False)
-            except (ValueError, IndexError):
-                raise MeshError(f"{name}: buffer {i}'s data URI does not decode") from None
         else:
-            p = Path(base) / str(uri)
             try:
-                data = read_mesh_bytes(p)
-            except MeshError as exc:
-                raise MeshError(f"{name}: buffer {i}'s file {uri!r} cannot be read next to the glTF "
-                                f"({str(exc).split(': ', 1)[-1]})") from None
+                data = resolver.read(uri, "buffer")
+            except RefusedReference as exc:
+                raise MeshError(f"{name}: buffer {i} ({exc.ref!r:.60}) is refused: {exc.why}") from None
         if not isinstance(b.byteLength, int) or b.byteLength > len(data):
             raise MeshError(f"{name}: buffer {i} claims {b.byteLength} bytes, holds {len(data)}")
         out.append(data)
@@ -295,7 +291,7 @@ def read_gltf(path, name):
         raise MeshError(f"{name}: uses {required[0]}, which o3dface does not read; export it without "
                         "mesh compression")
     gltf = _parse(doc, name)
-    buffers = _buffers(gltf, binary, Path(path).parent, name)
+    buffers = _buffers(gltf, binary, path, name)
     acc = Accessors(gltf, buffers, name)
     world, parent = _world_matrices(gltf, name)
     meshes = gltf.meshes or []
@@ -318,7 +314,8 @@ def read_gltf(path, name):
         if k:
             p.name = f"{p.name}.{k}"
     return Scene(str(path), "gltf", parts, extra={"document": doc, "buffers": buffers, "binary": binary,
-                                                  "base": str(Path(path).parent), "accessors": acc})
+                                                  "base": os.path.dirname(os.path.realpath(path)),
+                                                  "accessors": acc})
 
 
 def _part(gltf, acc, world, ni, node, mesh, name):

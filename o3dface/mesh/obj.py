@@ -150,7 +150,50 @@ def read_obj(path, name):
         parts.append(part)
     if len(parts) > 1 and parts[0].name == "mesh":
         parts[0].name = "default"
-    return Scene(str(path), "obj", parts, extra={"mtllib": mtllib})
+    return Scene(str(path), "obj", parts, extra={"mtllib": mtllib, "materials": read_materials(path, mtllib)})
+
+
+_KEEP = ("Ka", "Kd", "Ks", "Ke", "Ns", "Ni", "d", "Tr", "Tf", "illum")   # mtl lines of numbers only
+
+
+def read_materials(path, mtllib):
+    """{material name: {"Kd": (3,) float64 in [0, 1], "texture": Path or None, "lines": [str]}} of
+    an OBJ's material libraries, each read through o3dface.resolve (beside the OBJ, at most
+    1 MB; its `map_Kd`, named from the OBJ's folder as before, checked the same way); a refused library or texture is skipped with one
+    warning line. "lines" keeps the numeric lines (Ka, Ks, Ns, d, illum ...) for writers."""
+    from ..resolve import Resolver
+
+    out = {}
+    r = Resolver(path)
+    for lib in mtllib:
+        data = r.read_or_skip(lib, "material")
+        if data is None:
+            continue
+        cur = None
+        for ln in data.decode("utf-8", "replace").splitlines():
+            t = ln.split("#", 1)[0].split()
+            if not t:
+                continue
+            if t[0] == "newmtl" and len(t) > 1:
+                cur = " ".join(t[1:])
+                out[cur] = {"Kd": np.array([0.8, 0.62, 0.52]), "texture": None, "lines": []}
+            elif cur and t[0] == "Kd" and len(t) >= 4:
+                try:
+                    kd = np.array([float(x) for x in t[1:4]])
+                except ValueError:
+                    continue
+                if np.isfinite(kd).all():
+                    out[cur]["Kd"] = np.clip(kd, 0, 1)
+            elif cur and t[0] == "map_Kd" and len(t) > 1:
+                out[cur]["texture"] = r.path_or_skip(t[-1], "texture")
+            elif cur and t[0] in _KEEP and len(t) <= 5:
+                try:
+                    vals = [float(x) for x in t[1:]]
+                except ValueError:
+                    continue
+                if all(np.isfinite(vals)):
+                    out[cur]["lines"].append(" ".join([t[0]] + [f"{v:g}" for v in vals]))
+    return out
 
 
 READERS = {".obj": read_obj}

@@ -10,7 +10,6 @@ far cheaper than holding 3,000 frames of a 134k-vertex mesh).
 
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
@@ -102,31 +101,24 @@ def _frame_parts(scene, chunk_by_part, j, rest_normals):
 
 
 def _copy_materials(scene, folder):
-    """The OBJ's mtllib files and the textures they name, copied beside the frames (a glTF's
-    materials and textures written as one materials.mtl); their names."""
-    names = []
-    base = Path(scene.path).parent
-    if scene.format == "gltf":
-        from ..export.usd import _textures
+    """The target's materials written beside the frames as one materials.mtl, with the
+    base-colour textures they use (read through o3dface.resolve, named with
+    o3dface.atomic.safe_name, so no name from the input reaches outside `folder`); its names."""
+    from .. import atomic
+    from ..export.usd import _textures
 
-        folder.mkdir(parents=True, exist_ok=True)
-        text = "".join(f"newmtl {name}\nKd {rgb[0]:g} {rgb[1]:g} {rgb[2]:g}\n" + (f"map_Kd {tex}\n" if tex else "")
-                       for name, (rgb, tex) in _textures(scene, folder).items())
-        (folder / "materials.mtl").write_text(text)
-        return ["materials.mtl"]
-    for lib in scene.extra.get("mtllib", []) if scene.format == "obj" else []:
-        src = base / lib
-        if not src.is_file():
-            continue
-        folder.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, folder / Path(lib).name)
-        names.append(Path(lib).name)
-        for ln in src.read_text(errors="replace").splitlines():
-            t = ln.split()
-            if t and t[0].startswith("map_") and len(t) > 1 and (base / t[-1]).is_file():
-                (folder / t[-1]).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(base / t[-1], folder / t[-1])
-    return names
+    if scene.format not in ("gltf", "obj"):
+        return []
+    mats = scene.extra.get("materials") or {} if scene.format == "obj" else {}
+    text = ""
+    for name, (rgb, tex) in _textures(scene, folder).items():
+        keep = "".join(f"{ln}\n" for ln in mats.get(name, {}).get("lines", []) if not ln.startswith("Kd "))
+        text += (f"newmtl {' '.join(str(name).split()) or 'default'}\nKd {rgb[0]:g} {rgb[1]:g} {rgb[2]:g}\n" + keep +
+                 (f"map_Kd {tex}\n" if tex else ""))
+    if not text:
+        return []
+    atomic.write_text(folder / "materials.mtl", text)
+    return ["materials.mtl"]
 
 
 def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", meta=None, report=None,
