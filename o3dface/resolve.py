@@ -103,10 +103,11 @@ class Resolver:
         shown = ref if not isinstance(ref, str) or len(ref) <= 80 else ref[:77] + "..."
         raise RefusedReference(f"{shown!r} in {self.referrer}: {why}", ref, why)
 
-    def path(self, ref, kind):
-        """The checked absolute Path that `ref` names (see the module docstring), else RefusedReference."""
+    def path(self, ref, kind, must_exist=True):
+        """The checked absolute Path that `ref` names (see the module docstring), else
+        RefusedReference. must_exist=False: a missing file is returned (its reader says so)."""
         if isinstance(ref, os.PathLike):         # already resolved here: containment checked again
-            return self._checked(str(ref), os.path.realpath(ref), kind)
+            return self._checked(str(ref), os.path.realpath(ref), kind, must_exist)
         if not isinstance(ref, str) or not ref.strip():
             self._refuse(ref, "is not a file name")
         if "\0" in ref:
@@ -123,15 +124,17 @@ class Resolver:
         name = name.replace("\\", "/")
         if name.startswith("/") or re.match(r"^[A-Za-z]:/", name):
             self._refuse(ref, "is an absolute path (only files beside it are read)")
-        return self._checked(ref, os.path.realpath(os.path.join(self.root, name)), kind)
+        return self._checked(ref, os.path.realpath(os.path.join(self.root, name)), kind, must_exist)
 
-    def _checked(self, ref, real, kind):
+    def _checked(self, ref, real, kind, must_exist=True):
         roots = (self.root,) + allowed_roots()
         if not any(_inside(real, r) for r in roots):
             self._refuse(ref, f"leaves the folder {self.root} (to {real}); allow with --allow-root DIR")
         try:
             st = os.stat(real)
         except FileNotFoundError:
+            if not must_exist:
+                return Path(real)
             self._refuse(ref, f"no such file ({real})")
         except OSError as exc:
             self._refuse(ref, f"cannot be read ({exc.strerror or exc})")

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
+from ..capture import SourceError, parse_device
+from ..resolve import allow_roots
 from . import __doc__ as _TAKE_DOC
 from .manifest import load_manifest, run_takes, takes_from_folder
 from .runner import run_take
@@ -78,6 +81,14 @@ def _parser():
                     help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
                          "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    ap.add_argument("--force", action="store_true", help="overwrite a finished take (its run.json) in --out")
+    ap.add_argument("--allow-root", action="append", default=[], metavar="DIR",
+                    help="references inside the inputs (textures, .mtl, buffers, a manifest's recordings and "
+                         "targets) may also reach files under DIR (default: only beside the file; repeatable)")
+    ap.add_argument("--allow-out-anywhere", action="store_true",
+                    help="a manifest take's 'out' may lie outside --out")
+    ap.add_argument("--allow-devices", action="store_true",
+                    help="a manifest's recordings may be devices (webcam:N, realsense, azure-kinect)")
     ap.add_argument("--jobs", type=int, help="local processes for many takes (default: the cores)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run the takes on this Dask scheduler (tcp://host:8786)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -151,6 +162,13 @@ def main(argv=None):
             raise UserError(f"give --{key} once for all targets or once per --target ({len(args.target)} targets, "
                             f"{len(vals)} --{key})")
         per[key] = vals
+    # paths typed here resolve against the current folder, now, before any take goes to a worker
+    from ..sample import TARGET_NAMES
+
+    args.out = os.path.abspath(args.out)
+    args.target = [t if t in TARGET_NAMES else os.path.abspath(t) for t in args.target]
+    args.correspondences = [os.path.abspath(c) for c in args.correspondences]
+    roots = tuple(os.path.abspath(r) for r in args.allow_root)
     tspecs = [TargetSpec(t, args.correspondences[i] if args.correspondences else None,
                          **{k: (v[i] if len(v) > 1 else v[0]) if v else None for k, v in per.items()})
               for i, t in enumerate(args.target)]
@@ -159,11 +177,14 @@ def main(argv=None):
         check_formats(formats)
         check_method(args.method, options)
         if args.recording:
-            spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
+            rec = args.recording
+            if rec != "sample" and parse_device(rec) is None:
+                rec = os.path.abspath(rec)
+            spec = TakeSpec(rec, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
                             filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
                             controls=args.controls, soft=args.soft, face=args.face,
-                            shot_neutral=args.shot_neutral)
+                            shot_neutral=args.shot_neutral, allow_roots=roots, force=args.force)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:
@@ -184,9 +205,11 @@ def main(argv=None):
                 raise UserError("a folder of recordings needs --target (and --correspondences for mesh files)")
             specs = takes_from_folder(m, args.out, defaults)
         else:
-            specs = load_manifest(m, args.out, defaults)
+            with allow_roots(roots):
+                specs = load_manifest(m, args.out, defaults, allow_devices=args.allow_devices,
+                                      allow_out_anywhere=args.allow_out_anywhere)
         for s in specs:
-            s.resume = args.resume
+            s.resume, s.force, s.allow_roots = args.resume, args.force, roots
         failed = 0
         where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
         print(f"{len(specs)} takes on {where}", file=sys.stderr)
@@ -198,5 +221,5 @@ def main(argv=None):
             print(f"{failed} of {len(specs)} takes failed", file=sys.stderr)
             return 2
         return 0
-    except PipelineError as exc:
+    except (PipelineError, SourceError) as exc:
         raise UserError(str(exc)) from None

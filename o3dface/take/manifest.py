@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ..atomic import safe_name
 from .spec import DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, TargetSpec, _fail
 from .runner import run_take
 
@@ -17,7 +18,11 @@ class _ManifestError(PipelineError):
         super().__init__(f"manifest {msg}")
 
 
-def _take_from_doc(doc, where, base, out, defaults):
+def _take_from_doc(doc, where, base, out, defaults, resolver=None, allow_devices=False, allow_out_anywhere=False,
+                   manifest_defaults=()):
+    """A TakeSpec of one take object. resolver: the manifest's o3dface.resolve.Resolver (its
+    recordings, targets and correspondences must lie beside it, see `_ref`); None for takes made
+    from paths typed on the command line (made absolute against the current folder)."""
     if not isinstance(doc, dict):
         _fail(f"{where}: must be an object")
     _check_keys(doc, TAKE_KEYS, where)
@@ -25,11 +30,12 @@ def _take_from_doc(doc, where, base, out, defaults):
     if d.get("recording") is None:
         _fail(f"{where}: has no 'recording'")
     _check_take_values(d, where)
-    rec = Path(d["recording"])
-    rec = rec if rec.is_absolute() or ":" in str(rec) else base / rec
+    rec = _recording(d["recording"], where, resolver if "recording" in doc else None, allow_devices)
     targets = d.get("targets")
     if not isinstance(targets, list) or not targets:
         _fail(f"{where}: 'targets' must be a non-empty list")
+    # targets typed on the command line (in `defaults`) are absolute already; the manifest's are its own
+    own = resolver if "targets" in doc or "targets" in manifest_defaults else None
     tspecs = []
     for j, t in enumerate(targets):
         if isinstance(t, str):
@@ -44,17 +50,24 @@ def _take_from_doc(doc, where, base, out, defaults):
         tgt = t["target"]
         from ..sample import TARGET_NAMES
 
-        if tgt not in TARGET_NAMES and not Path(tgt).is_absolute():
-            tgt = str(base / tgt)
+        if tgt not in TARGET_NAMES:
+            tgt = _ref(tgt, "target", f"{where}: target {j}", own)
         c = t.get("correspondences")
-        if c is not None and not Path(c).is_absolute():
-            c = str(base / c)
-        tspecs.append(TargetSpec(tgt, c, t.get("name"), t.get("part"), t.get("unit"), t.get("up"), t.get("forward")))
-    name = str(d.get("name") or rec.stem)
+        if c is not None:
+            c = _ref(c, "correspondences", f"{where}: target {j}", own)
+        tname = safe_name(t["name"], "target") if t.get("name") else None
+        tspecs.append(TargetSpec(tgt, c, tname, t.get("part"), t.get("unit"), t.get("up"), t.get("forward")))
+    name = safe_name(d.get("name") or Path(rec).stem, "take")
     take_out = d.get("out")
-    take_out = Path(take_out) if take_out else out / name
-    if not take_out.is_absolute() and d.get("out"):
-        take_out = base / take_out
+    if take_out:
+        take_out = Path(take_out) if Path(take_out).is_absolute() else out / take_out   # an output: under --out
+        real, root = os.path.realpath(take_out), os.path.realpath(out)
+        if not allow_out_anywhere and not (real == root or real.startswith(root.rstrip(os.sep) + os.sep)):
+            _fail(f"{where}: 'out' {d['out']!r} lies outside --out {out} (to {real}); pass --allow-out-anywhere "
+                  "to write there")
+        take_out = Path(take_out)                        # absolute: --out is
+    else:
+        take_out = out / name
     formats = d.get("formats", DEFAULT_FORMATS)
     if isinstance(formats, str):
         formats = formats.split(",")
@@ -62,6 +75,37 @@ def _take_from_doc(doc, where, base, out, defaults):
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
                     glb_basis=str(d.get("glb_basis", "auto")), controls=str(d.get("controls", "38")))
+
+
+def _ref(ref, kind, where, resolver):
+    """An absolute path for a path inside a manifest (checked by its resolver: beside the
+    manifest or under --allow-root), or for one typed on the command line (resolver None:
+    made absolute against the current folder)."""
+    if resolver is None:
+        return os.path.abspath(ref)
+    from ..resolve import RefusedReference
+
+    try:
+        return str(resolver.path(ref, kind, must_exist=False))
+    except RefusedReference as exc:
+        _fail(f"{where}: {kind} {exc.ref!r:.80} is refused: {exc.why}")
+
+
+def _recording(rec, where, resolver, allow_devices):
+    from ..capture import SourceError, parse_device
+
+    if rec == "sample":
+        return rec
+    try:
+        device = parse_device(rec)
+    except SourceError as exc:
+        _fail(f"{where}: {exc}")
+    if device is not None:
+        if resolver is not None and not allow_devices:
+            _fail(f"{where}: recording {rec!r} is a device; a manifest may not open a camera (give it on the "
+                  "command line, --recording, or pass --allow-devices)")
+        return rec
+    return _ref(rec, "recording", where, resolver)
 
 
 _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_schema/manifest.schema.json
@@ -99,12 +143,17 @@ def _check_take_values(d, where):
             _fail(f"{where}: '{key}' must be {what}, got {v!r}")
 
 
-def load_manifest(path, out, defaults=None):
+def load_manifest(path, out, defaults=None, allow_devices=False, allow_out_anywhere=False):
     """TakeSpecs of a manifest JSON (data_schema/manifest.schema.json); paths in it are
-    relative to its folder. PipelineError with one message for a malformed file."""
+    relative to its folder (symlinks followed) and must stay in it (o3dface.resolve; more
+    folders with resolve.allow_roots, --allow-root); a take's `out` must lie inside `out`
+    unless `allow_out_anywhere`; a device recording needs `allow_devices`. Every path in the
+    specs is absolute. PipelineError with one message for a malformed file."""
+    from ..resolve import Resolver
     from ..safeio import load_json
 
-    path = Path(path)
+    path = Path(os.path.abspath(path))
+    out = os.path.abspath(out)
     doc = load_json(path, _ManifestError, max_bytes=64 * 2**20, what="manifest")
     if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT:
         _fail(f"manifest {path}: not an o3dface manifest (expected \"format\": \"{MANIFEST_FORMAT}\")")
@@ -117,7 +166,9 @@ def load_manifest(path, out, defaults=None):
         _fail(f"manifest {path}: 'defaults' must be an object")
     _check_keys(doc.get("defaults") or {}, SETTING_KEYS, f"manifest {path}: defaults")
     d0 = {**(defaults or {}), **(doc.get("defaults") or {})}
-    specs = [_take_from_doc(t, f"manifest {path}: take {i}", path.parent, Path(out), d0) for i, t in enumerate(takes)]
+    r = Resolver(path)
+    specs = [_take_from_doc(t, f"manifest {path}: take {i}", Path(r.root), Path(out), d0, r, allow_devices,
+                            allow_out_anywhere, tuple(doc.get("defaults") or ())) for i, t in enumerate(takes)]
     _check_distinct_outputs(specs, f"manifest {path}")
     return specs
 
@@ -139,7 +190,8 @@ def takes_from_folder(folder, out, defaults):
     from ..capture import LANDMARK_ENDINGS, VIDEO_ENDINGS
 
     endings = {".bag", ".mkv", *LANDMARK_ENDINGS, *VIDEO_ENDINGS}
-    entries = sorted(p for p in Path(folder).iterdir()
+    folder, out = Path(os.path.abspath(folder)), os.path.abspath(out)
+    entries = sorted(p for p in folder.iterdir()
                      if not p.name.startswith(".") and (p.is_dir() or p.suffix.lower() in endings))
     if not entries:
         _fail(f"{folder}: no recordings in this folder (sub-folders, .bag, .mkv, videos, landmark streams)")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .lock import folder_lock
-from .spec import CHUNK, PARTIAL, WARMUP, PipelineError, TakeSpec, TargetSpec, _fail, prepare
+from .spec import CHUNK, PARTIAL, WARMUP, PipelineError, TakeSpec, TargetSpec, _fail, prepare, save_fitted
 
 # ------------------------------------------------------------------------- tracking state
 
@@ -135,11 +135,22 @@ def run_take(spec, report=None):
     the output folder (o3dface.take.lock) or no frame could be tracked (then a folder this run
     created is removed again; in an existing one only this run's partial state is).
     """
+    from .. import atomic, resolve
+
     if isinstance(spec, dict):
-        spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]]})
-    formats, targets, rigs, src = prepare(spec)
+        spec = TakeSpec(**{**spec, "targets": [TargetSpec(**t) for t in spec["targets"]],
+                           "allow_roots": tuple(spec.get("allow_roots") or ())})
     out = Path(spec.out)
+    if (out / "run.json").is_file() and not (spec.resume or spec.force):
+        _fail(f"{out}: holds a finished take (run.json); pass --force to overwrite it, or --resume")
+    # every reference the inputs make stays in their folders (or --allow-root), every write in `out`
+    with resolve.allow_roots(spec.allow_roots), atomic.confine_writes(out):
+        return _run_confined(spec, out, report)
+
+
+def _run_confined(spec, out, report):
     created = not out.exists()
+    formats, targets, rigs, src = prepare(spec)
     try:
         with folder_lock(out):
             return _run_locked(spec, formats, targets, rigs, src, report)
@@ -181,7 +192,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
 
         summary = load_json(out / "run.json", PipelineError, what="run summary")
         if not isinstance(summary, dict):
-            _fail(f"{out / 'run.json'}: not a run summary; run without --resume to start over")
+            _fail(f"{out / 'run.json'}: not a run summary; run with --force to start over")
         summary["resumed"] = "already complete"
         return summary
     else:
@@ -281,6 +292,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         "retarget_scale": scales, "soft": soft_used,
         "video": _video_summary(log),
     }
+    save_fitted(targets)                                # the take is done: now the fit is kept
     atomic.write_json(out / "run.json", summary)
     (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)

@@ -55,11 +55,14 @@ class TakeSpec:
     face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
                                    # video file, largest for the rest
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
+    allow_roots: tuple = ()        # folders references inside the inputs may also reach (--allow-root)
+    force: bool = False            # overwrite a finished take (its run.json) in `out` (--force)
 
     def to_dict(self):
         d = dict(self.__dict__)
         d["targets"] = [dict(t.__dict__) for t in self.targets]
         d["formats"] = list(self.formats)
+        d["allow_roots"] = [str(r) for r in self.allow_roots]
         return d
 
 
@@ -130,7 +133,10 @@ def load_target_spec(spec, out=None, controls="38"):
         except CorrespondenceError as exc:
             _fail(f"target {spec.target}: {exc}")
         print(message, file=sys.stderr, flush=True)
-    return LoadedTarget(spec.name or name, V, F, c, regions, spec.target, scene, fitted=fitted and str(fitted))
+    from ..atomic import safe_name
+
+    return LoadedTarget(safe_name(spec.name or name, "target"), V, F, c, regions, spec.target, scene,
+                        fitted=fitted and str(fitted))
 
 
 def _picked_positions(path):
@@ -218,12 +224,18 @@ def prepare(spec):
     Vs, _ = canonical_mesh()
     rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t), spec.controls, spec.soft) for t in targets]
     src = open_recording(spec.recording)
-    from ..correspondence import save_correspondences
+    return formats, targets, rigs, src
 
-    for t in targets:          # fitted files are written once every input has been checked
+
+def save_fitted(targets):
+    """Write the correspondences the fit made (LoadedTarget.fitted) beside the outputs: called
+    when the take has finished, so a failed run leaves no fit behind to be reused."""
+    from ..correspondence import save_correspondences
+    from ..tracking import canonical_mesh
+
+    for t in targets:
         if t.fitted:
             save_correspondences(t.fitted, t.correspondences, source=canonical_mesh(), target=(t.V, t.F))
-    return formats, targets, rigs, src
 
 
 def _with_unit(options, t):

@@ -70,8 +70,9 @@ def test_two_takes_resolving_to_one_folder_are_refused(tmp_path, capsys):
     p.write_text(json.dumps(doc))
     rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--quiet"], capsys)
     assert rc == 2
-    assert f"takes 0 and 1 write to one folder ({tmp_path / 'o'} and {tmp_path / 'x/../o'} are both {tmp_path / 'o'})" in err
-    assert not (tmp_path / "o").exists()
+    o = tmp_path / "out"
+    assert f"takes 0 and 1 write to one folder ({o / 'o'} and {o / 'x/../o'} are both {o / 'o'})" in err
+    assert not (o / "o").exists()
 
 
 def test_nothing_readable_leaves_nothing_in_out(tmp_path, capsys):

@@ -31,9 +31,13 @@ def test_a_new_target_with_no_correspondence_file_is_fitted_and_runs(tmp_path, c
     peak = int(np.argmax(jaw_amounts(24)[a["frame_index"]]))
     assert (a["frames"][peak, chin] - t.V[chin] / 10.0)[1] < -0.2          # the jaw opens (cm)
     assert np.abs(a["frames"][:10] - t.V / 10.0).max() < 0.01
-    # a second run uses the saved file (the user may have corrected it)
+    # a finished take is not overwritten without --force (issue 21)
     rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
                        "--quiet"], capsys)
+    assert rc == 2 and "holds a finished take (run.json); pass --force" in err
+    # a second run uses the saved file (the user may have corrected it)
+    rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
+                       "--quiet", "--force"], capsys)
     assert rc == 0 and f"newhead: using {saved} (fitted by an earlier run" in err
 
 
