@@ -73,15 +73,34 @@ def read_regular(path, max_bytes, error=SafeReadError, what="file"):
             raise error(f"{path}: {_mb(st.st_size)}, over the {_mb(max_bytes)} limit for a {what}")
         with os.fdopen(fd, "rb", closefd=True) as fh:
             fd = None
-            data = fh.read(max_bytes + 1)
+            data = _read_sized(fh, st.st_size, max_bytes)
     except OSError as exc:
         raise error(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except MemoryError:
+        raise error(f"{path}: out of memory reading it ({_mb(st.st_size)})") from None
     finally:
         if fd is not None:
             os.close(fd)
     if len(data) > max_bytes:            # grew while being read
         raise error(f"{path}: over the {_mb(max_bytes)} limit for a {what}")
     return data
+
+
+def _read_sized(fh, size, max_bytes):
+    """The file's bytes, read by its size (a buffer of that size + 1, not of `max_bytes`: a
+    4 GiB cap must not reserve 4 GiB under `ulimit -v`), then in 1 MiB chunks should it have
+    grown, stopping one byte past `max_bytes`."""
+    data = fh.read(min(size, max_bytes) + 1)
+    if len(data) <= size:
+        return data
+    more, n = [data], len(data)
+    while n <= max_bytes:
+        chunk = fh.read(min(1 << 20, max_bytes + 1 - n))
+        if not chunk:
+            break
+        more.append(chunk)
+        n += len(chunk)
+    return b"".join(more)
 
 
 def _mb(n):

@@ -65,7 +65,7 @@ def _take_from_doc(doc, where, base, out, defaults, resolver=None, allow_devices
         if not allow_out_anywhere and not (real == root or real.startswith(root.rstrip(os.sep) + os.sep)):
             _fail(f"{where}: 'out' {d['out']!r} lies outside --out {out} (to {real}); pass --allow-out-anywhere "
                   "to write there")
-        take_out = Path(take_out)                        # absolute: --out is
+        take_out = Path(take_out)                      # absolute (as written: messages show it)
     else:
         take_out = out / name
     formats = d.get("formats", DEFAULT_FORMATS)

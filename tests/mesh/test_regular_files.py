@@ -25,5 +25,5 @@ def test_a_gltf_whose_buffer_file_is_a_named_pipe_is_refused(tmp_path):
            "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
            "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0}
     (tmp_path / "head.gltf").write_text(json.dumps(doc))
-    with pytest.raises(MeshError, match=r"buffer 0's file 'data.bin' cannot be read next to the glTF \(is a named pipe"):
+    with pytest.raises(MeshError, match=r"buffer 0 \('data.bin'\) is refused: is a named pipe, not a regular file"):
         load_scene(tmp_path / "head.gltf")
