@@ -63,8 +63,9 @@ def _read(path, name):
         return READERS[ending](path, name)
     except MeshError:
         raise
-    except (TypeError, AttributeError, KeyError, IndexError, ValueError, OverflowError, RecursionError,
-            MemoryError) as exc:   # a value of the wrong kind deep in a document: still the file's fault
+    except MemoryError:
+        raise MeshError(f"{name}: out of memory reading it ({path.stat().st_size / 2**20:.1f} MB)") from None
+    except (TypeError, AttributeError, KeyError, IndexError, ValueError, OverflowError, RecursionError) as exc:   # a value of the wrong kind deep in a document: still the file's fault
         raise MeshError(f"{name}: malformed {ending[1:].upper()} file ({type(exc).__name__}: {exc})") from None
 
 

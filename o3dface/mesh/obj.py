@@ -25,17 +25,32 @@ def _index(tok, count, lineno, name, what):
     return i - 1 if i > 0 else count + i
 
 
-def _lines(fh):
-    """(line number, tokens) with backslash continuations joined and comments dropped."""
-    held, start = "", 0
+MAX_LINE = 1 << 20     # characters in one logical line (continuations joined): longer is refused
+
+
+def _lines(fh, name):
+    """(line number, tokens) with backslash continuations joined and comments dropped; linear
+    in the file's size (pieces gathered in a list), MeshError past MAX_LINE characters."""
+    held, size, start = [], 0, 0
     for lineno, line in enumerate(fh, 1):
+        if len(line) > MAX_LINE:
+            raise MeshError(f"{name}: malformed OBJ at line {lineno}: a line longer than {MAX_LINE} characters")
         line = line.split("#", 1)[0].rstrip()
         if line.endswith("\\"):
-            held, start = held + line[:-1] + " ", start or lineno
+            held.append(line[:-1])
+            size += len(line)
+            start = start or lineno
+            if size > MAX_LINE:
+                raise MeshError(f"{name}: malformed OBJ at line {start}: a logical line (joined by '\\') longer "
+                                f"than {MAX_LINE} characters")
             continue
-        toks = (held + line).split()
+        if held:
+            held.append(line)
+            toks = " ".join(held).split()
+        else:
+            toks = line.split()
         yield (start or lineno), toks
-        held, start = "", 0
+        held, size, start = [], 0, 0
 
 
 def read_obj(path, name):
@@ -47,7 +62,7 @@ def read_obj(path, name):
     lineno = 0
     try:
         with open(path, encoding="utf-8", errors="replace") as fh:
-            for lineno, toks in _lines(fh):
+            for lineno, toks in _lines(fh, name):
                 if not toks:
                     continue
                 key = toks[0]
