@@ -223,12 +223,13 @@ def test_a_failing_take_is_reported_and_the_others_finish(tmp_path, capsys):
 
 def test_a_take_that_cannot_write_is_reported_and_the_next_still_runs(tmp_path, capsys):
     p, doc = _manifest(tmp_path)
-    (tmp_path / "blocker").write_text("a file where a folder should be")
-    doc["takes"][0]["out"] = "blocker/take0"
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "blocker").write_text("a file where a folder should be")
+    doc["takes"][0]["out"] = "blocker/take0"                  # a take's out is relative to --out
     p.write_text(json.dumps(doc))
     rc, text, err = run_cli(["--manifest", str(p), "--out", str(tmp_path / "out"), "--jobs", "1", "--quiet"], capsys)
     assert rc == 2
-    assert f"take0: FAILED: Not a directory: {tmp_path / 'blocker' / 'take0'}" in text
+    assert f"take0: FAILED: Not a directory: {tmp_path / 'out' / 'blocker' / 'take0'}" in text
     assert "1 of 2 takes failed" in err
     assert (tmp_path / "out" / "last" / "run.json").is_file()
 
@@ -278,7 +279,9 @@ def test_a_fresh_run_in_an_old_folder_leaves_nothing_stale(tmp_path, capsys):
     (out / ".frames.xyz.tmp.csv").write_text("torn")
     (out / "notes").mkdir()
     (out / "notes" / ".draft.1.tmp.txt").write_text("not ours: --out may hold other things")
-    assert run_cli(["--recording", str(short_rec)] + base, capsys)[0] == 0
+    rc, _, err = run_cli(["--recording", str(short_rec)] + base, capsys)
+    assert rc == 2 and "holds a finished take (run.json); pass --force" in err     # not overwritten unasked
+    assert run_cli(["--recording", str(short_rec), "--force"] + base, capsys)[0] == 0
     names = sorted(p.name for p in (out / "target-a" / "frames").iterdir())
     assert names == [f"frame_{i:06d}.obj" for i in range(13)]
     assert not (out / ".frames.xyz.tmp.csv").exists() and (out / "notes" / ".draft.1.tmp.txt").is_file()
