@@ -85,6 +85,11 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
     for p in scene.parts:
         if len(p.F) == 0:
             continue
+        p.name = clean_name(p.name, "mesh")
+        if p.material is not None:
+            p.material = clean_name(p.material, "material")
+        if p.source.get("materials"):
+            p.source["materials"] = [None if m is None else clean_name(m, "material") for m in p.source["materials"]]
         p.V, p.F = check_mesh(p.V, p.F, f"{name} part {p.name!r}")
         parts.append(p)
     if not parts:
@@ -122,6 +127,17 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
         scene.unit, how["unit"] = float(guess_unit(scene.head.V)), "guessed"
     scene.how = how
     return scene
+
+
+def clean_name(text, default):
+    """A part or material name as the writers can put it in a line of text (an OBJ `o` /
+    `usemtl`, a USD prim, a glTF name): control characters (NUL, newlines) and lone
+    surrogates become '_', at most 200 characters; `default` when nothing is left."""
+    import re
+
+    s = str(text).encode("utf-8", "replace").decode("utf-8")
+    s = re.sub(r"[\x00-\x1f\x7f]", "_", s).strip()[:200]
+    return s or default
 
 
 def _up_of(parts):

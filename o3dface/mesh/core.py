@@ -21,6 +21,7 @@ class MeshError(ValueError):
     """A mesh that cannot be used, with a message that says why."""
 
 
+MAX_COORDINATE = 1e9          # |x| in file units: 1000 km in mm; past it an SVD does not converge
 MAX_MESH_BYTES = 4 << 30      # 4 GiB: a 50M-triangle binary PLY; larger is refused, not read
 
 
@@ -51,6 +52,9 @@ def check_mesh(V, F, name="mesh"):
     if not np.all(np.isfinite(V)):
         bad = int(np.count_nonzero(~np.isfinite(V).all(axis=1)))
         raise MeshError(f"{name}: {bad} vertices have NaN or infinite coordinates")
+    if len(V) and np.abs(V).max() >= MAX_COORDINATE:
+        raise MeshError(f"{name}: coordinates reach {np.abs(V).max():.3g}, past the {MAX_COORDINATE:.0e} a mesh "
+                        "may have in its own units (not a real object)")
     if F.min() < 0 or F.max() >= len(V):
         raise MeshError(f"{name}: triangle index out of range [0, {len(V)}): min {F.min()}, max {F.max()}")
     return V, F

@@ -293,6 +293,7 @@ def read_gltf(path, name):
     gltf = _parse(doc, name)
     buffers = _buffers(gltf, binary, path, name)
     acc = Accessors(gltf, buffers, name)
+    _validate(doc, acc, name)
     world, parent = _world_matrices(gltf, name)
     meshes = gltf.meshes or []
     parts = []
@@ -316,6 +317,43 @@ def read_gltf(path, name):
     return Scene(str(path), "gltf", parts, extra={"document": doc, "buffers": buffers, "binary": binary,
                                                   "base": os.path.dirname(os.path.realpath(path)),
                                                   "accessors": acc})
+
+
+def _validate(doc, acc, name):
+    """What the writers will use, checked once at load (MeshError with the reason): every
+    triangle primitive has a POSITION, every animation channel an existing sampler whose
+    input and output are accessors, and a weights channel's output holds one weight per
+    morph target per key."""
+    meshes = doc.get("meshes") or []
+    for mi, mesh in enumerate(meshes):
+        for pi, prim in enumerate(_dicts(mesh, "primitives")):
+            if not isinstance(prim.get("attributes"), dict) or "POSITION" not in prim["attributes"]:
+                raise MeshError(f"{name}: mesh {mi} primitive {pi} has no POSITION attribute (nothing to draw or "
+                                "animate); remove the primitive")
+    nodes = doc.get("nodes") or []
+    for ai, anim in enumerate(doc.get("animations") or []):
+        samplers = _dicts(anim, "samplers")
+        for ci, ch in enumerate(_dicts(anim, "channels")):
+            si = ch.get("sampler")
+            if not isinstance(si, int) or isinstance(si, bool) or not 0 <= si < len(samplers):
+                raise MeshError(f"{name}: animation {ai} channel {ci} names sampler {si!r}, which does not exist")
+            sm = samplers[si]
+            keys, vals = acc(sm.get("input")), acc(sm.get("output"))
+            tgt = ch.get("target") if isinstance(ch.get("target"), dict) else {}
+            node = tgt.get("node")
+            if tgt.get("path") == "weights" and isinstance(node, int) and 0 <= node < len(nodes):
+                m = nodes[node].get("mesh") if isinstance(nodes[node], dict) else None
+                prims = _dicts(meshes[m], "primitives") if isinstance(m, int) and 0 <= m < len(meshes) else []
+                n = len(prims[0].get("targets") or []) if prims else 0
+                if vals.size != len(keys) * n:
+                    raise MeshError(f"{name}: animation {ai} channel {ci} animates {n} morph weights over "
+                                    f"{len(keys)} keys but its sampler holds {vals.size} values")
+
+
+def _dicts(obj, key):
+    """obj[key] when it is a list of objects (pygltflib has checked the types), else []."""
+    v = obj.get(key) if isinstance(obj, dict) else None
+    return [x for x in v if isinstance(x, dict)] if isinstance(v, list) else []
 
 
 def _part(gltf, acc, world, ni, node, mesh, name):
