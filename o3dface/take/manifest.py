@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from ..atomic import safe_name
-from .spec import DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, TargetSpec, _fail
+from ..export.basis import BASES
+from .spec import (DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, TargetSpec, _fail, check_formats,
+                   check_method)
 from .runner import run_take
 
 # ------------------------------------------------------------------------- many takes
@@ -47,6 +50,10 @@ def _take_from_doc(doc, where, base, out, defaults, resolver=None, allow_devices
                 _fail(f"{where}: target {j}: '{key}' must be a string")
         if t.get("unit") is not None and (isinstance(t["unit"], bool) or not isinstance(t["unit"], (str, int, float))):
             _fail(f"{where}: target {j}: 'unit' must be mm per unit or one of 'mm', 'cm', 'm', 'in'")
+        _check_keys(t, TARGET_KEYS, f"{where}: target {j}")
+        for key in ("up", "forward"):
+            if t.get(key) is not None and not re.fullmatch(r"[+-]?[XYZxyz]", t[key]):
+                _fail(f"{where}: target {j}: '{key}' must be one of +X, -X, +Y, -Y, +Z, -Z, got {t[key]!r}")
         tgt = t["target"]
         from ..sample import TARGET_NAMES
 
@@ -71,6 +78,15 @@ def _take_from_doc(doc, where, base, out, defaults, resolver=None, allow_devices
     formats = d.get("formats", DEFAULT_FORMATS)
     if isinstance(formats, str):
         formats = formats.split(",")
+    try:                                   # cheap checks here, before any take is sent anywhere
+        check_formats(formats)
+        check_method(d.get("method"), d.get("options") or {})
+        if d.get("glb_basis") is not None and d["glb_basis"] not in BASES:
+            _fail(f"unknown glTF basis {d['glb_basis']!r}; known: {', '.join(BASES)}")
+        if d.get("controls") is not None and d["controls"] not in ("38", "dense"):
+            _fail(f"unknown controls {d['controls']!r}; known: 38, dense")
+    except PipelineError as exc:
+        _fail(f"{where}: {exc}")
     return TakeSpec(str(rec), tspecs, str(take_out), method=str(d["method"]) if d.get("method") is not None else None,
                     options=dict(d.get("options") or {}), formats=tuple(formats), name=name,
                     neutral_frames=int(d.get("neutral_frames", 10)), filter=bool(d.get("filter", True)),
@@ -119,6 +135,7 @@ _TAKE_VALUES = {  # key: (accepted type, what the message says), as in data_sche
 
 SETTING_KEYS = ("targets", "method", "options", "formats", "neutral_frames", "filter", "glb_basis", "controls")
 TAKE_KEYS = ("recording", "name", "out") + SETTING_KEYS
+TARGET_KEYS = ("target", "correspondences", "name", "part", "unit", "up", "forward")
 
 
 def _check_keys(doc, known, where):
