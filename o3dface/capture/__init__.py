@@ -115,14 +115,11 @@ def open_source(path, **options):
 
     check_regular(p, SourceError)     # a named pipe or a device would block a reader forever
     ending = p.suffix.lower()
-    if ending == ".bag":
-        from o3dface.capture.sensors import BagSource
+    if ending in (".bag", ".mkv"):          # native readers: header checked here, read in a child process
+        from o3dface.capture import isolated
 
-        return BagSource(p, **options)
-    if ending == ".mkv":
-        from o3dface.capture.sensors import MKVSource
-
-        return MKVSource(p, **options)
+        (isolated.check_bag_header if ending == ".bag" else isolated.check_mkv_header)(p)
+        return isolated.IsolatedRecording(ending[1:], p, options)
     if ending in LANDMARK_ENDINGS:
         from o3dface.capture.landmarks import LandmarkSource
 

@@ -28,7 +28,7 @@ def test_video_file_frames_are_rgb_without_depth(tmp_path):
     ("missing.mp4", "no such file or folder: "),
     ("notes.txt", "unknown file ending '.txt' \\(known: a folder, .bag, .mkv"),
     ("broken.mp4", "cannot open .*broken.mp4 with OpenCV"),
-    ("broken.bag", "cannot open .*broken.bag as a RealSense .bag recording"),
+    ("broken.bag", "broken.bag: not a readable .bag \\(it does not start with '#ROSBAG V2.0'\\)"),
 ])
 def test_unreadable_sources_are_one_clear_error(tmp_path, name, message):
     if name != "missing.mp4":
@@ -51,7 +51,8 @@ def test_missing_azure_kinect_runtime_is_a_message_not_a_crash(tmp_path, what):
     target = "azure-kinect"
     if what == "mkv":
         target = tmp_path / "take.mkv"
-        target.write_bytes(b"\x1aE\xdf\xa3 not really")
+        doc = b"\x42\x82\x88matroska"                    # a header that passes the check; the runtime is missing
+        target.write_bytes(b"\x1aE\xdf\xa3" + bytes([0x80 | len(doc)]) + doc + b"\0" * 64)
     with pytest.raises(SourceError, match=r"libk4a.so not found: the Azure Kinect runtime \(libk4a 1.4\) is needed"):
         open_source(target)
 

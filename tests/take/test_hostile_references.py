@@ -173,3 +173,16 @@ def test_a_manifest_pointing_elsewhere_is_refused_in_one_line(place, take, why):
     assert rc == 2 and len(err) == 1 and why in err[0], err
     assert not (place / "out").exists() and not Path("/tmp/elsewhere").exists()
     assert_contained(opened, place)
+
+
+@pytest.mark.parametrize("name, data", [
+    ("cut.bag", b"#ROSBAG V2.0\n" + (0x7FFFFFFF).to_bytes(4, "little") + b"\0\0\0\0"),     # 21 bytes: was SIGSEGV
+    ("ff.bag", b"#ROSBAG V2.0\n" + b"\x10" * 60 + b"\xff" * 4),                          # 77 bytes
+    ("cut.mkv", b"\x1a\x45\xdf\xa3\x01\xff\xff\xff"),
+])
+def test_a_truncated_native_recording_is_one_line(place, name, data):
+    (place / "in" / name).write_bytes(data)
+    rc, err, opened = retarget(place, ["--recording", name, "--target", "target-a", "--out", "../out"])
+    assert rc == 2 and len(err) == 1 and f"{name}: not a readable .{name[-3:]}" in err[0], err
+    assert not (place / "out").exists()
+    assert_contained(opened, place)
