@@ -111,7 +111,7 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
         scene.head_index = find_head(parts, scene.up if (up is not None or is_gltf) else _up_of(parts), points)
         how["head"] = "by the points" if points is not None and len(parts) > 1 else "found"
     if up is None or forward is None:
-        g_up, g_fwd = ("+Y", "+Z") if is_gltf else guess_axes(scene.head.V)
+        g_up, g_fwd = ("+Y", scene.extra.get("forward", "+Z")) if is_gltf else guess_axes(scene.head.V)
         if up is None:
             scene.up = g_up
         if forward is None:

@@ -31,7 +31,6 @@ __all__ = ["read_gltf", "read_container", "Accessors", "READERS"]
 _COMPONENT = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 _NORMALIZE = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-_UNSUPPORTED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_mesh_quantization")
 
 
 def read_container(data, name):
@@ -286,12 +285,17 @@ def read_gltf(path, name):
     """Scene of a .gltf / .glb file (see the module docstring)."""
     data = read_mesh_bytes(path, name)
     doc, binary = read_container(data, name)
-    required = [e for e in doc.get("extensionsRequired") or [] if e in _UNSUPPORTED]
-    if required:
-        raise MeshError(f"{name}: uses {required[0]}, which o3dface does not read; export it without "
-                        "mesh compression")
+    from .gltf_ext import check_required, undo_extensions, vrm_expressions
+
+    if not isinstance(doc.get("extensionsRequired") or [], list):
+        raise MeshError(f"{name}: 'extensionsRequired' must be a list")
+    check_required(doc, name)
     gltf = _parse(doc, name)
     buffers = _buffers(gltf, binary, path, name)
+    n_buffers = len(buffers)
+    doc, buffers = undo_extensions(doc, buffers, name)
+    if len(buffers) != n_buffers:                 # Draco decoded: read the document it became
+        gltf = _parse(doc, name)
     acc = Accessors(gltf, buffers, name)
     _validate(doc, acc, name)
     world, parent = _world_matrices(gltf, name)
@@ -314,7 +318,11 @@ def read_gltf(path, name):
         seen[p.name] = k + 1
         if k:
             p.name = f"{p.name}.{k}"
+    ext = doc.get("extensions") if isinstance(doc.get("extensions"), dict) else {}
+    vrm = "1.0" if "VRMC_vrm" in ext else "0.x" if "VRM" in ext else None
     return Scene(str(path), "gltf", parts, extra={"document": doc, "buffers": buffers, "binary": binary,
+                                                  "vrm": vrm, "expressions": vrm_expressions(doc),
+                                                  "forward": "-Z" if vrm == "0.x" else "+Z",   # VRM 0.x looks down -Z
                                                   "base": os.path.dirname(os.path.realpath(path)),
                                                   "accessors": acc})
 
@@ -500,4 +508,4 @@ def _part(gltf, acc, world, ni, node, mesh, name):
                         "local_V": V, "skinned": node.skin is not None})
 
 
-READERS = {".gltf": read_gltf, ".glb": read_gltf}
+READERS = {".gltf": read_gltf, ".glb": read_gltf, ".vrm": read_gltf}     # a VRM is a glb

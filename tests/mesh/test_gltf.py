@@ -51,10 +51,11 @@ def test_glb_chunk_lengths_and_accessor_bounds_are_checked(tmp_path):
         load_scene(p)
 
 
-def test_compressed_meshes_are_refused_by_name(tmp_path):
+def test_meshopt_compressed_meshes_are_refused_by_name_with_the_command(tmp_path):
     p = tmp_path / "d.gltf"
-    p.write_text(json.dumps({"asset": {"version": "2.0"}, "extensionsRequired": ["KHR_draco_mesh_compression"]}))
-    with pytest.raises(MeshError, match="uses KHR_draco_mesh_compression, which o3dface does not read"):
+    p.write_text(json.dumps({"asset": {"version": "2.0"}, "extensionsRequired": ["EXT_meshopt_compression"]}))
+    with pytest.raises(MeshError, match=r"uses EXT_meshopt_compression, which o3dface cannot read \(no meshopt "
+                                        r"decoder is installed\); remove it with `npx @gltf-transform/cli cp "):
         load_scene(p)
 
 
