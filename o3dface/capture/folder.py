@@ -56,6 +56,15 @@ def read_intrinsic_json(path):
         raise SourceError(f"{path}: width and height must be whole numbers from 1 to {MAX_SIDE}, got {w} x {h}")
     if not (K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] == 1):
         raise SourceError(f"{path}: intrinsic_matrix has no positive focal lengths")
+    side = max(w, h)
+    if not (side / 100 <= K[0, 0] <= side * 100 and side / 100 <= K[1, 1] <= side * 100):
+        raise SourceError(f"{path}: focal lengths {K[0, 0]:.4g}, {K[1, 1]:.4g} px are not a camera's for a {w} x {h} "
+                          f"image (expected {side / 100:g} to {side * 100:g} px: a field of view from about 1 to "
+                          "179 degrees)")
+    if not (-side <= K[0, 2] <= 2 * side and -side <= K[1, 2] <= 2 * side) or K[0, 1] != 0 or \
+            np.any(K[2, :2] != 0) or K[1, 0] != 0:
+        raise SourceError(f"{path}: intrinsic_matrix is not a pinhole camera's (principal point "
+                          f"{K[0, 2]:.4g}, {K[1, 2]:.4g} for a {w} x {h} image, no skew)")
     return K, (w, h), {k: v for k, v in doc.items() if k not in ("intrinsic_matrix", "width", "height")}
 
 

@@ -121,3 +121,16 @@ def test_bad_fps_or_depth_scale_in_the_intrinsic_json_is_one_clear_error(tmp_pat
     (tmp_path / "intrinsic.json").write_text(json.dumps(doc))
     with pytest.raises(SourceError, match=f"intrinsic.json: {key} must be a positive number, got {value!r}$"):
         open_source(tmp_path)
+
+
+@pytest.mark.parametrize("fx, cx, why", [
+    (1e-300, 160, "focal lengths 1e-300, 500 px are not a camera's for a 320 x 240 image (expected 3.2 to 32000 px"),
+    (1e9, 160, "focal lengths 1e+09, 500 px are not a camera's"),
+    (500, 1e12, "is not a pinhole camera's (principal point 1e+12, 120 for a 320 x 240 image"),
+])
+def test_intrinsics_outside_physical_ranges_are_one_error(tmp_path, fx, cx, why):
+    m = [fx, 0, 0, 0, 500, 0, cx, 120, 1]                     # column-major, as Open3D writes it
+    (tmp_path / "i.json").write_text(json.dumps({"width": 320, "height": 240, "intrinsic_matrix": m}))
+    with pytest.raises(SourceError) as e:
+        read_intrinsic_json(tmp_path / "i.json")
+    assert why in str(e.value)
