@@ -157,11 +157,11 @@ def correspondences_for_take(V, F, name, out, have=None, dense=False):
     if have is not None:
         c = replace(have, dense=c.dense, meta={**have.meta, "dense_made_by": "o3dface fit"})
         return c, path, (f"{name}: its correspondence file has no dense list: fitted {len(c.dense)} dense points "
-                         f"in {secs:.1f} s, saved to {path}")
+                         f"in {secs:.1f} s, saved to {path} when the take finishes")
     if not c.complete:
         raise CorrespondenceError(f"{name}: the automatic fit placed only {c.n_picked} of {len(c)} control points "
                                   f"(unplaced: {', '.join(c.meta['unplaced'])}); saved nothing: pick them in "
                                   "`o3dface app` (or run `o3dface fit --out` and complete the file), then pass "
                                   "it with --correspondences")
     return c, path, (f"{name}: no correspondence file: fitted automatically in {secs:.1f} s (38 / 38 points, "
-                     f"score {r.score:.2f}), saved to {path}")
+                     f"score {r.score:.2f}), saved to {path} when the take finishes")

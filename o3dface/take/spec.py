@@ -213,6 +213,25 @@ def prepare(spec):
     if spec.soft is not None and (isinstance(spec.soft, bool) or not isinstance(spec.soft, (int, float))
                                   or not spec.soft >= 0):
         _fail(f"soft must be a number >= 0 (--soft), got {spec.soft!r}")
+    src = open_recording(spec.recording)          # the cheap checks first: the fit comes after them
+    try:
+        if _known_empty(src):
+            _fail(f"recording {spec.recording}: has no frames; nothing written")
+        targets, rigs = _targets_and_rigs(spec)
+    except BaseException:
+        src.close()
+        raise
+    return formats, targets, rigs, src
+
+
+def _known_empty(src):
+    try:
+        return len(src) == 0
+    except TypeError:                  # a length the source does not know (a live camera)
+        return False
+
+
+def _targets_and_rigs(spec):
     targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
@@ -223,8 +242,7 @@ def prepare(spec):
 
     Vs, _ = canonical_mesh()
     rigs = [_rig(t, Vs, spec.method, _with_unit(spec.options, t), spec.controls, spec.soft) for t in targets]
-    src = open_recording(spec.recording)
-    return formats, targets, rigs, src
+    return targets, rigs
 
 
 def save_fitted(targets):

@@ -73,3 +73,13 @@ def test_soft_is_checked_and_reaches_the_rig(tmp_path, capsys):
     _, _, rigs, src = take_spec.prepare(s)
     src.close()
     assert rigs[0].soft == 2.0 and rigs[0]._smooth.shape == (468, 468)
+
+
+def test_a_run_that_tracks_nothing_leaves_no_fit_behind(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=3, bad=(0, 1, 2))
+    t = load_target("target-b")
+    head = save_mesh(tmp_path / "newhead.ply", t.V / 10.0, t.F)
+    out = tmp_path / "out"
+    rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--quiet"], capsys)
+    assert rc == 2 and "no frame could be read" in err and "when the take finishes" in err
+    assert not out.exists()                   # not even newhead/newhead.correspondences.json (issue 21)
