@@ -101,6 +101,8 @@ def undo_extensions(doc, buffers, name):
             acc.pop("sparse", None)
             if a.dtype == np.float32:
                 acc.pop("normalized", None)       # Draco hands back dequantised floats
+            if len(a) and ("min" in acc or "max" in acc or key == "POSITION"):   # bounds of the decoded data
+                acc["min"], acc["max"] = a.min(axis=0).tolist(), a.max(axis=0).tolist()
         faces = np.asarray(mesh.faces, np.uint32).reshape(-1)
         if isinstance(prim.get("indices"), int) and 0 <= prim["indices"] < len(accessors):
             accessors[prim["indices"]].update({"bufferView": add(faces), "byteOffset": 0, "componentType": 5125,

@@ -144,3 +144,34 @@ def test_vrm_loads_with_its_expressions_as_named_morph_targets(tmp_path, version
     s = load_scene(_vrm(tmp_path, version))
     assert np.allclose(s.head.V, V) and s.extra["vrm"] == version and s.forward == forward
     assert s.extra["expressions"] == expressions == vrm_expressions(s.extra["document"])
+
+
+def _validate(path):
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    if shutil.which("node") is None or not (root / "tests" / "node" / "node_modules" / "gltf-validator").is_dir():
+        pytest.skip("Node and tests/node's gltf-validator are needed (cd tests/node && npm ci)")
+    r = subprocess.run(["node", str(root / "tests" / "node" / "validate_gltf.js"), str(path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+@pytest.mark.parametrize("make", ["draco", "vrm"])
+def test_a_decoded_asset_exports_a_valid_glb(tmp_path, make):
+    from o3dface.export.scene_glb import write_scene_glb
+
+    if make == "draco":
+        pytest.importorskip("DracoPy")
+        test_draco_meshes_are_decoded(tmp_path)
+        p = tmp_path / "d.glb"
+    else:
+        p = _vrm(tmp_path, "1.0")
+    s = load_scene(p)
+    frames = np.stack([s.head.V, s.head.V + [0, 0, 0.01]])
+    write_scene_glb(tmp_path / "out.glb", s, {s.head_index: lambda: iter([frames])}, np.arange(2) / 30.0)
+    report = _validate(tmp_path / "out.glb")
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"][:5]
