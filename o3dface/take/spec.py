@@ -142,16 +142,12 @@ def load_target_spec(spec, out=None, controls="38"):
 def _picked_positions(path):
     """(k, 3) target positions saved in a correspondence file, or None (the file's own problems
     are reported when it is loaded against the head part)."""
-    import json
-    import os
+    from ..safeio import load_json
 
     try:
-        if os.path.getsize(path) > (16 << 20):
-            return None
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
+        doc = load_json(path, max_bytes=16 << 20, what="correspondence file")     # bounded, regular files only
         P = np.array([p["target_position"] for p in doc.get("points", []) if p.get("target_position")], np.float64)
-    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+    except (ValueError, TypeError, KeyError, AttributeError):
         return None
     return P if P.ndim == 2 and P.shape[1:] == (3,) and len(P) and np.isfinite(P).all() else None
 
