@@ -63,8 +63,9 @@ def _read(path, name):
         return READERS[ending](path, name)
     except MeshError:
         raise
-    except (TypeError, AttributeError, KeyError, IndexError, ValueError, OverflowError, RecursionError,
-            MemoryError) as exc:   # a value of the wrong kind deep in a document: still the file's fault
+    except MemoryError:
+        raise MeshError(f"{name}: out of memory reading it ({path.stat().st_size / 2**20:.1f} MB)") from None
+    except (TypeError, AttributeError, KeyError, IndexError, ValueError, OverflowError, RecursionError) as exc:   # a value of the wrong kind deep in a document: still the file's fault
         raise MeshError(f"{name}: malformed {ending[1:].upper()} file ({type(exc).__name__}: {exc})") from None
 
 
@@ -84,6 +85,11 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
     for p in scene.parts:
         if len(p.F) == 0:
             continue
+        p.name = clean_name(p.name, "mesh")
+        if p.material is not None:
+            p.material = clean_name(p.material, "material")
+        if p.source.get("materials"):
+            p.source["materials"] = [None if m is None else clean_name(m, "material") for m in p.source["materials"]]
         p.V, p.F = check_mesh(p.V, p.F, f"{name} part {p.name!r}")
         parts.append(p)
     if not parts:
@@ -105,7 +111,7 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
         scene.head_index = find_head(parts, scene.up if (up is not None or is_gltf) else _up_of(parts), points)
         how["head"] = "by the points" if points is not None and len(parts) > 1 else "found"
     if up is None or forward is None:
-        g_up, g_fwd = ("+Y", "+Z") if is_gltf else guess_axes(scene.head.V)
+        g_up, g_fwd = ("+Y", scene.extra.get("forward", "+Z")) if is_gltf else guess_axes(scene.head.V)
         if up is None:
             scene.up = g_up
         if forward is None:
@@ -121,6 +127,17 @@ def load_scene(path, part=None, unit=None, up=None, forward=None, points=None, n
         scene.unit, how["unit"] = float(guess_unit(scene.head.V)), "guessed"
     scene.how = how
     return scene
+
+
+def clean_name(text, default):
+    """A part or material name as the writers can put it in a line of text (an OBJ `o` /
+    `usemtl`, a USD prim, a glTF name): control characters (NUL, newlines) and lone
+    surrogates become '_', at most 200 characters; `default` when nothing is left."""
+    import re
+
+    s = str(text).encode("utf-8", "replace").decode("utf-8")
+    s = re.sub(r"[\x00-\x1f\x7f]", "_", s).strip()[:200]
+    return s or default
 
 
 def _up_of(parts):

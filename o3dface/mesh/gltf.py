@@ -15,8 +15,8 @@ space (where morph targets live).
 
 from __future__ import annotations
 
-import base64
 import json
+import os
 import struct
 import warnings
 from pathlib import Path
@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .core import MeshError, read_mesh_bytes
+from .gltf_check import validate_document
 from .scene import Part, Scene
 
 __all__ = ["read_gltf", "read_container", "Accessors", "READERS"]
@@ -31,7 +32,6 @@ __all__ = ["read_gltf", "read_container", "Accessors", "READERS"]
 _COMPONENT = {5120: "i1", 5121: "u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
 _NORMALIZE = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-_UNSUPPORTED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_mesh_quantization")
 
 
 def read_container(data, name):
@@ -81,26 +81,22 @@ def _parse(doc, name):
         raise MeshError(f"{name}: not a glTF document pygltflib can read ({type(exc).__name__})") from None
 
 
-def _buffers(gltf, binary, base, name):
+def _buffers(gltf, binary, path, name):
+    from ..resolve import RefusedReference, Resolver
+
     out = []
+    resolver = Resolver(path, uri=True)
     for i, b in enumerate(gltf.buffers or []):
         uri = b.uri
         if uri is None:
             if binary is None:
                 raise MeshError(f"{name}: buffer {i} has no uri and the file has no BIN chunk")
             data = binary
-        elif isinstance(uri, str) and uri.startswith("data:"):
-            try:
-                data = base64.b64decode(uri.split(",", 1)[1], validate=False)
-            except (ValueError, IndexError):
-                raise MeshError(f"{name}: buffer {i}'s data URI does not decode") from None
         else:
-            p = Path(base) / str(uri)
             try:
-                data = read_mesh_bytes(p)
-            except MeshError as exc:
-                raise MeshError(f"{name}: buffer {i}'s file {uri!r} cannot be read next to the glTF "
-                                f"({str(exc).split(': ', 1)[-1]})") from None
+                data = resolver.read(uri, "buffer")
+            except RefusedReference as exc:
+                raise MeshError(f"{name}: buffer {i} ({exc.ref!r:.60}) is refused: {exc.why}") from None
         if not isinstance(b.byteLength, int) or b.byteLength > len(data):
             raise MeshError(f"{name}: buffer {i} claims {b.byteLength} bytes, holds {len(data)}")
         out.append(data)
@@ -290,13 +286,19 @@ def read_gltf(path, name):
     """Scene of a .gltf / .glb file (see the module docstring)."""
     data = read_mesh_bytes(path, name)
     doc, binary = read_container(data, name)
-    required = [e for e in doc.get("extensionsRequired") or [] if e in _UNSUPPORTED]
-    if required:
-        raise MeshError(f"{name}: uses {required[0]}, which o3dface does not read; export it without "
-                        "mesh compression")
+    from .gltf_ext import check_required, undo_extensions, vrm_expressions
+
+    if not isinstance(doc.get("extensionsRequired") or [], list):
+        raise MeshError(f"{name}: 'extensionsRequired' must be a list")
+    check_required(doc, name)
     gltf = _parse(doc, name)
-    buffers = _buffers(gltf, binary, Path(path).parent, name)
+    buffers = _buffers(gltf, binary, path, name)
+    n_buffers = len(buffers)
+    doc, buffers = undo_extensions(doc, buffers, name)
+    if len(buffers) != n_buffers:                 # Draco decoded: read the document it became
+        gltf = _parse(doc, name)
     acc = Accessors(gltf, buffers, name)
+    validate_document(doc, acc, name)
     world, parent = _world_matrices(gltf, name)
     meshes = gltf.meshes or []
     parts = []
@@ -317,8 +319,13 @@ def read_gltf(path, name):
         seen[p.name] = k + 1
         if k:
             p.name = f"{p.name}.{k}"
+    ext = doc.get("extensions") if isinstance(doc.get("extensions"), dict) else {}
+    vrm = "1.0" if "VRMC_vrm" in ext else "0.x" if "VRM" in ext else None
     return Scene(str(path), "gltf", parts, extra={"document": doc, "buffers": buffers, "binary": binary,
-                                                  "base": str(Path(path).parent), "accessors": acc})
+                                                  "vrm": vrm, "expressions": vrm_expressions(doc),
+                                                  "forward": "-Z" if vrm == "0.x" else "+Z",   # VRM 0.x looks down -Z
+                                                  "base": os.path.dirname(os.path.realpath(path)),
+                                                  "accessors": acc})
 
 
 def _part(gltf, acc, world, ni, node, mesh, name):
@@ -409,4 +416,4 @@ def _part(gltf, acc, world, ni, node, mesh, name):
                         "face_material": np.concatenate(fmat)})      # (m,) glTF material index, -1: none
 
 
-READERS = {".gltf": read_gltf, ".glb": read_gltf}
+READERS = {".gltf": read_gltf, ".glb": read_gltf, ".vrm": read_gltf}     # a VRM is a glb

@@ -25,17 +25,32 @@ def _index(tok, count, lineno, name, what):
     return i - 1 if i > 0 else count + i
 
 
-def _lines(fh):
-    """(line number, tokens) with backslash continuations joined and comments dropped."""
-    held, start = "", 0
+MAX_LINE = 1 << 20     # characters in one logical line (continuations joined): longer is refused
+
+
+def _lines(fh, name):
+    """(line number, tokens) with backslash continuations joined and comments dropped; linear
+    in the file's size (pieces gathered in a list), MeshError past MAX_LINE characters."""
+    held, size, start = [], 0, 0
     for lineno, line in enumerate(fh, 1):
+        if len(line) > MAX_LINE:
+            raise MeshError(f"{name}: malformed OBJ at line {lineno}: a line longer than {MAX_LINE} characters")
         line = line.split("#", 1)[0].rstrip()
         if line.endswith("\\"):
-            held, start = held + line[:-1] + " ", start or lineno
+            held.append(line[:-1])
+            size += len(line)
+            start = start or lineno
+            if size > MAX_LINE:
+                raise MeshError(f"{name}: malformed OBJ at line {start}: a logical line (joined by '\\') longer "
+                                f"than {MAX_LINE} characters")
             continue
-        toks = (held + line).split()
+        if held:
+            held.append(line)
+            toks = " ".join(held).split()
+        else:
+            toks = line.split()
         yield (start or lineno), toks
-        held, start = "", 0
+        held, size, start = [], 0, 0
 
 
 def read_obj(path, name):
@@ -47,7 +62,7 @@ def read_obj(path, name):
     lineno = 0
     try:
         with open(path, encoding="utf-8", errors="replace") as fh:
-            for lineno, toks in _lines(fh):
+            for lineno, toks in _lines(fh, name):
                 if not toks:
                     continue
                 key = toks[0]
@@ -150,7 +165,50 @@ def read_obj(path, name):
         parts.append(part)
     if len(parts) > 1 and parts[0].name == "mesh":
         parts[0].name = "default"
-    return Scene(str(path), "obj", parts, extra={"mtllib": mtllib})
+    return Scene(str(path), "obj", parts, extra={"mtllib": mtllib, "materials": read_materials(path, mtllib)})
+
+
+_KEEP = ("Ka", "Kd", "Ks", "Ke", "Ns", "Ni", "d", "Tr", "Tf", "illum")   # mtl lines of numbers only
+
+
+def read_materials(path, mtllib):
+    """{material name: {"Kd": (3,) float64 in [0, 1], "texture": Path or None, "lines": [str]}} of
+    an OBJ's material libraries, each read through o3dface.resolve (beside the OBJ, at most
+    1 MB; its `map_Kd`, named from the OBJ's folder as before, checked the same way); a refused library or texture is skipped with one
+    warning line. "lines" keeps the numeric lines (Ka, Ks, Ns, d, illum ...) for writers."""
+    from ..resolve import Resolver
+
+    out = {}
+    r = Resolver(path)
+    for lib in mtllib:
+        data = r.read_or_skip(lib, "material")
+        if data is None:
+            continue
+        cur = None
+        for ln in data.decode("utf-8", "replace").splitlines():
+            t = ln.split("#", 1)[0].split()
+            if not t:
+                continue
+            if t[0] == "newmtl" and len(t) > 1:
+                cur = " ".join(t[1:])
+                out[cur] = {"Kd": np.array([0.8, 0.62, 0.52]), "texture": None, "lines": []}
+            elif cur and t[0] == "Kd" and len(t) >= 4:
+                try:
+                    kd = np.array([float(x) for x in t[1:4]])
+                except ValueError:
+                    continue
+                if np.isfinite(kd).all():
+                    out[cur]["Kd"] = np.clip(kd, 0, 1)
+            elif cur and t[0] == "map_Kd" and len(t) > 1:
+                out[cur]["texture"] = r.path_or_skip(t[-1], "texture")
+            elif cur and t[0] in _KEEP and len(t) <= 5:
+                try:
+                    vals = [float(x) for x in t[1:]]
+                except ValueError:
+                    continue
+                if all(np.isfinite(vals)):
+                    out[cur]["lines"].append(" ".join([t[0]] + [f"{v:g}" for v in vals]))
+    return out
 
 
 READERS = {".obj": read_obj}

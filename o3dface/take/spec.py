@@ -56,11 +56,14 @@ class TakeSpec:
     face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
                                    # video file, largest for the rest
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
+    allow_roots: tuple = ()        # folders references inside the inputs may also reach (--allow-root)
+    force: bool = False            # overwrite a finished take (its run.json) in `out` (--force)
 
     def to_dict(self):
         d = dict(self.__dict__)
         d["targets"] = [dict(t.__dict__) for t in self.targets]
         d["formats"] = list(self.formats)
+        d["allow_roots"] = [str(r) for r in self.allow_roots]
         return d
 
 
@@ -114,7 +117,9 @@ def load_target_spec(spec, out=None, controls="38"):
 
         print(message, file=sys.stderr, flush=True)
     axes_from_face(t, c)               # the face's own forward / up win over the guess
-    return LoadedTarget(t.name, t.V, t.F, c, t.regions, spec.target, t.scene, fitted=fitted and str(fitted),
+    from ..atomic import safe_name
+
+    return LoadedTarget(safe_name(t.name, "target"), t.V, t.F, c, t.regions, spec.target, t.scene, fitted=fitted and str(fitted),
                         target=t)
 
 
@@ -171,6 +176,25 @@ def prepare(spec):
     if spec.soft is not None and (isinstance(spec.soft, bool) or not isinstance(spec.soft, (int, float))
                                   or not spec.soft >= 0):
         _fail(f"soft must be a number >= 0 (--soft), got {spec.soft!r}")
+    src = open_recording(spec.recording)          # the cheap checks first: the fit comes after them
+    try:
+        if _known_empty(src):
+            _fail(f"recording {spec.recording}: has no frames; nothing written")
+        targets, rigs = _targets_and_rigs(spec)
+    except BaseException:
+        src.close()
+        raise
+    return formats, targets, rigs, src
+
+
+def _known_empty(src):
+    try:
+        return len(src) == 0
+    except TypeError:                  # a length the source does not know (a live camera)
+        return False
+
+
+def _targets_and_rigs(spec):
     targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
@@ -182,13 +206,17 @@ def prepare(spec):
 
     Vs, _ = canonical_mesh()
     rigs = [_rig(t, Vs, spec.method, deform_options(t.target, spec.options), spec.controls, spec.soft) for t in targets]
-    src = open_recording(spec.recording)
-    from ..target.fitted import save_fitted
+    return targets, rigs
 
-    for t in targets:          # fitted files are written once every input has been checked
+
+def save_fitted(targets):
+    """Write the correspondences the fit made (LoadedTarget.fitted) beside the outputs: called
+    when the take has finished, so a failed run leaves no fit behind to be reused."""
+    from ..target.fitted import save_fitted as write_fitted
+
+    for t in targets:
         if t.fitted:
-            save_fitted(t.fitted, t.correspondences, t.V, t.F)
-    return formats, targets, rigs, src
+            write_fitted(t.fitted, t.correspondences, t.V, t.F)
 
 
 def _rig(t, source_neutral, method, options, controls="38", soft=None):

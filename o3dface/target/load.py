@@ -25,8 +25,6 @@ Errors: `TargetError` (a `o3dface.mesh.MeshError`, so a ValueError) naming the f
 
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,11 +141,10 @@ def load_target(target, correspondences=None, part=None, unit=None, up=None, for
 def picked_positions(path):
     """(k, 3) target positions saved in a correspondence file, or None (the file's own problems
     are reported when it is loaded against the head part)."""
+    from ..safeio import load_json
+
     try:
-        if os.path.getsize(path) > (16 << 20):
-            return None
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
+        doc = load_json(path, max_bytes=16 << 20, what="correspondence file")     # bounded, regular files only
         P = np.array([p["target_position"] for p in doc.get("points", []) if p.get("target_position")], np.float64)
     except (OSError, ValueError, TypeError, KeyError, AttributeError):
         return None

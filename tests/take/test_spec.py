@@ -31,9 +31,13 @@ def test_a_new_target_with_no_correspondence_file_is_fitted_and_runs(tmp_path, c
     peak = int(np.argmax(jaw_amounts(24)[a["frame_index"]]))
     assert (a["frames"][peak, chin] - t.V[chin] / 10.0)[1] < -0.2          # the jaw opens (cm)
     assert np.abs(a["frames"][:10] - t.V / 10.0).max() < 0.01
-    # a second run uses the saved file (the user may have corrected it)
+    # a finished take is not overwritten without --force (issue 21)
     rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
                        "--quiet"], capsys)
+    assert rc == 2 and "holds a finished take (run.json); pass --force" in err
+    # a second run uses the saved file (the user may have corrected it)
+    rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--no-filter",
+                       "--quiet", "--force"], capsys)
     assert rc == 0 and f"newhead: using {saved} (fitted by an earlier run" in err
 
 
@@ -69,3 +73,13 @@ def test_soft_is_checked_and_reaches_the_rig(tmp_path, capsys):
     _, _, rigs, src = take_spec.prepare(s)
     src.close()
     assert rigs[0].soft == 2.0 and rigs[0]._smooth.shape == (468, 468)
+
+
+def test_a_run_that_tracks_nothing_leaves_no_fit_behind(tmp_path, capsys):
+    rec, _ = make_stream(tmp_path / "take.npz", T=3, bad=(0, 1, 2))
+    t = load_target("target-b")
+    head = save_mesh(tmp_path / "newhead.ply", t.V / 10.0, t.F)
+    out = tmp_path / "out"
+    rc, _, err = _run(["--recording", str(rec), "--target", str(head), "--out", str(out), "--quiet"], capsys)
+    assert rc == 2 and "no frame could be read" in err and "when the take finishes" in err
+    assert not out.exists()                   # not even newhead/newhead.correspondences.json (issue 21)
