@@ -13,6 +13,9 @@ Writes four short 640x360 MJPG .avi clips and truth.json beside them:
                    astronaut photograph) alone; cut to shot 3, the performer small (~63 px) in
                    another place on another background (a zoom and position jump);
   other_first.avi  the other person alone first, then the performer joins beside them, larger.
+  stage.avi, turns.avi  real photographs (scikit-image's astronaut, matplotlib's Grace Hopper)
+                   with their mouths opening and closing, cut as a stage recording is, and two
+                   people talking in turns: scripts/people_clips.py (issue 20).
 truth.json holds, per clip and frame, the shot number and where each face was pasted
 (`layers`: who, the sample frame shown, scale, x, y of the pasted frame's top-left corner), so a
 test maps the sample's own landmarks into the clip.
@@ -39,6 +42,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))   # this checkout's o3dface, not an installed one
+sys.path.insert(0, str(ROOT / "scripts"))   # people_clips.py beside this file
 
 W, H = 640, 360
 # the sample's face (landmark box ~186 px, its larger side) -> faces of ~48, 112, 63, 158 px
@@ -142,6 +146,8 @@ def clip_layers(name, T):
 
 def layer_centre(layer):
     """(x, y) pixels: where the pasted face's centre lies in the clip."""
+    if "centre" in layer:
+        return tuple(layer["centre"])
     s = layer["scale"]
     if layer["who"] == "performer":
         return layer["x"] + 322 * s, layer["y"] + 220 * s
@@ -156,11 +162,16 @@ def who_is_at(truth_frame, xy):
 
 CLIPS = ("small", "two", "cut", "other_first")
 BACKGROUNDS = {"small": (1,), "two": (2,), "cut": (3, 4, 5), "other_first": (6,)}
+PEOPLE_CLIPS = ("stage", "turns")          # real photographs, people.py (issue 20)
 
 
 def make_clip(name, frames, other=None):
     """(list of (H, W, 3) uint8 RGB frames, truth list of {shot, layers}) of clip `name`
     from the sample colour frames `frames` (list of (480, 640, 3) uint8 RGB)."""
+    if name in PEOPLE_CLIPS:
+        from people_clips import make_people_clip
+
+        return make_people_clip(name, len(frames), frames)
     other = other_face() if other is None else other
     seeds = BACKGROUNDS[name]
     bgs = {s: background(seed) for s, seed in enumerate(seeds)}
@@ -357,7 +368,7 @@ def main(argv=None):
     frames = sample_colour_frames(args.recording, args.frames)
     other = other_face()
     truth = {}
-    for name in CLIPS:
+    for name in CLIPS + PEOPLE_CLIPS:
         video, t = make_clip(name, frames, other)
         write_video(out / f"{name}.avi", video)
         truth[name] = t
