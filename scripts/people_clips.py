@@ -204,5 +204,5 @@ def choice_results(results, truth, performer):
     seen = [any(L["who"] == performer for L in t["layers"]) for t in truth]
     on = [r.ok and who(t, r.landmarks_px) == performer for r, t in zip(results, truth)]
     wrong = [r.ok and who(t, r.landmarks_px) != performer for r, t in zip(results, truth)]
-    return {"performer": performer, "performer_frames": int(sum(seen)), "retargeted": int(sum(o and s for o, s in zip(on, seen))),
-            "wrong_person_frames": int(sum(wrong))}
+    return {"performer": performer, "performer_frames": int(sum(seen)),
+            "retargeted": int(sum(o and s for o, s in zip(on, seen))), "wrong_person_frames": int(sum(wrong))}

@@ -40,3 +40,15 @@ def clips(videos, short_recording):
     frames = videos.sample_colour_frames(short_recording)
     other = videos.other_face()
     return {name: videos.make_clip(name, frames, other) for name in videos.CLIPS}
+
+
+# -- issue 20: real photographs talking, cut together (scripts/people_clips.py) ------------------
+PEOPLE_FRAMES = 90
+
+
+@pytest.fixture(scope="session")
+def people_clips(videos, short_recording):
+    """The stage and turns clips of scripts/people_clips.py, 90 frames each: {name: (frames, truth)}."""
+    pytest.importorskip("matplotlib")  # Grace Hopper's photograph is matplotlib's sample
+    frames = videos.sample_colour_frames(short_recording)
+    return {name: videos.make_clip(name, frames[:1] * PEOPLE_FRAMES) for name in videos.PEOPLE_CLIPS}

@@ -7,7 +7,7 @@
     r = tr.process(frame)          # TrackResult: ok, reason, landmarks_px, points, pose, head,
                                    # displacement (head - neutral), view_cos, face_px, shot, flags, ms
     tr.select_face(point=(x, y))   # several faces: the one under a click (or face=N, 'largest',
-                                   # identity=faces.find_performer(tr, frames))
+                                   # identity=people.find_performer(tr, frames))
 
 With depth, a landmark on a surface seen at a slant (jaw, temples, brow ends) is unreliable
 along its viewing ray: it weighs cos^2(view angle) in the head-pose fit and its along-ray

@@ -11,6 +11,9 @@
 - `frame_signature` / `cut_distance`: a hue-saturation histogram of a thumbnail of the frame;
   a shot cut changes it (Bhattacharyya distance), a moving face in one shot hardly does.
 
+Who the performer of a clip is (the people in it, their screen time, frontality and mouth
+motion) is o3dface.tracking.people's.
+
 Pure functions over arrays, plus the small picklable Identity (the tracker's checkpoint keeps it).
 """
 
@@ -21,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["find_performer", "find_performer_in", "candidates", "parse_choice", "choose_face", "continues", "same_place", "find_faces",
+__all__ = ["candidates", "parse_choice", "choose_face", "continues", "same_place", "find_faces",
            "tile_origins", "face_px", "shape_distance", "appearance", "Identity", "frame_signature",
            "cut_distance", "TILE_PX"]
 
@@ -103,9 +106,9 @@ def face_px(landmarks_px):
 def _shape_ids():
     """Landmarks of the identity shape: all but the lips, mouth and lower jaw (canonical y
     below the nose's base, within 55 mm of the midline), which an expression moves most."""
-    from o3dface.tracking.tracker import canonical_mesh
+    from o3dface.tracking.models import canonical_face
 
-    V, _ = canonical_mesh()
+    V, _ = canonical_face()
     ids = np.nonzero((V[:, 1] > V[2, 1]) | (np.abs(V[:, 0]) > 55))[0]
     ids.setflags(write=False)
     return ids
@@ -267,44 +270,3 @@ def frame_signature(rgb):
 def cut_distance(a, b):
     """Bhattacharyya distance in [0, 1] between two frame signatures (0 = the same colours)."""
     return float(np.sqrt(max(0.0, 1.0 - np.sqrt(np.asarray(a, np.float64) * np.asarray(b, np.float64)).sum())))
-
-
-def find_performer(tracker, frames, every=5):
-    """The performer of a video: the person whose face is seen largest for longest.
-
-    tracker : a FaceTracker (its models find the faces).  frames : iterable of (H, W, 3) uint8
-    RGB (a video's frames; every `every`-th is looked at). Faces are grouped by Identity
-    distance; each group scores the sum of its faces' sizes (px) over the frames seen, so a
-    person who appears first, briefly or small does not become the performer. Returns the
-    best group's Identity (for tracker.select_face(identity=...)), or None (no face at all).
-    """
-    groups = []  # [Identity, score]
-    for i, rgb in enumerate(frames):
-        if i % every:
-            continue
-        for _, lm in tracker._candidates(rgb, tiles=True):
-            a = appearance(rgb, lm)
-            d = [g[0].distance(lm, a) for g in groups]
-            if d and min(d) < Identity.MATCH:
-                groups[int(np.argmin(d))][1] += face_px(lm)
-            else:
-                groups.append([Identity.of(rgb, lm, i), face_px(lm)])
-    return max(groups, key=lambda g: g[1])[0] if groups else None
-
-
-def find_performer_in(tracker, recording, every=5):
-    """find_performer over the colour frames of a recording (path or source name; opened
-    once more, read through). None when it has no colour frames or no face. ValueError for a
-    live source (a camera cannot be looked through first)."""
-    from o3dface.capture import open_source
-
-    src = open_source(recording)
-    try:
-        try:
-            len(src)
-        except TypeError:
-            raise ValueError(f"{recording}: a live source cannot be scanned for its performer first "
-                             "(choose the face with largest or N instead of auto)") from None
-        return find_performer(tracker, (f.color for f in src if f.color is not None), every)
-    finally:
-        src.close()

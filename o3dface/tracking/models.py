@@ -13,16 +13,35 @@ Thread role: a model object is not shared between threads; each FaceTracker owns
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 
 import numpy as np
 
-__all__ = ["Roi", "FaceDetector", "FaceLandmarker", "model_path"]
+__all__ = ["Roi", "FaceDetector", "FaceLandmarker", "model_path", "canonical_face"]
 
 
 def model_path(name):
     """Path of a shipped MediaPipe file (o3dface/data/mediapipe/<name>)."""
     return resources.files("o3dface").joinpath("data", "mediapipe", name)
+
+
+@lru_cache(maxsize=None)
+def canonical_face():
+    """MediaPipe's canonical face model (read-only arrays): V (468, 3) float64 mm, F (898, 3)
+    int64. tracker.canonical_mesh gives copies; faces and tracker both read it here."""
+    V, F = [], []
+    for line in model_path("canonical_face_model.obj").read_text().splitlines():
+        if line.startswith("v "):
+            V.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
+    V = np.array(V, np.float64) * 10.0  # cm -> mm
+    F = np.array(F, np.int64)
+    V.setflags(write=False)
+    F.setflags(write=False)
+    return V, F
+
 
 
 def _load_net(name):

@@ -24,6 +24,7 @@ Thread role: a scan runs in one thread with its own FaceTracker (the app's worke
 
 from __future__ import annotations
 
+import copy
 import re
 from dataclasses import dataclass, field
 
@@ -31,7 +32,7 @@ import numpy as np
 
 from o3dface.tracking.faces import Identity, appearance, cut_distance, face_px, frame_signature
 
-__all__ = ["Person", "scan", "people_in", "choose", "frontality", "mouth_gap", "contact_sheet",
+__all__ = ["Person", "scan", "find_performer", "people_in", "choose", "frontality", "mouth_gap", "contact_sheet",
            "parse_person", "TALK"]
 
 TALK = 0.01
@@ -72,6 +73,7 @@ class Person:
     score: float
     face_px: float
     thumb: np.ndarray = field(repr=False)
+    sizes: list = field(default_factory=list, repr=False)
 
     def summary(self):
         """Plain dict (JSON-ready) without the identity and thumbnail."""
@@ -153,11 +155,17 @@ def scan(tracker, frames, every=5, fps=30.0, cut_threshold=0.3):
         talk = _talk(g.samples)
         score = seconds * frontal * talk / (talk + TALK)
         people.append(Person("", g.ref, idx, sorted({s[1] for s in g.samples}), seconds, frontal, talk, score,
-                             float(np.median([s[4] for s in g.samples])), g.thumb))
+                             float(np.median([s[4] for s in g.samples])), g.thumb, [s[4] for s in g.samples]))
     people.sort(key=lambda p: (-p.score, -p.seconds, p.frames[0]))
     for n, p in enumerate(people, 1):
         p.id = f"P{n}"
     return people
+
+
+def find_performer(tracker, frames, every=5, fps=30.0):
+    """The performer's Identity (P1 of `scan`), or None when the frames show no face."""
+    people = scan(tracker, frames, every, fps)
+    return choose(people) if people else None
 
 
 def people_in(recording, every=5, tracker=None, seconds=None):
@@ -203,8 +211,8 @@ def parse_person(text):
 
 
 def choose(people, face="auto"):
-    """The Identity to follow: face 'auto' (or None) P1; an id 'Pn'. ValueError naming the
-    people found when there is no such person (or none at all)."""
+    """The Identity to follow (a copy): face 'auto' (or None) P1; an id 'Pn'. ValueError
+    naming the people found when there is no such person (or none at all)."""
     if not people:
         raise ValueError("no face was found in the clip: nobody to follow")
     n = 1 if face in (None, "auto") else parse_person(face)
@@ -212,7 +220,7 @@ def choose(people, face="auto"):
         raise ValueError(f"a person is chosen by an id P1, P2, ... (o3dface faces lists them), not {face!r}")
     if n > len(people):
         raise ValueError(f"no person {face}: the clip has {', '.join(p.id for p in people)} (o3dface faces lists them)")
-    ident = people[n - 1].identity
+    ident = copy.deepcopy(people[n - 1].identity)
     ident.seen = -(10 ** 9)      # not 'recent': the tracker checks identity from its first frame
     return ident
 

@@ -9,34 +9,20 @@ from __future__ import annotations
 import copy
 import re
 import time
-from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
 from o3dface.tracking import faces, geometry
 from o3dface.tracking.filters import OneEuroFilter
+from o3dface.tracking.models import canonical_face as _canonical
 from o3dface.tracking.models import model_path
+from o3dface.tracking.result import TrackResult, _check_rgb
 
 __all__ = ["FaceTracker", "TrackResult", "canonical_mesh", "procrustes_weights", "pose_weights",
            "STABLE_LANDMARKS", "NUM_LANDMARKS"]
 
 NUM_LANDMARKS = 468
-
-
-@lru_cache(maxsize=None)
-def _canonical():
-    V, F = [], []
-    for line in model_path("canonical_face_model.obj").read_text().splitlines():
-        if line.startswith("v "):
-            V.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith("f "):
-            F.append([int(tok.split("/")[0]) - 1 for tok in line.split()[1:4]])
-    V = np.array(V, np.float64) * 10.0  # cm -> mm
-    F = np.array(F, np.int64)
-    V.setflags(write=False)
-    F.setflags(write=False)
-    return V, F
 
 
 @lru_cache(maxsize=None)
@@ -85,58 +71,6 @@ def pose_weights():
     s = np.zeros(NUM_LANDMARKS)
     s[list(STABLE_LANDMARKS)] = 1.0
     return (2.0 / 3.0) * s / s.sum() + (1.0 / 3.0) * w / w.sum()
-
-
-@dataclass
-class TrackResult:
-    """What the tracker made of one frame.
-
-    ok : whether a face was tracked; reason : why not ('no face', 'bad frame', ...) or None.
-    landmarks_px : (468, 3) float64 pixels (x, y, relative z), or None.
-    points : (468, 3) float64 camera-space mm (x right, y down, z away), or None: the lifted
-        landmarks; with the filter on, the filtered head points put back in the camera
-        (head @ R.T + t, pose = [R t]).
-    pose : (4, 4) float64 camera_from_head, or None.
-    head : (468, 3) float64 head-space mm (the source tracking mesh this frame), or None.
-    displacement : (468, 3) float64 mm, head - neutral; None until a neutral exists.
-    depth_source : 'depth' (sensor depth), 'model' (relative z, no depth), 'landmarks' (stream).
-    measured : (468,) bool, landmarks whose depth came from the depth image.
-    view_cos : (468,) float64 |cos| of the angle between the face's normal at each landmark
-        and its viewing ray (1 facing the camera, ~0 on the silhouette), or None (no depth).
-    face_px : the tracked face's size in the image (px, the larger side of its landmark box;
-        0 without one).  shot : the shot number (0, +1 at each cut the tracker saw).
-    flags : 'cut' (the colours changed: a new shot), 'jump' (the landmarks jumped: detected
-        again), 'found' (the performer, after a cut or a loss), 'small face' (under 64 px),
-        'others N' (N other faces left alone, on frames that detect), 'shot neutral'.
-    ms : {stage: milliseconds}.
-    """
-
-    ok: bool
-    reason: str | None = None
-    index: int = 0
-    timestamp: float = 0.0
-    landmarks_px: np.ndarray | None = None
-    points: np.ndarray | None = None
-    pose: np.ndarray | None = None
-    head: np.ndarray | None = None
-    displacement: np.ndarray | None = None
-    depth_source: str | None = None
-    measured: np.ndarray | None = None
-    view_cos: np.ndarray | None = None
-    presence: float = 0.0
-    detected: bool = False
-    face_px: float = 0.0
-    shot: int = 0
-    flags: list = field(default_factory=list)
-    ms: dict = field(default_factory=dict)
-
-
-def _check_rgb(rgb):
-    if not isinstance(rgb, np.ndarray) or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise ValueError("rgb must be an (H, W, 3) uint8 array")
-    if rgb.shape[0] < 32 or rgb.shape[1] < 32:
-        raise ValueError("rgb must be at least 32x32 pixels")
-    return np.ascontiguousarray(rgb)
 
 
 default_pose_weights = pose_weights
@@ -266,8 +200,8 @@ class FaceTracker:
 
         face : None / 'largest' (the default: the largest face found), or N >= 1: the N-th face
             from the left.  point : (x, y) image pixels, e.g. a click: the face under it, else
-            the nearest.  identity : a faces.Identity (`faces.find_performer`): only a face that
-            matches it, from the first frame on.
+            the nearest.  identity : a faces.Identity (`people.choose`, `people.find_performer`):
+            only a face that matches it, from the first frame on (and after every cut).
         Takes effect at the next frame (which detects again); the old performer and, unless
         keep_neutral, its neutral are forgotten (the neutral is the performer's own face).
         """

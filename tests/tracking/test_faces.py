@@ -71,36 +71,6 @@ def test_cut_distance_is_small_within_a_shot_and_large_across_a_cut(clips):
     assert faces.cut_distance(sig[0], sig[0]) == pytest.approx(0.0, abs=1e-3)
 
 
-def test_find_performer_picks_the_face_seen_largest_for_longest(clips, videos):
-    frames, truth = clips["other_first"]
-    assert [L["who"] for L in truth[0]["layers"]] == ["other"]   # someone else is there first
-    ident = faces.find_performer(FaceTracker(), frames, every=3)
-    k = videos.who_is_at(truth[ident.seen], ident.centre)
-    assert truth[ident.seen]["layers"][k]["who"] == "performer"
-    assert faces.find_performer(FaceTracker(), [np.full((120, 160, 3), 90, np.uint8)]) is None
-
-
-def test_find_performer_in_refuses_a_live_source(monkeypatch):
-    import o3dface.capture
-
-    class Live:
-        def __len__(self):
-            raise TypeError("length unknown for a live source")
-
-        def __iter__(self):  # pragma: no cover - must not be read
-            raise AssertionError("a live source was read")
-
-        def close(self):
-            self.closed = True
-
-    live = Live()
-    monkeypatch.setattr(o3dface.capture, "open_source", lambda name: live)
-    with pytest.raises(ValueError, match=r"webcam: a live source cannot be scanned for its performer first "
-                                         r"\(choose the face with largest or N instead of auto\)"):
-        faces.find_performer_in(FaceTracker(), "webcam")
-    assert live.closed
-
-
 def test_a_face_where_the_performer_just_was_may_look_less_like_it(clips):
     frames, _ = clips["cut"]
     tr = FaceTracker()

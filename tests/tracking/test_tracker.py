@@ -261,7 +261,7 @@ def test_a_cut_to_another_person_is_not_followed_and_the_performer_is_found_afte
 
 
 def test_the_neutral_is_the_performers_when_someone_else_comes_first(clips, videos):
-    from o3dface.tracking.faces import find_performer
+    from o3dface.tracking.people import find_performer
 
     frames, truth = clips["other_first"]
     _, res, who = _track_clip(clips["other_first"], videos)              # 'the largest' of the first frame
