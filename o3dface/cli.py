@@ -14,6 +14,7 @@ import sys
 COMMANDS = {
     ("app",): ("apps.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
     ("retarget",): ("o3dface.take.cli", "main", "headless retargeting of recordings onto targets, with export"),
+    ("faces",): ("o3dface.tracking.cli", "main", "list the people in a clip (P1 = the performer; retarget --face ID picks one)"),
     ("fit",): ("o3dface.correspondence.cli", "main", "find the 38 control points (and --dense, all 468) on a target mesh with no clicks"),
     ("sample",): ("o3dface.sample.recording", "main", "make the embedded sample RGB-D recording with ground truth"),
     ("bench", "deform"): ("o3dface.bench.deform", "main", "deformation benchmark (the paper's Fig. 7 and beyond)"),

@@ -352,9 +352,17 @@ def main(argv=None):
     ap.add_argument("--recording", help="a recording folder (default: the cached sample)")
     ap.add_argument("--small-recording", metavar="DIR", help="write the sample composited small as a recording")
     ap.add_argument("--scale", type=float, default=SMALL, help="with --small-recording (default %(default)s)")
-    ap.add_argument("--measure", nargs="*", choices=("detection", "framing", "camera"),
-                    help="print the detection and shot-offset figures (all, or the parts named)")
+    ap.add_argument("--measure", nargs="*", choices=("detection", "framing", "camera", "people"),
+                    help="print the detection and shot-offset figures (all, or the parts named); people: the "
+                         "performer choice of `o3dface retarget` on stage.avi and turns.avi (written to --out)")
     args = ap.parse_args(argv)
+    if args.measure is not None and "people" in args.measure:
+        from people_clips import measure_people
+
+        measure_people(args.out or "people-clips")
+        args.measure.remove("people")
+        if not args.measure:
+            return 0
     if args.measure is not None:
         measure(parts=args.measure or ("detection", "framing", "camera"))
         return 0

@@ -175,7 +175,7 @@ def make_people_clip(name, T, frames=None):
     bgs = {k: mv.background(seed) for k, seed in enumerate(SEEDS[name])}
     if name == "turns":
         bgs[2] = bgs[0]                 # the two-shot again: the same set
-    still = frames[0] if frames else _profile()
+    still = frames[0] if frames else mv.sample_colour_frames(frames=1)[0]
     video, truth = [], []
     for shot, lay in layers:
         img = bgs[shot].copy()
@@ -206,3 +206,51 @@ def choice_results(results, truth, performer):
     wrong = [r.ok and who(t, r.landmarks_px) != performer for r, t in zip(results, truth)]
     return {"performer": performer, "performer_frames": int(sum(seen)),
             "retargeted": int(sum(o and s for o, s in zip(on, seen))), "wrong_person_frames": int(sum(wrong))}
+
+
+def measure_people(out, T=90, log=print):
+    """Write stage.avi and turns.avi to `out`, run `o3dface retarget` on each (--face auto, and
+    each person `o3dface faces` lists), and print per run: the person followed, frames
+    retargeted / that person's frames, wrong-person frames (frames.csv: the head's position
+    projected into the image, nearest face of the truth)."""
+    import csv
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import make_test_videos as mv
+
+    from o3dface.tracking.geometry import default_intrinsics
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    K = default_intrinsics(W, H)
+    log("clip | --face | followed | retargeted / its frames | wrong-person frames")
+    for name in ("stage", "turns"):
+        video, truth = make_people_clip(name, T)
+        mv.write_video(out / f"{name}.avi", video)
+        listed = json.loads(subprocess.run([sys.executable, "-m", "o3dface", "faces", str(out / f"{name}.avi"), "--json"],
+                                           capture_output=True, text=True, check=True).stdout)
+        for face in ["auto"] + [p["id"] for p in listed]:
+            run = out / f"{name}-{face}"
+            done = subprocess.run([sys.executable, "-m", "o3dface", "retarget", "--recording", str(out / f"{name}.avi"),
+                                   "--target", "target-a", "--out", str(run), "--formats", "csv", "--face", face,
+                                   "--quiet"], capture_output=True, text=True)
+            if done.returncode:
+                log(f"{name} | {face} | - | 0 (retarget: {done.stderr.strip().splitlines()[-1][:120]}) | 0")
+                continue
+            rows = list(csv.DictReader(open(run / "frames.csv")))
+            whos = []
+            for r, t in zip(rows, truth):
+                if r["ok"] not in ("1", "True"):
+                    whos.append(None)
+                    continue
+                X = np.array([float(r["tx_mm"]), float(r["ty_mm"]), float(r["tz_mm"])])
+                xy = (K @ X)[:2] / X[2]
+                whos.append(t["layers"][mv.who_is_at(t, xy)]["who"])
+            followed = max(set(w for w in whos if w), key=whos.count) if any(whos) else None
+            seen = sum(any(L["who"] == followed for L in t["layers"]) for t in truth)
+            got = sum(w == followed for w in whos)
+            wrong = sum(w is not None and w != followed for w in whos)
+            log(f"{name} | {face} | {followed} | {got} / {seen} | {wrong}")

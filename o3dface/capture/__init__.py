@@ -2,7 +2,7 @@
 
     from o3dface.capture import open_source, Frame
     src = open_source("take1/")          # image folder, .bag, .mkv, video, landmark file,
-    for frame in src: ...                # "webcam:0", "realsense", "azure-kinect"
+    for frame in src: ...                # "webcam:0", "camera:0", "realsense", "azure-kinect"
     src.fps, len(src), src.skipped       # skipped: {reason: count}, bad frames never abort
 
 Sources (one module per family, a dict from ending to opener, like trimesh's loaders):
@@ -91,10 +91,16 @@ def open_source(path, **options):
 
     path : a folder (image-folder RGB-D), a file ending in .bag / .mkv / a video ending /
         .csv .json .npz (landmark stream), or a device, optionally with its number N:
-        'webcam[:N]', 'realsense[:N]', 'azure-kinect[:N]' (or 'kinect[:N]').
+        'webcam[:N]', 'realsense[:N]', 'azure-kinect[:N]' (or 'kinect[:N]'); 'camera:N' a live
+        webcam (o3dface.capture.camera: wall-clock timestamps, a clear error when there is none),
+        'camera:FILE' a video file played as a live camera, looped.
     options : passed to the reader (e.g. depth_scale=1000.0, fps=30.0 for folders).
     """
     name = str(path)
+    if name.lower().startswith("camera:"):      # camera:N (a webcam) or camera:FILE (a video looped as one)
+        from o3dface.capture.camera import open_camera
+
+        return open_camera(name[len("camera:"):], **options)
     device = parse_device(name)
     if device is not None and device[0] == "webcam":
         from o3dface.capture.video import VideoSource

@@ -27,11 +27,26 @@ def _parse_option(text):
 
 
 def _face(text):
+    from ..tracking.people import parse_person
+
     if text in ("largest", "auto"):
         return text
     if text.isdigit() and int(text) >= 1:
         return int(text)
-    raise argparse.ArgumentTypeError(f"{text!r} is not 'largest', 'auto' or a number >= 1")
+    if parse_person(text):
+        return text.upper()
+    raise argparse.ArgumentTypeError(f"{text!r} is not 'largest', 'auto', a number >= 1 or a person P1, P2, ... "
+                                     "(o3dface faces CLIP lists them)")
+
+
+def _seconds(text):
+    try:
+        x = float(text)
+    except ValueError:
+        x = float("nan")
+    if not 0 < x < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds")
+    return x
 
 
 def _parser():
@@ -40,6 +55,9 @@ def _parser():
     src.add_argument("--recording", help="a recording: image folder, .bag, .mkv, video, landmark stream; "
                                          "'sample' = the embedded sample (made on first use)")
     src.add_argument("--manifest", help="a manifest JSON of many takes, or a folder of recordings")
+    src.add_argument("--camera", metavar="N|FILE", help="a live colour webcam (0, 1, ...; OpenCV), or a video file "
+                                                       "played as a camera, looped; stop it with --seconds or Ctrl-C")
+    ap.add_argument("--seconds", type=_seconds, metavar="S", help="stop after S seconds of frames (a camera's length)")
     ap.add_argument("--target", action="append", default=[], metavar="T",
                     help="target mesh file or sample name (target-a, target-b); repeat for several")
     ap.add_argument("--correspondences", action="append", default=[], metavar="C",
@@ -70,10 +88,11 @@ def _parser():
                          "frames up to 114 frames, pca past that")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
-    ap.add_argument("--face", type=_face, metavar="largest|N|auto",
-                    help="the performer among several faces: the largest, the N-th from the left, or auto "
-                         "(a first pass finds the face seen largest for longest); default auto for a video "
-                         "file, largest for the rest")
+    ap.add_argument("--face", type=_face, metavar="auto|P2|largest|N",
+                    help="the performer among several faces: auto (a first pass finds the frontal face that "
+                         "talks and stays longest; a camera's first 3 s), a person found by `o3dface faces` "
+                         "(P1, P2, ...), the largest, or the N-th from the left; default auto for a video "
+                         "or camera, largest for the rest")
     ap.add_argument("--shot-neutral", choices=("keep", "refit"), default="keep",
                     help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
                          "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")
@@ -158,12 +177,14 @@ def main(argv=None):
     try:
         check_formats(formats)
         check_method(args.method, options)
+        if args.camera is not None:
+            args.recording = f"camera:{args.camera}"
         if args.recording:
             spec = TakeSpec(args.recording, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
                             filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
                             controls=args.controls, soft=args.soft, face=args.face,
-                            shot_neutral=args.shot_neutral)
+                            shot_neutral=args.shot_neutral, seconds=args.seconds)
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:

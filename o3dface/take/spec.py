@@ -52,8 +52,9 @@ class TakeSpec:
     glb_basis: str = "auto"
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
     soft: float | None = None       # smooth source displacements first (TargetRig.soft; None: its default)
-    face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
-                                   # video file, largest for the rest
+    face: object = None            # the performer: 'largest', N (from the left), 'auto', a person 'P2'
+                                   # (o3dface faces); None = auto for a video or camera, largest for the rest
+    seconds: float | None = None   # stop after this many seconds of frames (--seconds; a camera's length)
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
 
     def to_dict(self):
@@ -195,9 +196,14 @@ def prepare(spec):
     check_method(spec.method, spec.options)
     if isinstance(spec.neutral_frames, bool) or not isinstance(spec.neutral_frames, int) or spec.neutral_frames < 0:
         _fail(f"neutral frames must be an integer >= 0 (--neutral-frames), got {spec.neutral_frames!r}")
+    from ..tracking.people import parse_person
+
     if not (spec.face in (None, "largest", "auto") or (isinstance(spec.face, int) and not isinstance(spec.face, bool)
-                                                   and spec.face >= 1)):
-        _fail(f"face must be 'largest', 'auto' or a number >= 1 (--face), got {spec.face!r}")
+                                                   and spec.face >= 1) or parse_person(spec.face)):
+        _fail(f"face must be 'largest', 'auto', a number >= 1 or a person P1, P2, ... (--face), got {spec.face!r}")
+    if spec.seconds is not None and (isinstance(spec.seconds, bool) or not isinstance(spec.seconds, (int, float))
+                                     or not 0 < spec.seconds < float("inf")):
+        _fail(f"seconds must be a positive number (--seconds), got {spec.seconds!r}")
     if spec.shot_neutral not in ("keep", "refit"):
         _fail(f"shot neutral must be 'keep' or 'refit' (--shot-neutral), got {spec.shot_neutral!r}")
     if not spec.targets:
