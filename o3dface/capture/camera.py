@@ -16,13 +16,7 @@ import time
 
 from o3dface.capture import Frame, Source, SourceError
 
-__all__ = ["CameraSource", "LoopedVideo", "Lookahead", "open_camera", "limit_seconds", "camera_name"]
-
-
-def camera_name(which):
-    """The source name of a camera argument: 'webcam:N' for a device number, the path for a file."""
-    text = str(which)
-    return f"webcam:{int(text)}" if text.isdigit() else text
+__all__ = ["CameraSource", "LoopedVideo", "Lookahead", "open_camera", "limit_seconds"]
 
 
 class CameraSource(Source):

@@ -400,4 +400,5 @@ def test_face_auto_takes_the_performer_not_whoever_comes_first(tmp_path, capsys,
         run_cli(["--recording", str(video), "--target", "target-a", "--out", str(tmp_path / "x"),
                  "--face", "first"], capsys)
     assert exc.value.code == 2
-    assert "argument --face: 'first' is not 'largest', 'auto' or a number >= 1" in capsys.readouterr().err
+    assert ("argument --face: 'first' is not 'largest', 'auto', a number >= 1 or a person P1, P2, ... "
+            "(o3dface faces CLIP lists them)") in capsys.readouterr().err
