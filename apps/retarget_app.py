@@ -43,6 +43,11 @@ def _parser():
     p = argparse.ArgumentParser(prog="o3dface app", description=__doc__.split("\n\n")[0])
     p.add_argument("--recording", help="a recording o3dface.capture reads (image folder, .bag, .mkv, video, "
                                        "landmark file); default: the embedded sample recording")
+    p.add_argument("--camera", metavar="N|FILE", help="track a live colour webcam (0, 1, ...), or a video file "
+                                                     "played as a camera, instead of a recording")
+    p.add_argument("--face", metavar="auto|P2", default=None,
+                   help="the performer: auto (the frontal face that talks and stays longest; a camera's first "
+                        "3 s; the default for a video or camera) or a person `o3dface faces` lists")
     p.add_argument("--target", action="append", default=[], help="a target mesh (repeatable); default: "
                                                                  "the two sample targets")
     p.add_argument("--part", help="the head part of multi-part targets (default: found: the part the "
@@ -117,6 +122,14 @@ def _open_player(args, UserError):
 
     if args.synthetic:
         return ExpressionSource(), "sample expressions on the canonical mesh (no tracking)"
+    if args.camera is not None:
+        if args.recording:
+            raise UserError("give --recording or --camera, not both")
+        args.recording = f"camera:{args.camera}"
+    from o3dface.tracking.people import parse_person
+
+    if args.face not in (None, "auto") and not parse_person(args.face):
+        raise UserError(f"--face must be auto or a person P1, P2, ... (o3dface faces lists them), got {args.face!r}")
     path = args.recording
     if path is None:
         try:
@@ -128,12 +141,12 @@ def _open_player(args, UserError):
         print("o3dface app: opening the sample recording (made on first use, about a minute)", file=sys.stderr)
         path = ensure_sample_recording()
     try:
-        rec = TrackedRecording(path)
+        rec = TrackedRecording(path, face=args.face)
     except ImportError as exc:
         raise UserError(f"cannot read recordings here: {exc}") from None
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    return rec.start(), f"{Path(path).name} (tracked live)"
+    return rec.start(), f"{Path(str(path)).name} (tracked live)"
 
 
 class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):

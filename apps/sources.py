@@ -104,16 +104,18 @@ class ExpressionSource:
 class TrackedRecording:
     """A recording read and tracked in a worker thread, kept for random access.
 
-    path : anything `o3dface.capture.open_source` reads. Frames arrive in order; `available`
+    path : anything `o3dface.capture.open_source` reads ('camera:0': a webcam). face : the
+    performer (o3dface.tracking.people.follow: None = auto for a video or camera, 'auto', 'Pn');
+    `people` lists who was found, once the worker has looked. Frames arrive in order; `available`
     says how many are ready; `frame(i)` gives FrameData for i < available. `error` holds a
     one-line reason if reading stopped. Thread role: `start()` spawns the worker; every other
     method is for the main thread (guarded by a lock).
     """
 
-    def __init__(self, path, thumb_width=200, cloud_points=6000):
+    def __init__(self, path, thumb_width=200, cloud_points=6000, face=None):
         from o3dface.capture import open_source
 
-        self.path = path
+        self.path, self.face, self.people = path, face, []
         self.source = open_source(path)
         self.fps = float(getattr(self.source, "fps", 30.0) or 30.0)
         try:
@@ -157,8 +159,11 @@ class TrackedRecording:
         from o3dface.tracking import FaceTracker
 
         try:
+            from o3dface.tracking.people import follow
+
             self.tracker = tr = FaceTracker(filter=True)
-            for frame in self.source:
+            source, self.people = follow(tr, self.source, self.face, self.path)
+            for frame in source:
                 if self._stop.is_set():
                     break
                 t0 = time.perf_counter()

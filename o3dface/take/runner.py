@@ -122,36 +122,6 @@ def _config(spec, targets):
                          "scene": t.scene.describe() if t.scene is not None else None} for t in targets]}
 
 
-LOOK_SECONDS = 3.0   # a live source (a camera) is watched this long to choose its performer
-
-
-def _choose_performer(spec, tracker, src):
-    """Point the tracker at the performer (o3dface.tracking.people: the frontal face that talks
-    and stays longest, or the person --face Pn names) for --face auto / Pn, and by default for
-    a video or a camera; returns the source to read (a camera's, read ahead)."""
-    from ..tracking import people
-
-    auto = spec.face is None and getattr(src, "kind", "") in ("video", "webcam")
-    if not (auto or spec.face == "auto" or people.parse_person(spec.face)):
-        return src
-    try:
-        try:
-            len(src)
-            found = people.people_in(spec.recording, tracker=tracker, seconds=spec.seconds)
-        except TypeError:                   # live: the first seconds, then tracked from their start
-            from ..capture.camera import Lookahead
-
-            src = Lookahead(src)
-            fps = float(getattr(src, "fps", 30.0) or 30.0)
-            first = src.head(int(round(LOOK_SECONDS * fps)))
-            found = people.scan(tracker, [f.color for f in first if f.color is not None], fps=fps)
-        if found or people.parse_person(spec.face):
-            tracker.select_face(identity=people.choose(found, spec.face))
-    except ValueError as exc:
-        _fail(str(exc))
-    return src
-
-
 def _median_ms(ms_list):
     keys = list(dict.fromkeys(k for m in ms_list for k in m))
     return {k: round(float(np.median([m[k] for m in ms_list if k in m])), 3) for k in keys}
@@ -227,8 +197,13 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         from ..capture.camera import limit_seconds
 
         src = limit_seconds(src, spec.seconds)
-    if log.state is None:
-        src = _choose_performer(spec, tracker, src)
+    if log.state is None:               # the performer as a person would choose (o3dface.tracking.people)
+        from ..tracking.people import follow
+
+        try:
+            src, _ = follow(tracker, src, spec.face, spec.recording, spec.seconds)
+        except ValueError as exc:
+            _fail(str(exc))
     warmup = 0
     if log.state is not None:
         tracker.restore(log.state[1])            # exactly where the saved chunk ended

@@ -32,11 +32,12 @@ import numpy as np
 
 from o3dface.tracking.faces import Identity, appearance, cut_distance, face_px, frame_signature
 
-__all__ = ["Person", "scan", "find_performer", "people_in", "choose", "frontality", "mouth_gap", "contact_sheet",
+__all__ = ["Person", "scan", "follow", "find_performer", "people_in", "choose", "frontality", "mouth_gap", "contact_sheet",
            "parse_person", "TALK"]
 
 TALK = 0.01
 THUMB = 96
+LOOK_SECONDS = 3.0   # a live source (a camera) is watched this long to choose its performer
 
 
 def frontality(landmarks_px):
@@ -192,6 +193,32 @@ def people_in(recording, every=5, tracker=None, seconds=None):
     finally:
         if not isinstance(recording, Source):
             src.close()
+
+
+def follow(tracker, src, face=None, recording=None, seconds=None, every=5):
+    """Point `tracker` at the performer of source `src` (before it is read), the one decision
+    `retarget` and the app share. face : 'auto' (P1), a person 'Pn', or None: auto for a video
+    or a camera (src.kind 'video' / 'webcam'), else nothing is chosen here ('largest', N: the
+    tracker's own). A file is scanned through `recording` (its name, opened once more; with
+    `seconds`, its first seconds); a live source is read ahead LOOK_SECONDS and scanned.
+    Returns (the source to read: src, or a camera's look-ahead that replays those frames,
+    [Person]). ValueError when 'Pn' names nobody."""
+    auto = face is None and getattr(src, "kind", "") in ("video", "webcam")
+    if not (auto or face == "auto" or parse_person(face)):
+        return src, []
+    try:
+        len(src)
+        found = people_in(recording, every, tracker, seconds)
+    except TypeError:                       # live: the first seconds, then tracked from their start
+        from o3dface.capture.camera import Lookahead
+
+        src = Lookahead(src)
+        fps = float(getattr(src, "fps", 30.0) or 30.0)
+        first = src.head(int(round(LOOK_SECONDS * fps)))
+        found = scan(tracker, [f.color for f in first if f.color is not None], every, fps)
+    if found or parse_person(face):
+        tracker.select_face(identity=choose(found, face))
+    return src, found
 
 
 def _until(src, seconds):
