@@ -116,7 +116,7 @@ def _recording(rec, where, resolver, allow_devices):
         device = parse_device(rec)
     except SourceError as exc:
         _fail(f"{where}: {exc}")
-    if device is not None:
+    if device is not None or str(rec).lower().startswith("camera:"):    # camera:N / camera:FILE (a live camera)
         if resolver is not None and not allow_devices:
             _fail(f"{where}: recording {rec!r} is a device; a manifest may not open a camera (give it on the "
                   "command line, --recording, or pass --allow-devices)")

@@ -203,14 +203,16 @@ def _run_locked(spec, formats, targets, rigs, src, report):
 
     # -- capture + tracking ------------------------------------------------------------
     tracker = FaceTracker(filter=spec.filter, neutral_frames=spec.neutral_frames, shot_neutral=spec.shot_neutral,
-                          face=None if spec.face in (None, "largest", "auto") else spec.face)
-    if log.state is None and (spec.face == "auto" or (spec.face is None and getattr(src, "kind", "") == "video"
-                                                      and not getattr(src, "is_webcam", False))):
-        # a first pass: the face seen largest for longest, not whoever comes first (issue 13)
-        from ..tracking.faces import find_performer_in
+                          face=spec.face if isinstance(spec.face, int) or spec.face == "largest" else None)
+    if spec.seconds is not None:
+        from ..capture.camera import limit_seconds
+
+        src = limit_seconds(src, spec.seconds)
+    if log.state is None:               # the performer as a person would choose (o3dface.tracking.people)
+        from ..tracking.people import follow
 
         try:
-            tracker.select_face(identity=find_performer_in(tracker, spec.recording))
+            src, _ = follow(tracker, src, spec.face, spec.recording, spec.seconds)
         except ValueError as exc:
             _fail(str(exc))
     warmup = 0

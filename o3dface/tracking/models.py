@@ -13,6 +13,7 @@ Thread role: a model object is not shared between threads; each FaceTracker owns
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 
 import numpy as np
@@ -24,6 +25,8 @@ def model_path(name):
     """Path of a shipped MediaPipe file (o3dface/data/mediapipe/<name>)."""
     return resources.files("o3dface").joinpath("data", "mediapipe", name)
 
+
+@lru_cache(maxsize=None)
 
 def _load_net(name):
     import cv2
