@@ -24,9 +24,11 @@ from test_take import make_stream  # noqa: E402
 
 
 def _bpy_python():
-    """A Python that imports bpy: this one, $O3DFACE_BPY_PYTHON, or the venv this project's
-    machines keep bpy in; None when there is none."""
-    for exe in (sys.executable, os.environ.get("O3DFACE_BPY_PYTHON"), "/work/bpy-venv/bin/python"):
+    """A Python that imports bpy: this one, $O3DFACE_BPY_PYTHON, or the venv .ci/run makes for it
+    (~/.cache/o3dface/bpy-venv: bpy 4.5 pins numpy 1.26, so it cannot share the project's
+    environment); None when there is none."""
+    venv = Path.home() / ".cache" / "o3dface" / "bpy-venv" / "bin" / "python"
+    for exe in (sys.executable, os.environ.get("O3DFACE_BPY_PYTHON"), str(venv)):
         if exe and Path(exe).is_file():
             r = subprocess.run([exe, "-c", "import bpy"], capture_output=True, timeout=120)
             if r.returncode == 0:
