@@ -7,7 +7,7 @@ character moves with no clicks (`o3dface app --no-fit` turns this off; Auto-fit 
     line = keep_fit(t, out, message)        # after the fit's result is applied (main thread)
 
 The fitted file goes where `retarget` keeps it, beside the output and never beside the user's
-own file: <out>/<name>/<name>.correspondences.json (`o3dface.correspondence.cli.fitted_path`),
+own file: <out>/<name>/<name>.correspondences.json (`o3dface.target.fitted.fitted_path`),
 so `retarget --out` with the same folder uses it too, and the app's Save writes there. A fit
 that places all 38 points is accepted (the markers show in their region colours, the rig is
 built, the face moves) and saved; one that places fewer leaves them as suggestions to complete
@@ -38,7 +38,7 @@ def targets_to_fit(model, out):
     and autosaves to that file from now on, or to the file --correspondences named for it (a
     file to be made: the user chose where)."""
     from o3dface.correspondence import CorrespondenceError
-    from o3dface.correspondence.cli import fitted_path
+    from o3dface.target.fitted import fitted_path
     from o3dface.correspondence.session import autosave_path_for
 
     queue, lines = [], []

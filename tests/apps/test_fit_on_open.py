@@ -12,7 +12,7 @@ from apps.autofit import apply_fit_result
 from apps.fit_on_open import keep_fit, needs_fit, targets_to_fit
 from apps.model import AppModel
 from o3dface import correspondence as corr
-from o3dface.correspondence.cli import fitted_path
+from o3dface.target.fitted import fitted_path
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 
@@ -55,9 +55,9 @@ def test_a_file_without_correspondences_is_fitted_and_saved_beside_the_output(tm
     assert saved.complete and list(saved.target_vertices) == list(t.session.c.target_vertices)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ict_character.glb", "out"]
     # retarget with the same --out takes the app's fit (and the app takes retarget's): one place
-    from o3dface.correspondence.cli import correspondences_for_take
+    from o3dface.target import load_target, take_controls
 
-    c, again, msg = correspondences_for_take(t.V, t.F, "ict_character", out)
+    c, again, msg = take_controls(load_target(tmp_path / "ict_character.glb"), out)
     assert again is None and msg == f"ict_character: using {want} (fitted by an earlier run; delete it to fit again)"
     assert list(c.target_vertices) == list(saved.target_vertices)
     # opened again: the fitted file is used, nothing is queued
