@@ -142,6 +142,10 @@ def run_take(spec, report=None):
     created = not out.exists()
     try:
         with folder_lock(out):
+            if getattr(src, "kind", "") == "arkit-weights":       # a weights take: no tracking
+                from ..arkit.take import run_weights_locked
+
+                return run_weights_locked(spec, formats, targets, rigs, src, report)
             return _run_locked(spec, formats, targets, rigs, src, report)
     except _NothingRead as exc:                   # no frame tracked: leave nothing behind
         if created:
@@ -268,6 +272,12 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                                                          spec.glb_basis, meta, report, spec.resume)
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
+    arkit = []
+    if "arkit" in formats:              # the 52 ARKit weights: livelink.csv, arkit.json
+        from ..arkit.take import solve_take, write_arkit_outputs
+
+        arkit = write_arkit_outputs(out, solve_take(heads, ok, neutral, np.stack(log.pose), np.array(log.timestamp),
+                                                    fps))
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])
     summary = {
         "format": "o3dface.run", "version": 1, "name": spec.name or out.name,
@@ -281,6 +291,8 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         "retarget_scale": scales, "soft": soft_used,
         "video": _video_summary(log),
     }
+    if arkit:
+        summary["arkit"] = arkit
     atomic.write_json(out / "run.json", summary)
     (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv")
+FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv", "arkit")   # arkit: livelink.csv + arkit.json
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
 CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
@@ -175,6 +175,15 @@ def open_recording(path):
         from ..sample.recording import ensure_sample_recording
 
         path = ensure_sample_recording()
+    from ..arkit.weights import WeightsError, is_weights_file
+
+    if is_weights_file(path):            # ARKit weights (Live Link Face CSV, MediaPipe JSON/CSV)
+        from ..arkit.take import WeightsSource
+
+        try:
+            return WeightsSource(path)
+        except WeightsError as exc:
+            _fail(f"recording {exc}")
     try:
         return open_source(path)
     except SourceError as exc:
