@@ -22,6 +22,9 @@ COMMANDS = {
     ("evaluate", "tracking"): ("o3dface.evaluate.tracking", "main", "tracking accuracy on a recording with ground truth"),
     ("evaluate", "fit"): ("o3dface.evaluate.fit", "main", "zero-click fit accuracy and dense vs 38-point driving against ground truth"),
     ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
+    ("evaluate", "arkit"): ("o3dface.evaluate.arkit", "main", "the 52 ARKit weights solved from tracking against ground truth"),
+    ("stream",): ("o3dface.arkit.stream", "main", "stream ARKit weights live: Live Link Face UDP or VMC OSC"),
+    ("bench", "stream"): ("o3dface.arkit.stream", "bench_main", "latency capture -> packet of o3dface stream"),
 }
 
 

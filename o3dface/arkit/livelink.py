@@ -122,9 +122,9 @@ def decode_packet(data):
             off += 4 + n
         frame, subframe, num, den, count = struct.unpack_from(">IfIIB", b, off)
         off += 17
-        values = np.frombuffer(bytes(b[off: off + 4 * count]), ">f4").astype(np.float32)
-        if len(values) != count or off + 4 * count != len(b):
+        if off + 4 * count != len(b):
             raise LivelinkError(f"{len(b)} bytes do not hold {count} values")
+        values = np.frombuffer(bytes(b[off:]), ">f4").astype(np.float32)
     except (struct.error, UnicodeDecodeError) as exc:
         raise LivelinkError(f"malformed Live Link packet ({exc})") from None
     return {"version": version, "device_id": strings[0], "subject": strings[1], "frame": frame,

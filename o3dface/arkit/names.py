@@ -81,10 +81,11 @@ def styled(name, style="arkit"):
 
 
 def mirror_pairs(names=ARKIT_NAMES):
-    """[(i, j)] index pairs of the Left / Right shapes of `names` (ARKit spelling)."""
+    """[(i, j)] index pairs of the mirrored Left / Right halves of `names` (ARKit spelling): 18
+    pairs. jawLeft / jawRight and mouthLeft / mouthRight are opposite motions, not halves."""
     idx = {n: i for i, n in enumerate(names)}
     return [(i, idx[n[:-4] + "Right"]) for i, n in enumerate(names)
-            if n.endswith("Left") and n[:-4] + "Right" in idx]
+            if n.endswith("Left") and n[:-4] + "Right" in idx and n[:-4] not in ("jaw", "mouth")]
 
 
 REGIONS = ("eyes", "brows", "mouth")

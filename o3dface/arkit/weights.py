@@ -6,7 +6,8 @@
 
 Read (names in any of the three styles, o3dface.arkit.names; unknown columns are ignored):
 - Live Link Face CSV (`Timecode,BlendShapeCount,...`): times from the timecodes at the take's
-  rate (given, else the smallest common rate above the largest frame field seen, else 60).
+  rate (given; else, for a take longer than a second, the smallest common rate above the
+  largest frame field seen; else 60, Live Link Face's default).
 - Any CSV with a header naming ARKit shapes, and optionally `timestamp` (s), `timestamp_ms`,
   `time` or `frame` columns (MediaPipe exports, spreadsheets).
 - JSON: our dump; or a list of frames (or {"frames": [...]}) where a frame is {name: weight}
@@ -106,7 +107,10 @@ def _read_csv(text, where, fps=None):
             tc = [parse_timecode(r[0]) for r in body]
         except LivelinkError as exc:
             raise WeightsError(f"{where}: {exc}") from None
-        rate = float(fps) if fps else _guess_rate(max(f for _, f, _ in tc))
+        whole_seconds = {sec for sec, _, _ in tc}
+        # the rate: given; else, once the take crosses a second, the smallest common rate above
+        # its largest frame field; else Live Link Face's default, 60
+        rate = float(fps) if fps else (_guess_rate(max(f for _, f, _ in tc)) if len(whole_seconds) > 1 else 60.0)
         times = np.array([s + (f + sub) / rate for s, f, sub in tc])
         times -= times[0]
         keep = [c for c, h in enumerate(low) if h not in ("timecode", "blendshapecount")]
