@@ -21,19 +21,50 @@ import numpy as np
 from .names import ARKIT_NAMES, POSE_NAMES
 from .weights import WeightsTake
 
-__all__ = ["solve_take", "write_arkit_outputs", "WeightsSource", "run_weights_locked", "EXACT"]
+__all__ = ["solve_take", "write_arkit_outputs", "WeightsSource", "run_weights_locked", "EXACT", "check_arkit_options",
+           "arkit_options"]
 
 # the solver on noise-free landmarks (a weights recording): nothing to smooth or regularise
 EXACT = {"mirror": 0.05, "ridge": 0.05, "irises": True, "filter": False}
 
 
-def solve_take(heads, ok, neutral, poses=None, times=None, fps=30.0, solver=None, profile=None, pose9=None):
+def check_arkit_options(options, fail):
+    """TakeSpec.arkit checked before anything runs: fail(message) for a bad one."""
+    from .profile import ProfileError, load_profile
+
+    unknown = set(options) - {"profile", "calibrate_neutral"}
+    if unknown:
+        fail(f"unknown arkit options {sorted(unknown)}; known: profile, calibrate_neutral")
+    n = options.get("calibrate_neutral", 0)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        fail(f"calibrate neutral must be an integer >= 0 (--calibrate-neutral), got {n!r}")
+    if options.get("profile"):
+        try:
+            load_profile(options["profile"])
+        except ProfileError as exc:
+            fail(f"arkit profile {exc}")
+
+
+def arkit_options(options):
+    """solve_take keyword arguments of TakeSpec.arkit."""
+    from .profile import load_profile
+
+    out = {"calibrate_neutral": int(options.get("calibrate_neutral", 0) or 0)}
+    if options.get("profile"):
+        out["profile"] = load_profile(options["profile"])
+    return out
+
+
+def solve_take(heads, ok, neutral, poses=None, times=None, fps=30.0, solver=None, profile=None, pose9=None,
+               calibrate_neutral=0):
     """WeightsTake of tracked frames.
 
     heads : (T, 468, 3) float64 head-space mm (NaN rows where not tracked).  ok : (T,) bool.
     neutral : (468, 3) the tracker's neutral.  poses : (T, 4, 4) camera_from_head or None.
     times : (T,) s.  solver : ArkitSolver options (dict) or None for the defaults.
     profile : an o3dface.arkit.profile.Profile applied after the solve, or None.
+    calibrate_neutral : N > 0: the median weights of the first N tracked frames become the
+    profile's neutral (they read as 0).
     pose9 : (T, 9) head / eye angles to carry (else from `poses`, eyes 0).
     A frame that was not tracked repeats the last solved weights (0 before the first)."""
     from .solve import ArkitSolver, head_angles
@@ -57,6 +88,12 @@ def solve_take(heads, ok, neutral, poses=None, times=None, fps=30.0, solver=None
             pose9[:, :3] = [head_angles(p) for p in poses]
             pose9 = np.nan_to_num(pose9)
     take = WeightsTake(W, np.asarray(pose9, np.float64), times, float(fps), np.ones(len(ARKIT_NAMES), bool))
+    if calibrate_neutral:
+        from .profile import Profile
+
+        good = np.flatnonzero(np.asarray(ok, bool))[: int(calibrate_neutral)]
+        if len(good):
+            profile = Profile.calibrated(W[good], base=profile)
     if profile is not None:
         take.weights = profile.apply(take.weights, take.times)
     take.solve_ms = float(np.median(ms)) if ms else None

@@ -77,6 +77,9 @@ def _parser():
     ap.add_argument("--shot-neutral", choices=("keep", "refit"), default="keep",
                     help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
                          "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")
+    ap.add_argument("--arkit-profile", metavar="JSON", help="--formats arkit: per-channel gain/offset/clamp/smoothing")
+    ap.add_argument("--calibrate-neutral", type=int, default=0, metavar="N",
+                    help="--formats arkit: the first N tracked frames' weights read as 0 (the resting face)")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     ap.add_argument("--jobs", type=int, help="local processes for many takes (default: the cores)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run the takes on this Dask scheduler (tcp://host:8786)")
@@ -163,7 +166,9 @@ def main(argv=None):
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
                             filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
                             controls=args.controls, soft=args.soft, face=args.face,
-                            shot_neutral=args.shot_neutral)
+                            shot_neutral=args.shot_neutral,
+                            arkit={k: v for k, v in (("profile", args.arkit_profile),
+                                                     ("calibrate_neutral", args.calibrate_neutral)) if v})
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:

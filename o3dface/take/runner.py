@@ -274,10 +274,10 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         _write_frames_csv(out / "frames.csv", log, deform_ms)
     arkit = []
     if "arkit" in formats:              # the 52 ARKit weights: livelink.csv, arkit.json
-        from ..arkit.take import solve_take, write_arkit_outputs
+        from ..arkit.take import arkit_options, solve_take, write_arkit_outputs
 
         arkit = write_arkit_outputs(out, solve_take(heads, ok, neutral, np.stack(log.pose), np.array(log.timestamp),
-                                                    fps))
+                                                    fps, **arkit_options(spec.arkit)))
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])
     summary = {
         "format": "o3dface.run", "version": 1, "name": spec.name or out.name,

@@ -55,6 +55,7 @@ class TakeSpec:
     face: object = None            # the performer: 'largest', N (from the left), 'auto'; None = auto for a
                                    # video file, largest for the rest
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
+    arkit: dict = field(default_factory=dict)   # --formats arkit: {"profile": JSON path, "calibrate_neutral": N}
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -209,6 +210,10 @@ def prepare(spec):
         _fail(f"face must be 'largest', 'auto' or a number >= 1 (--face), got {spec.face!r}")
     if spec.shot_neutral not in ("keep", "refit"):
         _fail(f"shot neutral must be 'keep' or 'refit' (--shot-neutral), got {spec.shot_neutral!r}")
+    if spec.arkit:
+        from ..arkit.take import check_arkit_options
+
+        check_arkit_options(spec.arkit, _fail)
     if not spec.targets:
         _fail("no target given (--target)")
     if spec.controls not in ("38", "dense"):

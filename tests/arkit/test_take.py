@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from o3dface.arkit.names import ARKIT_NAMES
 from o3dface.arkit.weights import read_weights
@@ -42,3 +43,36 @@ def test_sample_take_to_livelink_and_back(tmp_path, short_recording):
     assert moving.sum() >= 5
     corr = [np.corrcoef(tracked[t].ravel(), from_weights[t].ravel())[0, 1] for t in np.flatnonzero(moving)]
     assert np.median(corr) > 0.7
+
+
+def test_calibrate_neutral_and_profile_in_a_take(tmp_path):
+    from o3dface.arkit.basis import fit_basis
+    from o3dface.arkit.profile import Profile
+    from o3dface.arkit.take import solve_take
+
+    fb = fit_basis()
+    w = np.zeros((20, 52))
+    w[:, ARKIT_NAMES.index("mouthSmileLeft")] = w[:, ARKIT_NAMES.index("mouthSmileRight")] = 0.3   # a resting smile
+    w[10:, ARKIT_NAMES.index("jawOpen")] = 0.6
+    heads = fb.neutral + np.tensordot(w, fb.deltas, axes=1)
+    ok = np.ones(20, bool)
+    plain = solve_take(heads, ok, fb.neutral, fps=30, solver={"filter": False})
+    cal = solve_take(heads, ok, fb.neutral, fps=30, solver={"filter": False}, calibrate_neutral=5)
+    smile = ARKIT_NAMES.index("mouthSmileLeft")
+    assert plain.weights[:, smile].min() > 0.2 and np.abs(cal.weights[:, smile]).max() < 0.02
+    assert cal.weights[15, ARKIT_NAMES.index("jawOpen")] > 0.5
+    gain = Profile()
+    gain.gain[ARKIT_NAMES.index("jawOpen")] = 0.5
+    half = solve_take(heads, ok, fb.neutral, fps=30, solver={"filter": False}, profile=gain)
+    assert half.weights[15, ARKIT_NAMES.index("jawOpen")] == pytest.approx(
+        0.5 * plain.weights[15, ARKIT_NAMES.index("jawOpen")])
+
+
+def test_bad_arkit_options_fail_before_anything_runs(tmp_path, capsys):
+    from o3dface.cli import main
+
+    bad = tmp_path / "p.json"
+    bad.write_text('{"format": "nope"}')
+    assert main(["retarget", "--recording", "sample", "--target", "target-a", "--formats", "arkit",
+                 "--arkit-profile", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "arkit profile" in capsys.readouterr().err and not (tmp_path / "o").exists()
