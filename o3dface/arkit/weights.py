@@ -195,11 +195,16 @@ def _read_json(text, where, fps=None):
         raise WeightsError(f"{where}: a weight is not a number") from None
     W, P, present = _table(names, vals.reshape(len(dicts), len(names)), where)
     t = []
-    for f in frames:
-        if "timestamp_ms" in f:
-            t.append(float(f["timestamp_ms"]) * 1e-3)
-        elif "timestamp" in f:
-            t.append(float(f["timestamp"]))
+    try:
+        for f in frames:
+            if "timestamp_ms" in f:
+                t.append(float(f["timestamp_ms"]) * 1e-3)
+            elif "timestamp" in f:
+                t.append(float(f["timestamp"]))
+    except (TypeError, ValueError):
+        raise WeightsError(f"{where}: a timestamp is not a number") from None
+    if not np.isfinite(t).all():
+        raise WeightsError(f"{where}: a timestamp is not a finite number")
     if len(t) == len(frames):
         times = np.array(t) - t[0]
         rate = float(fps or (doc.get("fps") if isinstance(doc, dict) else None) or _rate_of(times))

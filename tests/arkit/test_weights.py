@@ -49,6 +49,21 @@ def test_bad_files_one_line(tmp_path, text, message):
         read_weights(p)
 
 
+@pytest.mark.parametrize("doc,message", [
+    ([], "no frames"),
+    ([1, 2], "frame 0 is not an object"),
+    ([{"jawOpen": 0.1, "timestamp": "x"}], "a timestamp is not a number"),
+    ([{"blendshapes": 5}], "blendshapes is not a list"),
+    ({"format": "o3dface.arkit-weights", "names": ["jawOpen"], "frames": [{"time": 0}]}, "'time' and 'values'"),
+    ([{"foo": 1}], "no column is an ARKit blendshape name"),
+])
+def test_bad_json_one_line(tmp_path, doc, message):
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(WeightsError, match=message):
+        read_weights(p)
+
+
 def test_landmark_streams_are_not_weights(tmp_path):
     p = tmp_path / "lm.csv"
     p.write_text("frame,timestamp,point,x,y,z\n0,0,0,1,2,3\n")
