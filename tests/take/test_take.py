@@ -101,7 +101,7 @@ def test_bad_input_one_message_nothing_written(tmp_path, capsys):
         (["--recording", str(rec), "--target", "target-a", "--method", "spline"],
          "unknown method 'spline'; known: laplacian, rbf, rbf-regions"),
         (["--recording", str(rec), "--target", "target-a", "--formats", "fbx"],
-         "unknown output format 'fbx'; known: obj, ply, npz, glb, usd, csv"),
+         "unknown output format 'fbx'; known: obj, ply, npz, glb, usd, csv, arkit"),
         (["--recording", str(rec), "--target", "target-a", "--method", "rbf", "--option", "sigma=-3"],
          "method 'rbf' on target-a: "),
         (["--recording", str(rec), "--target", "target-a", "--neutral-frames", "-1"],
