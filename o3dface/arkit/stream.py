@@ -95,11 +95,14 @@ class VmcSender:
         self.client._sock.close()
 
 
-def frames_of(recording=None, neutral_frames=10, profile=None, fps=None):
+def frames_of(recording=None, neutral_frames=10, profile=None, fps=None, pace=True):
     """(fps, iterator of (index, timestamp s, values (61,), read time perf_counter)) of a source.
     A weights file yields its rows (at `fps` where given: a Live Link CSV shorter than a second
     does not tell its rate); a frame source is tracked and solved (nothing is yielded for the
-    neutral calibration frames or frames without a face)."""
+    neutral calibration frames or frames without a face).
+    pace: each frame is held until its time (from the first frame's) has come, as a camera
+    would deliver it, and its read time is that moment: the latency is then what a live
+    capture sees (tracking, solving, sending), not time spent waiting."""
     from .weights import is_weights_file
 
     if recording is not None and is_weights_file(recording):
@@ -114,8 +117,9 @@ def frames_of(recording=None, neutral_frames=10, profile=None, fps=None):
             V[:, : len(ARKIT_NAMES)] = profile.apply(take.weights, take.times)
 
         def rows():
+            clock = _Pacer(pace)
             for k in range(len(V)):
-                yield k, float(take.times[k]), V[k], time.perf_counter()
+                yield k, float(take.times[k]), V[k], clock.wait(float(take.times[k]))
         return take.fps, rows()
     from ..capture import SourceError, open_source
 
@@ -128,10 +132,30 @@ def frames_of(recording=None, neutral_frames=10, profile=None, fps=None):
         src = open_source(name)
     except SourceError as exc:
         raise StreamError(f"recording {exc}") from None
-    return float(getattr(src, "fps", 30.0) or 30.0), _tracked(src, neutral_frames, profile)
+    live = getattr(src, "is_webcam", False) or getattr(src, "kind", "") in ("realsense", "azure-kinect", "sensor")
+    return float(getattr(src, "fps", 30.0) or 30.0), _tracked(src, neutral_frames, profile, pace and not live)
 
 
-def _tracked(src, neutral_frames, profile):
+class _Pacer:
+    """Holds frames until their time: wait(t) returns perf_counter() once t (s, from the first
+    frame) has come (at once when not pacing)."""
+
+    def __init__(self, pace):
+        self.pace, self.t0 = pace, None
+
+    def wait(self, t):
+        now = time.perf_counter()
+        if not self.pace:
+            return now
+        if self.t0 is None:
+            self.t0 = now - t
+        due = self.t0 + t
+        if due > now:
+            time.sleep(due - now)
+        return time.perf_counter()
+
+
+def _tracked(src, neutral_frames, profile, pace):
     import warnings
 
     from ..tracking import FaceTracker
@@ -139,11 +163,12 @@ def _tracked(src, neutral_frames, profile):
 
     tracker = FaceTracker(filter=True, neutral_frames=neutral_frames)
     solver = None
+    clock = _Pacer(pace)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             for frame in src:
-                t_read = time.perf_counter()
+                t_read = clock.wait(float(frame.timestamp))
                 try:
                     r = tracker.process(frame)
                 except (ValueError, ArithmeticError, np.linalg.LinAlgError):
@@ -163,21 +188,13 @@ def _tracked(src, neutral_frames, profile):
         src.close()
 
 
-def stream(frames, fps, sender, pace=True, max_frames=None):
-    """Send every frame of `frames` (frames_of's iterator) with `sender`; paced to the frames'
-    timestamps when `pace`. Returns {frames, seconds, latency_ms: [per frame]}."""
-    t0 = None
+def stream(frames, fps, sender, max_frames=None):
+    """Send every frame of `frames` (frames_of's iterator, paced there) with `sender`.
+    Returns {frames, seconds, latency_ms: [per frame, read -> sent]}."""
     lat = []
     n = 0
     start = time.perf_counter()
     for index, ts, values, t_read in frames:
-        if pace:
-            if t0 is None:
-                t0 = time.perf_counter() - ts
-            wait = t0 + ts - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
-                t_read = max(t_read, time.perf_counter())      # a paced file frame is "captured" when due
         sender.send(values, index, fps)
         lat.append((time.perf_counter() - t_read) * 1e3)
         n += 1
@@ -221,11 +238,11 @@ def main(argv=None):
     a = _parser("o3dface stream").parse_args(argv)
     try:
         sender = _sender(a.to, a)
-        fps, frames = frames_of(a.recording, a.neutral_frames, _profile(a.profile), a.fps)
+        fps, frames = frames_of(a.recording, a.neutral_frames, _profile(a.profile), a.fps, not a.no_pace)
     except (StreamError, ValueError) as exc:
         raise UserError(str(exc)) from None
     try:
-        res = stream(frames, fps, sender, pace=not a.no_pace)
+        res = stream(frames, fps, sender)
     finally:
         sender.close()
     print(f"sent {res['frames']} frames to {a.to} in {res['seconds']:.1f} s", file=sys.stderr)
@@ -245,17 +262,20 @@ def bench_main(argv=None):
     kind = urlsplit(a.to).scheme or "livelink"
     try:
         sender = _sender(f"{kind}://127.0.0.1:{port}", a)
-        fps, frames = frames_of(a.recording or "sample", a.neutral_frames, _profile(a.profile), a.fps)
+        fps, frames = frames_of(a.recording or "sample", a.neutral_frames, _profile(a.profile), a.fps,
+                                not a.no_pace)
     except (StreamError, ValueError) as exc:
         raise UserError(str(exc)) from None
     try:
-        res = stream(frames, fps, sender, pace=not a.no_pace, max_frames=a.frames or None)
+        res = stream(frames, fps, sender, max_frames=a.frames or None)
     finally:
         sender.close()
         sink.close()
     lat = np.array(res["latency_ms"])
     if not len(lat):
         raise UserError("no frame was sent (no face tracked?)")
+    rest = lat[1:] if len(lat) > 1 else lat      # the first frame also builds the solver (one-time setup)
     print(f"{kind} stream of {a.recording or 'sample'}: {res['frames']} frames; capture -> packet latency "
-          f"median {np.median(lat):.2f} ms, p95 {np.percentile(lat, 95):.2f} ms, max {lat.max():.2f} ms")
+          f"median {np.median(rest):.2f} ms, p95 {np.percentile(rest, 95):.2f} ms, max {rest.max():.2f} ms "
+          f"(first frame, with setup: {lat[0]:.1f} ms)")
     return 0
