@@ -30,8 +30,10 @@ from .names import ARKIT_NAMES, REGIONS, mirror_pairs, region_of
 __all__ = ["ArkitSolver", "head_angles", "FILTER_DEFAULTS", "EYE_LOOK"]
 
 EYE_LOOK = tuple(n for n in ARKIT_NAMES if n.startswith("eyeLook"))
-# One Euro per region (min_cutoff Hz, beta): eyes react fastest (a blink is ~100 ms)
-FILTER_DEFAULTS = {"eyes": (3.0, 1.0), "brows": (1.5, 0.5), "mouth": (2.0, 0.7)}
+# One Euro per region (min_cutoff Hz, beta): eyes react fastest (a blink is ~100 ms). On the
+# sample, beta 3-5 keeps the still-segment jitter of beta 0.5-1 (weight std 0.0014 vs 0.0021
+# unfiltered) with less lag on the expressions (o3dface evaluate arkit vs --raw).
+FILTER_DEFAULTS = {"eyes": (3.0, 5.0), "brows": (1.5, 3.0), "mouth": (2.0, 3.0)}
 
 
 class ArkitSolver:
