@@ -6,8 +6,13 @@
     yaw, pitch, roll = head_angles(pose)        # camera_from_head (4, 4) -> radians
 
 The math: with B (3*468, k) the fitted basis's columns for the solved shapes and d the frame's
-displacement from the neutral, minimise ||B w - d||^2 + mirror^2 * sum over Left/Right pairs of
-(w_L - w_R)^2 + ridge^2 ||w||^2 subject to 0 <= w <= 1 (scipy's bounded least squares). The
+displacement from the neutral, minimise ||P (B w - d)||^2 + mirror^2 * sum over Left/Right pairs
+of (w_L - w_R)^2 + ridge^2 ||w||^2 subject to 0 <= w <= 1 (scipy's bounded least squares).
+P weighs each landmark's residual along the face's surface by `tangent` and across it by 1
+(P_l = n n^T + tangent (I - n n^T), n the neutral's normal there): a tracked landmark is a
+feature (a lip contour, an eyelid edge), not a point of skin, and slides along the surface as the
+face moves, while its motion off the surface is real. On the sample this lifts the median
+correlation from 0.58 (tangent 1) to 0.84 (0.1) (o3dface evaluate arkit --tangent). The
 problem is reduced once to its k x k triangle (QR of the stacked matrix), so a frame costs a
 k-variable bounded solve, not a 1404-row one. The mirror term keeps the two halves of a face
 consistent where the landmarks cannot tell them apart; it is soft (one side can still smile).
@@ -42,19 +47,28 @@ class ArkitSolver:
     neutral : (468, 3) float64 mm, the performer's neutral head-space landmarks (the tracker's).
     mirror : weight of the Left = Right prior (mm of landmark motion per unit of difference).
     ridge : weight of the small pull of every weight towards 0 (same units).
+    tangent : weight of a landmark's motion along the surface (1 = as across it).
     irises : whether eye look is solved (needs iris landmarks; the 468 have none).
     filter : None (no smoothing) or {region: (min_cutoff, beta)} (FILTER_DEFAULTS when True).
     """
 
-    def __init__(self, neutral, mirror=2.0, ridge=3.0, irises=False, filter=True):
+    def __init__(self, neutral, mirror=2.0, ridge=3.0, tangent=0.1, irises=False, filter=True):
         from scipy.linalg import qr
 
+        from ..mesh import vertex_normals
+        from ..tracking import canonical_mesh
+
+        if not tangent >= 0:
+            raise ValueError(f"tangent must be >= 0, got {tangent!r}")
         self.basis = fit_basis(neutral)
+        n = vertex_normals(self.basis.neutral, canonical_mesh()[1], zero=(0.0, 0.0, 1.0))
+        nn = np.einsum("li,lj->lij", n, n)
+        self._P = nn + float(tangent) * (np.eye(3) - nn)                     # (468, 3, 3)
         skip = {"tongueOut"} | (set() if irises else set(EYE_LOOK))
         self.solved = tuple(n for n in ARKIT_NAMES if n not in skip)
         self.unsolved = tuple(n for n in ARKIT_NAMES if n in skip)
         self._idx = np.array([ARKIT_NAMES.index(n) for n in self.solved])
-        A = self.basis.deltas[self._idx].reshape(len(self._idx), -1).T        # (1404, k)
+        A = np.einsum("lij,klj->kli", self._P, self.basis.deltas[self._idx]).reshape(len(self._idx), -1).T  # (1404, k)
         k = A.shape[1]
         rows = []
         for i, j in mirror_pairs(self.solved):
@@ -79,7 +93,7 @@ class ArkitSolver:
         H = np.asarray(head, np.float64)
         if H.shape != (468, 3):
             raise ValueError(f"head must be (468, 3) landmarks, got {H.shape}")
-        d = (H - self.basis.neutral).ravel()
+        d = np.einsum("lij,lj->li", self._P, H - self.basis.neutral).ravel()
         if not np.isfinite(d).all():
             raise ValueError("head landmarks are not finite")
         rhs = self._Q[: self._n].T @ d                   # the stacked rows below A have target 0

@@ -25,7 +25,7 @@ __all__ = ["solve_take", "write_arkit_outputs", "WeightsSource", "run_weights_lo
            "arkit_options"]
 
 # the solver on noise-free landmarks (a weights recording): nothing to smooth or regularise
-EXACT = {"mirror": 0.05, "ridge": 0.05, "irises": True, "filter": False}
+EXACT = {"mirror": 0.05, "ridge": 0.05, "tangent": 1.0, "irises": True, "filter": False}
 
 
 def check_arkit_options(options, fail):

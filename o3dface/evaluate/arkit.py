@@ -1,6 +1,6 @@
 """`o3dface evaluate arkit`: the 52 ARKit weights solved from tracking, against ground truth.
 
-    o3dface evaluate arkit [--recording R] [--raw] [--mirror M] [--ridge R] [--json OUT] [--markdown]
+    o3dface evaluate arkit [--recording R] [--raw] [--mirror M] [--ridge R] [--tangent T] [--json OUT] [--markdown]
 
 Tracks the recording (the sample by default: its ground truth holds ICT-FaceKit weights, here
 turned into ARKit's 52), solves every frame (o3dface.arkit.ArkitSolver, with the per-region
@@ -30,7 +30,7 @@ def _true_heads(rec, results):
     return P, P[r0.index]
 
 
-def evaluate(recording=None, filter=True, mirror=None, ridge=None, truth_landmarks=False, log=None):
+def evaluate(recording=None, filter=True, mirror=None, ridge=None, truth_landmarks=False, log=None, tangent=None):
     """Figures (a dict) of the solve on a recording with ground truth."""
     from o3dface.arkit.basis import ict_to_arkit
     from o3dface.arkit.names import ARKIT_NAMES
@@ -54,6 +54,8 @@ def evaluate(recording=None, filter=True, mirror=None, ridge=None, truth_landmar
         opts["mirror"] = mirror
     if ridge is not None:
         opts["ridge"] = ridge
+    if tangent is not None:
+        opts["tangent"] = tangent
     take = solve_take(heads, ok, neutral, poses, np.arange(len(rec)) / rec.fps, rec.fps, solver=opts)
     truth = ict_to_arkit(rec.weights, rec.expression_names)
     est = take.weights
@@ -102,6 +104,7 @@ def main(argv=None):
     ap.add_argument("--raw", action="store_true", help="no temporal filter")
     ap.add_argument("--mirror", type=float, default=None, help="weight of the Left = Right prior")
     ap.add_argument("--ridge", type=float, default=None, help="weight of the pull towards 0")
+    ap.add_argument("--tangent", type=float, default=None, help="weight of motion along the surface (1: as across)")
     ap.add_argument("--truth-landmarks", action="store_true", help="solve from the true surface points")
     ap.add_argument("--json", default=None, help="also write the figures here")
     ap.add_argument("--markdown", action="store_true", help="the table in Markdown")
@@ -110,7 +113,7 @@ def main(argv=None):
 
     try:
         res = evaluate(a.recording, not a.raw, a.mirror, a.ridge, a.truth_landmarks,
-                       log=lambda m: print(m, file=sys.stderr))
+                       log=lambda m: print(m, file=sys.stderr), tangent=a.tangent)
     except (ValueError, OSError) as exc:
         raise UserError(str(exc)) from None
     print(format_table(res, a.markdown))

@@ -99,3 +99,27 @@ def test_head_angles():
     P[:3, :3] = front[:3, :3] @ Rotation.from_euler("YXZ", [0.3, 0.0, 0.0]).as_matrix()
     assert head_angles(P) == pytest.approx((0.3, 0.0, 0.0), abs=1e-9)
     assert np.isnan(head_angles(np.full((4, 4), np.nan))).all()
+
+
+def test_sliding_along_the_surface_counts_less():
+    from o3dface.mesh import vertex_normals
+    from o3dface.tracking import canonical_mesh
+
+    rng = np.random.default_rng(6)
+    N, _ = _performer()
+    n = vertex_normals(N, canonical_mesh()[1])
+    fb = fit_basis(N)
+    err = {}
+    for tangent in (1.0, 0.1):
+        s = ArkitSolver(N, tangent=tangent, mirror=0.0, ridge=0.05, filter=False)
+        e = []
+        for _ in range(6):
+            w = rng.uniform(0, 0.8, 52) * (rng.uniform(size=52) < 0.3)
+            w[[ARKIT_NAMES.index(x) for x in s.unsolved]] = 0
+            slide = rng.normal(0, 3.0, (468, 3))
+            slide -= np.einsum("li,li->l", slide, n)[:, None] * n          # along the surface only
+            e.append(np.abs(s.solve(N + fb.displacements(w) + slide) - w).mean())
+        err[tangent] = np.mean(e)
+    assert err[0.1] < 0.6 * err[1.0]
+    with pytest.raises(ValueError, match="tangent must be >= 0"):
+        ArkitSolver(N, tangent=-1)
