@@ -166,6 +166,16 @@ def _frame_weights(frame, where, k):
     return {n: v for n, v in frame.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
+def _doc_fps(doc, where):
+    """A document's "fps" (None when absent); WeightsError when it is not a number > 0."""
+    v = doc.get("fps") if isinstance(doc, dict) else None
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < 1e6):
+        raise WeightsError(f"{where}: fps must be a number > 0, got {v!r}")
+    return float(v)
+
+
 def _read_json(text, where, fps=None):
     from ..safeio import loads_json
 
@@ -183,7 +193,9 @@ def _read_json(text, where, fps=None):
         if vals.ndim != 2 or vals.shape[1] != len(names):
             raise WeightsError(f"{where}: each frame needs one value per name ({len(names)})")
         W, P, present = _table(names, vals, where)
-        return WeightsTake(W, P, times - times[0], float(fps or doc.get("fps") or _rate_of(times)), present, where)
+        if times.ndim != 1 or not np.isfinite(times).all():
+            raise WeightsError(f"{where}: each frame's 'time' must be a finite number")
+        return WeightsTake(W, P, times - times[0], float(fps or _doc_fps(doc, where) or _rate_of(times)), present, where)
     frames = doc.get("frames") if isinstance(doc, dict) else doc
     if not isinstance(frames, list) or not frames:
         raise WeightsError(f"{where}: no frames (want a list of frames or {{\"frames\": [...]}})")
@@ -207,9 +219,9 @@ def _read_json(text, where, fps=None):
         raise WeightsError(f"{where}: a timestamp is not a finite number")
     if len(t) == len(frames):
         times = np.array(t) - t[0]
-        rate = float(fps or (doc.get("fps") if isinstance(doc, dict) else None) or _rate_of(times))
+        rate = float(fps or _doc_fps(doc, where) or _rate_of(times))
     else:
-        rate = float(fps or (doc.get("fps") if isinstance(doc, dict) else None) or 30.0)
+        rate = float(fps or _doc_fps(doc, where) or 30.0)
         times = np.arange(len(frames)) / rate
     return WeightsTake(W, P, times, rate, present, where)
 
@@ -228,6 +240,8 @@ def read_weights(path, fps=None):
     except UnicodeDecodeError:
         raise WeightsError(f"{where}: not UTF-8 text") from None
     take = _read_json(text, where, fps) if Path(path).suffix.lower() == ".json" else _read_csv(text, where, fps)
+    if not (np.isfinite(take.fps) and 0 < take.fps <= 1000):
+        raise WeightsError(f"{where}: a frame rate of {take.fps:g} fps is out of range (0, 1000]")
     if len(take.times) > 1 and not np.all(np.diff(take.times) > 0):
         take.times = np.arange(len(take)) / take.fps     # repeated / decreasing times: the rate
     return take
