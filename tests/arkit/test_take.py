@@ -30,6 +30,12 @@ def test_sample_take_to_livelink_and_back(tmp_path, short_recording):
     second = run_take(TakeSpec(recording=str(csv), targets=[TargetSpec("target-a")], out=str(tmp_path / "b"),
                                formats=("arkit", "npz")))
     assert second["recording_kind"] == "arkit-weights" and second["frames"] == len(take)
+    jsonschema = pytest.importorskip("jsonschema")
+    from pathlib import Path
+
+    schema = json.loads((Path(__file__).resolve().parents[2] / "data_schema" / "run.schema.json").read_text())
+    for folder in ("a", "b"):
+        jsonschema.validate(json.loads((tmp_path / folder / "run.json").read_text()), schema)
     back = read_weights(tmp_path / "b" / "livelink.csv")
     assert np.abs(back.weights - take.weights).max() <= 0.02
     assert np.allclose(back.pose, take.pose, atol=1e-7) and np.allclose(back.times, take.times)
