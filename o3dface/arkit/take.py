@@ -143,13 +143,14 @@ class WeightsSource:
         pass
 
 
-def run_weights_locked(spec, formats, targets, rigs, src, report=None):
-    """o3dface.take.run_take for a weights recording (the output folder locked by the caller)."""
+def run_weights_locked(spec, formats, targets, rigs, src, report, export_target, head_frames):
+    """o3dface.take.run_take for a weights recording (the output folder locked by the caller).
+    export_target, head_frames : o3dface.take.export's (passed in: o3dface.take imports this
+    package, never the other way round)."""
     import shutil
     from pathlib import Path
 
     from .. import atomic
-    from ..take.export import export_target, head_frames
 
     t_start = time.perf_counter()
     out = Path(spec.out)

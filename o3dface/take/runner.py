@@ -144,8 +144,9 @@ def run_take(spec, report=None):
         with folder_lock(out):
             if getattr(src, "kind", "") == "arkit-weights":       # a weights take: no tracking
                 from ..arkit.take import run_weights_locked
+                from .export import export_target, head_frames
 
-                return run_weights_locked(spec, formats, targets, rigs, src, report)
+                return run_weights_locked(spec, formats, targets, rigs, src, report, export_target, head_frames)
             return _run_locked(spec, formats, targets, rigs, src, report)
     except _NothingRead as exc:                   # no frame tracked: leave nothing behind
         if created:
