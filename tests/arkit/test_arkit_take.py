@@ -1,4 +1,6 @@
-"""A take's weights out as Live Link CSV, and back in as a recording (issue 18's round trip)."""
+"""o3dface.arkit.take: a take's weights out as Live Link CSV, and back in as a recording (issue 18's round trip).
+
+(Named test_arkit_take, not test_take: tests/take/test_take.py has that module name.)"""
 
 import json
 
