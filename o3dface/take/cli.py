@@ -99,6 +99,9 @@ def _parser():
     ap.add_argument("--shot-neutral", choices=("keep", "refit"), default="keep",
                     help="colour only, after a shot cut: keep the first neutral (default; frames.csv marks "
                          "the shot) or refit it from the new shot's first frames (if each shot starts neutral)")
+    ap.add_argument("--arkit-profile", metavar="JSON", help="--formats arkit: per-channel gain/offset/clamp/smoothing")
+    ap.add_argument("--calibrate-neutral", type=int, default=0, metavar="N",
+                    help="--formats arkit: the first N tracked frames' weights read as 0 (the resting face)")
     ap.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     ap.add_argument("--force", action="store_true", help="overwrite a finished take (its run.json) in --out")
     ap.add_argument("--allow-root", action="append", default=[], metavar="DIR",
@@ -207,7 +210,9 @@ def main(argv=None):
                             filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
                             controls=args.controls, soft=args.soft, face=args.face,
                             shot_neutral=args.shot_neutral, allow_roots=roots, force=args.force,
-                            seconds=args.seconds)
+                            seconds=args.seconds,
+                            arkit={k: v for k, v in (("profile", args.arkit_profile),
+                                                     ("calibrate_neutral", args.calibrate_neutral)) if v})
             try:
                 summary = run_take(spec, report=bar)
             except KeyboardInterrupt:

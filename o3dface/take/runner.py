@@ -153,6 +153,11 @@ def _run_confined(spec, out, report):
     formats, targets, rigs, src = prepare(spec)
     try:
         with folder_lock(out):
+            if getattr(src, "kind", "") == "arkit-weights":       # a weights take: no tracking
+                from ..arkit.take import run_weights_locked
+                from .export import export_target, head_frames
+
+                return run_weights_locked(spec, formats, targets, rigs, src, report, export_target, head_frames)
             return _run_locked(spec, formats, targets, rigs, src, report)
     except _NothingRead as exc:                   # no frame tracked: leave nothing behind
         if created:
@@ -286,6 +291,12 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         write_view_data(out, neutral, heads[ok], times, targets, spec.glb_basis)
     if "csv" in formats:
         _write_frames_csv(out / "frames.csv", log, deform_ms)
+    arkit = []
+    if "arkit" in formats:              # the 52 ARKit weights: livelink.csv, arkit.json
+        from ..arkit.take import arkit_options, solve_take, write_arkit_outputs
+
+        arkit = write_arkit_outputs(out, solve_take(heads, ok, neutral, np.stack(log.pose), np.array(log.timestamp),
+                                                    fps, **arkit_options(spec.arkit)))
     stage_ms = _median_ms([m for m, good in zip(log.ms, log.ok) if good])
     summary = {
         "format": "o3dface.run", "version": 1, "name": spec.name or out.name,
@@ -300,6 +311,8 @@ def _run_locked(spec, formats, targets, rigs, src, report):
         "video": _video_summary(log),
     }
     save_fitted(targets)                                # the take is done: now the fit is kept
+    if arkit:
+        summary["arkit"] = arkit
     atomic.write_json(out / "run.json", summary)
     (partial / "config.json").unlink(missing_ok=True)   # first: a half-removed partial is never resumed
     shutil.rmtree(partial, ignore_errors=True)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import O3DFaceError
 
-FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv")
+FORMATS = ("obj", "ply", "npz", "glb", "usd", "csv", "arkit")   # arkit: livelink.csv + arkit.json
 DEFAULT_FORMATS = ("npz", "glb", "csv")
 PARTIAL = ".o3dface-partial"
 CHUNK = 50                      # frames per tracking chunk (what a kill can lose at most)
@@ -59,6 +59,7 @@ class TakeSpec:
     shot_neutral: str = "keep"     # colour only, after a cut: 'keep' the neutral or 'refit' it
     allow_roots: tuple = ()        # folders references inside the inputs may also reach (--allow-root)
     force: bool = False            # overwrite a finished take (its run.json) in `out` (--force)
+    arkit: dict = field(default_factory=dict)   # --formats arkit: {"profile": JSON path, "calibrate_neutral": N}
 
     def to_dict(self):
         d = dict(self.__dict__)
@@ -149,6 +150,15 @@ def open_recording(path):
         from ..sample.recording import ensure_sample_recording
 
         path = ensure_sample_recording()
+    from ..arkit.weights import WeightsError, is_weights_file
+
+    if is_weights_file(path):            # ARKit weights (Live Link Face CSV, MediaPipe JSON/CSV)
+        from ..arkit.take import WeightsSource
+
+        try:
+            return WeightsSource(path)
+        except WeightsError as exc:
+            _fail(f"recording {exc}")
     try:
         return open_source(path)
     except SourceError as exc:
@@ -175,6 +185,10 @@ def prepare(spec):
         _fail(f"seconds must be a positive number (--seconds), got {spec.seconds!r}")
     if spec.shot_neutral not in ("keep", "refit"):
         _fail(f"shot neutral must be 'keep' or 'refit' (--shot-neutral), got {spec.shot_neutral!r}")
+    if spec.arkit:
+        from ..arkit.take import check_arkit_options
+
+        check_arkit_options(spec.arkit, _fail)
     if not spec.targets:
         _fail("no target given (--target)")
     if spec.controls not in ("38", "dense"):
