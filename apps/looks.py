@@ -13,9 +13,10 @@ applied). A material that is nearly transparent (glTF alphaMode BLEND with a bas
 under HIDE_ALPHA: an eye's wet film, a cornea, an occlusion shell) is `hidden`: drawn opaque
 it would hide the eye behind it, and neither view draws transparency, so it is not drawn.
 
-Textures are read from the file (a glTF buffer view or data URI) or from beside it: a name
-that leaves the asset's folder, that is not a regular file or larger than MAX_TEXTURE_BYTES
-is not read (the part is drawn in its base colour and a note says why); pictures larger than
+Textures are read from the file (a glTF buffer view or data URI) or from beside it through
+o3dface.resolve, the rule every reader follows: a name that leaves the asset's folder, that is
+not a regular file or over its size cap is not read (one warning line says why; the part is
+drawn in its base colour); pictures larger than
 MAX_SIDE pixels are scaled down (software rendering here). Pure numpy + OpenCV, no window.
 
 Thread role: any thread (built once per target and head part on the main thread).
@@ -23,8 +24,6 @@ Thread role: any thread (built once per target and head part on the main thread)
 
 from __future__ import annotations
 
-import base64
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,17 +85,6 @@ def read_texture(data, where="texture"):
     return np.ascontiguousarray(img)
 
 
-def _beside(base, name, where):
-    """Bytes of file `name` inside folder `base` (no escaping it, regular files, capped)."""
-    from o3dface.safeio import read_regular
-
-    root = Path(base).resolve()
-    p = (root / name).resolve()
-    if root != p and root not in p.parents:
-        raise ValueError(f"{where}: {name!r} lies outside the asset's folder: not read")
-    return read_regular(p, MAX_TEXTURE_BYTES, error=ValueError, what="texture")
-
-
 def _gltf_image(scene, index, where):
     doc = scene.extra["document"]
     images = doc.get("images") or []
@@ -114,15 +102,13 @@ def _gltf_image(scene, index, where):
         if len(data) != n or n > MAX_TEXTURE_BYTES:
             raise ValueError(f"{where}: image {index} lies outside its buffer")
         return bytes(data)
-    uri = str(img.get("uri", ""))
-    if uri.startswith("data:"):
-        try:
-            return base64.b64decode(uri.split(",", 1)[1])
-        except (ValueError, IndexError):
-            raise ValueError(f"{where}: image {index} has a broken data URI") from None
-    from urllib.parse import unquote
+    uri = img.get("uri")
+    from o3dface.export.gltf.scene import _image_data
 
-    return _beside(scene.extra.get("base", Path(scene.path).parent), unquote(uri), where)
+    data = _image_data(uri, scene.extra.get("base", Path(scene.path).parent)) if isinstance(uri, str) else None
+    if data is None:                    # refused or unreadable: o3dface.resolve said why, once
+        raise ValueError(f"{where}: image {index} ({str(uri)[:80]!r}) was not read")
+    return data
 
 
 def _gltf_looks(scene, notes):
@@ -160,16 +146,17 @@ def _gltf_looks(scene, notes):
 
 def _obj_looks(scene, notes):
     """{material name: Look} from an OBJ's mtllib files."""
-    from o3dface.export.scene_glb import _materials
+    from o3dface.export.gltf.scene import _materials, _texture_bytes
 
     out = {}
     for name, (kd, path) in _materials(scene).items():
         image = None
-        if path is not None:
+        if path is not None:           # the loader checked it (o3dface.resolve); read it through the same rule
+            data = _texture_bytes(scene, path)
             try:
-                folder = Path(scene.path).parent                 # _materials joined the name onto it
-                image = read_texture(_beside(folder, os.path.relpath(path, folder), f"material {name!r}"),
-                                     f"map_Kd of {name!r}")
+                if data is None:
+                    raise ValueError(f"material {name!r}: its texture {path.name!r} was not read")
+                image = read_texture(data, f"map_Kd of {name!r}")
             except (ValueError, OSError) as exc:
                 notes.append(f"{exc}: drawn in its base colour")
         out[name] = Look(name, tuple(float(c) for c in kd), image)

@@ -45,7 +45,9 @@ def _frame_parts(scene, chunk_by_part, j, rest_normals):
                       "colors": p.colors, "normals": rest_normals[i] if i not in chunk_by_part else
                       vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
                       "materials": p.source.get("materials") or [p.material],
-                      "face_material": p.source.get("face_material")})
+                      # an OBJ's face_material indexes its own names; a glTF part's is the document's
+                      # material index (apps.looks), not a place in [p.material]
+                      "face_material": p.source.get("face_material") if p.source.get("materials") else None})
     return parts
 
 

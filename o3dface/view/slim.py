@@ -145,8 +145,11 @@ def slim_glb(data, normals=True, keep=1.0):
             if not ours:
                 continue
             frames = str(names[ours[0]]).startswith("frame_")
-            k = max(1, round(len(ours) * keep))
-            drop = set(ours) - set(ours[::int(np.ceil(len(ours) / k))] if frames else ours[:k])
+            # a signed principal component is two targets (pc_003+ and pc_003-): kept or dropped together
+            units = list(dict.fromkeys(str(names[j]).rstrip("+-") for j in ours))
+            k = max(1, round(len(units) * keep))
+            keep_units = set(units[::int(np.ceil(len(units) / k))] if frames else units[:k])
+            drop = {j for j in ours if str(names[j]).rstrip("+-") not in keep_units}
             if not drop:
                 continue
             kept = [j for j in range(len(names)) if j not in drop]
@@ -158,8 +161,8 @@ def slim_glb(data, normals=True, keep=1.0):
                 m["weights"] = [m["weights"][j] for j in kept]
             m["extras"]["targetNames"] = [names[j] for j in kept]
             basis = "frames (the animation blends between the kept ones)" if frames else "principal components"
-            what.append(f"mesh {m.get('name', mi)!r}: {len(drop)} of {len(ours)} morph targets ({basis}), "
-                        f"{len(ours) - len(drop)} kept")
+            what.append(f"mesh {m.get('name', mi)!r}: {len(units) - len(keep_units)} of {len(units)} "
+                        f"{'morph targets' if frames else 'components'} ({basis}), {len(keep_units)} kept")
     return g.pack(), what
 
 

@@ -61,7 +61,7 @@ def test_an_obj_with_two_materials_and_a_texture_beside_it(tmp_path):
     np.testing.assert_array_equal(b.index[b.F[0]], [0, 2, 3])
 
 
-def test_a_texture_outside_the_assets_folder_is_not_read(tmp_path):
+def test_a_texture_outside_the_assets_folder_is_not_read(tmp_path, capsys):
     shutil.copy(ASSETS / "mediapipe_face.png", tmp_path / "secret.png")
     sub = tmp_path / "asset"
     sub.mkdir()
@@ -69,7 +69,8 @@ def test_a_texture_outside_the_assets_folder_is_not_read(tmp_path):
     src = (ASSETS / "mediapipe_face.obj").read_text().replace("mtllib mediapipe_face.mtl", "mtllib face.mtl")
     (sub / "face.obj").write_text(src)
     pieces, notes = scene_pieces(load_scene(sub / "face.obj"))
-    assert len(notes) == 1 and "'../secret.png' lies outside the asset's folder: not read" in notes[0], notes
+    err = capsys.readouterr().err              # refused where it is read (o3dface.resolve), said once
+    assert "texture skipped: '../secret.png'" in err and "leaves the folder" in err, err
     assert pieces[0].look.image is None and pieces[0].look.color == pytest.approx((0.9, 0.8, 0.7))
 
 
@@ -110,7 +111,7 @@ def test_a_specular_glossiness_material_gives_its_diffuse_colour():
     assert looks[1].hidden and looks[1].image is None
 
 
-def test_a_gltf_mesh_of_two_primitives_gets_a_piece_per_material(tmp_path):
+def test_a_gltf_mesh_of_two_primitives_gets_a_piece_per_material(tmp_path, capsys):
     """One node, one mesh, two primitives with their own materials: a texture in a data URI on
     one (v runs down in glTF: kept), a plain colour on the other, and a texture file outside."""
     import base64
@@ -147,4 +148,5 @@ def test_a_gltf_mesh_of_two_primitives_gets_a_piece_per_material(tmp_path):
     s = load_scene(sub / "two.glb")
     s.extra["document"]["images"][0] = {"uri": "../secret.png"}        # a name leading out of its folder
     pieces, notes = scene_pieces(s)
-    assert pieces[0].look.image is None and len(notes) == 1 and "'../secret.png' lies outside" in notes[0], notes
+    assert pieces[0].look.image is None and len(notes) == 1 and "('../secret.png') was not read" in notes[0], notes
+    assert "leaves the folder" in capsys.readouterr().err          # o3dface.resolve said why

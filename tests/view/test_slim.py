@@ -63,8 +63,9 @@ def test_pca_keeps_leading_components(tmp_path):
     data = write_glb(tmp_path / "p.glb", V, F, frames, np.arange(30) / 30, basis="pca", n_basis=20).read_bytes()
     small, what = slim_glb(data, keep=0.25)
     doc, _ = read_glb(small)
-    assert doc["meshes"][0]["extras"]["targetNames"] == [f"pc_{i:03d}" for i in range(5)]
-    assert len(doc["meshes"][0]["primitives"][0]["targets"]) == 5 and "15 of 20" in what[0]
+    # each signed component is a + and a - target (weights in [0, 1]): the pairs stay together
+    assert doc["meshes"][0]["extras"]["targetNames"] == [f"pc_{i:03d}{s}" for i in range(5) for s in "+-"]
+    assert len(doc["meshes"][0]["primitives"][0]["targets"]) == 10 and "15 of 20" in what[0]
     assert len(played(small)) == 30                          # every key is kept, with 5 weights each
 
 

@@ -223,7 +223,7 @@ def _from_gltf(scene, folder):
 
 def _image_data(uri, base):
     """An image's bytes through o3dface.resolve (beside the glTF, capped), or None (one warning)."""
-    from ..resolve import Resolver
+    from ...resolve import Resolver
 
     return Resolver(base, uri=True, folder=True).read_or_skip(uri, "texture")
 
@@ -237,7 +237,7 @@ def _materials(scene):
 
 
 def _texture_bytes(scene, tex):
-    from ..resolve import Resolver
+    from ...resolve import Resolver
 
     return Resolver(scene.path).read_or_skip(tex, "texture")
 
