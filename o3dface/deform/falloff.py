@@ -1,16 +1,25 @@
-"""Fall-off with no guessing: far from every control, vertices fade to rest.
+"""Fall-off with no guessing: inside the controls' region the field is whole, outside it fades.
 
-The distance that matters is along the surface (the back of the head is near the face through
-the skull, far along the skin), so it is measured by Dijkstra on the mesh's edge graph (one
-multi-source pass; the graph path over-estimates the geodesic by a few per cent on a triangle
-mesh, which a fade width does not notice), on the mouth-cut surface when there is a cut
-(`o3dface.deform.mouth`). The scale is the face's own: the controls' spread
+The principle (docs/methods.md, "Exact inside the controls"): where the controls are, the
+deformation reproduces their motion; only outside the region they cover does it fade to rest.
+
+The controls' region (`control_hull`) is their geodesic hull, taken in each vertex's tangent
+plane (the exponential map's first-order picture): a vertex is inside when the controls around
+it (the HULL_NEIGHBOURS nearest, those seen within HULL_ELEVATION of its tangent plane), projected
+onto its tangent plane, surround it, i.e. leave no angular gap wider than a half turn (it lies in
+their projections' convex hull). Vertices of mesh pieces without a control are never inside.
+
+The distance that matters outside is along the surface (the back of the head is near the face
+through the skull, far along the skin), so it is measured by Dijkstra on the mesh's edge graph
+from the region (one multi-source pass; the graph path over-estimates the geodesic by a few per
+cent on a triangle mesh, which a fade width does not notice), on the mouth-cut surface when
+there is a cut (`o3dface.deform.mouth`). The scale is the face's own: the controls' spread
 
     s = sqrt(mean_k |x_k - mean(x)|^2)        (mesh units; ~45 mm on an adult face)
 
-and the fade runs from full motion at d <= d0 = 0.25 d1 to rest at d >= d1 = `falloff` * s
-(a C1 smoothstep), `falloff` = 1 by default ("auto"). So a full head, a bust and a tight mask
-with the same controls fade alike, in any unit.
+and the fade runs from full motion at the region's edge (d = 0: at the outermost controls) to
+rest at d >= d1 = `falloff` * s (a C1 smoothstep), `falloff` = AUTO_FALLOFF by default
+("auto"). So a full head, a bust and a tight mask with the same controls fade alike, in any unit.
 """
 
 from __future__ import annotations
@@ -20,11 +29,15 @@ import numpy as np
 from ._checks import DeformError
 from ._graph import unique_edges
 
-__all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_falloff", "AUTO_FALLOFF",
-           "INNER"]
+__all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_falloff", "control_hull",
+           "vertex_normals", "AUTO_FALLOFF", "INNER"]
 
 AUTO_FALLOFF = 1.0   # d1 in units of the controls' spread (chosen by `o3dface evaluate quality`)
-INNER = 0.25         # d0 = INNER * d1
+INNER = 0.0          # the fade starts at the controls' region's edge (kept for callers: d0 = INNER * d1)
+HULL_NEIGHBOURS = 24  # controls looked at per vertex for the hull test (all when fewer)
+HULL_ELEVATION = 0.8  # ... only those with |(c - v) . n| <= this x |c - v| (within ~53 deg of the tangent plane)
+HULL_GAP = np.pi * (1 + 1e-6)   # inside: the largest angular gap between them is at most a half turn
+_HULL_BLOCK = 16384
 
 
 def control_spread(V, controls):
@@ -53,8 +66,75 @@ def surface_distance(V, F, sources, limit=np.inf):
     return dijkstra(G, directed=False, indices=np.asarray(sources, np.int64), min_only=True, limit=limit)
 
 
+def vertex_normals(V, F):
+    """(n, 3) float64 unit area-weighted vertex normals (0 for vertices in no triangle).
+
+    V : (n, 3) float64.  F : (m, 3) int64."""
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V)
+    for c in range(3):
+        np.add.at(N, F[:, c], fn)
+    ln = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.where(ln > 0, N / np.where(ln > 0, ln, 1.0), 0.0)
+
+
+def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
+    """(n,) bool: the vertices inside the controls' surface region (see the module docstring).
+
+    V : (n, 3) float64.  F : (m, 3) int64.  controls : (k,) int.  The controls are inside.
+    """
+    from scipy.sparse.csgraph import connected_components
+    import scipy.sparse as sp
+
+    V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
+    controls = np.asarray(controls, np.int64)
+    n = len(V)
+    A = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(n, n))
+    _, comp = connected_components(A, directed=False)
+    attached = np.isin(comp, comp[controls])
+    C = V[controls]
+    N = vertex_normals(V, F)
+    m = min(len(C), int(neighbours))
+    inside = np.zeros(n, bool)
+    todo = np.flatnonzero(attached & (np.abs(N).sum(axis=1) > 0))
+    if m < len(C):
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(C)
+    for s in range(0, len(todo), _HULL_BLOCK):
+        ids = todo[s:s + _HULL_BLOCK]
+        if m < len(C):
+            near = tree.query(V[ids], m)[1]
+            P = C[near] - V[ids, None]                       # (b, m, 3)
+        else:
+            P = C[None] - V[ids, None]
+        nv = N[ids]
+        h = np.einsum("bmj,bj->bm", P, nv)
+        T = P - h[..., None] * nv[:, None]
+        r = np.linalg.norm(P, axis=2)
+        e1 = np.cross(nv, np.where(np.abs(nv[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+        e2 = np.cross(nv, e1)
+        ang = np.arctan2(np.einsum("bmj,bj->bm", T, e2), np.einsum("bmj,bj->bm", T, e1))
+        seen = (np.abs(h) <= HULL_ELEVATION * r) & (r > 0)
+        ang = np.sort(np.where(seen, ang, np.inf), axis=1)
+        cnt = seen.sum(axis=1)
+        first = ang[:, 0]
+        last = np.take_along_axis(ang, np.maximum(cnt - 1, 0)[:, None], axis=1)[:, 0]
+        gaps = np.diff(np.where(np.isfinite(ang), ang, np.nan), axis=1)
+        inner = np.nanmax(np.where(np.isnan(gaps), -np.inf, gaps), axis=1) if m > 1 else np.full(len(ids), -np.inf)
+        wrap = first + 2 * np.pi - last
+        inside[ids] = (cnt >= 3) & (np.maximum(inner, wrap) <= HULL_GAP)
+    inside[controls] = True
+    return inside
+
+
 def fade_weights(d, d1):
-    """(n,) float64 in [0, 1]: 1 for d <= INNER d1, C1 smoothstep down to 0 at d >= d1."""
+    """(n,) float64 in [0, 1]: 1 for d <= INNER d1 (d = 0: inside the controls' region), C1
+    smoothstep down to 0 at d >= d1."""
     d0 = INNER * d1
     t = np.clip((np.asarray(d, np.float64) - d0) / (d1 - d0), 0.0, 1.0)
     t = np.where(np.isfinite(d), t, 1.0)
@@ -80,11 +160,45 @@ def resolve_falloff(name, value):
     return v
 
 
-def falloff_distances(V, F, controls, falloff):
-    """(d (n,) surface distance to the nearest control, d1) for a resolved `falloff` factor.
+def falloff_distances(V, F, controls, falloff, hull=None):
+    """(d (n,) surface distance from the controls' region, d1) for a resolved `falloff` factor.
 
-    Dijkstra stops at the fade end: d is exact up to d1 and inf beyond (where every fade
-    weight is 0 anyway); a shortest path's prefixes are shorter than it, so the limit does not
-    change any distance it keeps."""
+    d is 0 inside the region (`control_hull`, or `hull` (n,) bool when given). Dijkstra stops
+    at the fade end: d is exact up to d1 and inf beyond (where every fade weight is 0 anyway); a
+    shortest path's prefixes are shorter than it, so the limit does not change any distance it
+    keeps."""
     d1 = falloff * control_spread(V, controls)
-    return surface_distance(V, F, controls, limit=d1 * (1.0 + 1e-9)), d1
+    if hull is None:
+        hull = control_hull(V, F, controls)
+    return surface_distance(V, F, np.flatnonzero(hull), limit=d1 * (1.0 + 1e-9)), d1
+
+
+def affine_precise(R, V, controls, fade, block=_HULL_BLOCK):
+    """(n, k) float64: the response R made exact for affine motions inside the controls'
+    region, then faded: fade * (R + fade * (X P - R X_C P)).
+
+    R : (n, k) float64 any linear response with R[controls] ~ I.  V : (n, 3) float64.
+    controls : (k,) int.  fade : (n,) float64 in [0, 1], 1 inside the region.
+    X = [1, (V - centroid) / spread] (n, 4) and P = pinv(X_C) (4, k): X P D is the least-squares
+    affine fit of the control displacements D, evaluated everywhere. Inside the region (fade 1)
+    an affine D gives X P D exactly (the correction replaces R's own error on the fit); outside,
+    the correction fades faster than the field, so far from the controls R's own continuation
+    remains. A response that already reproduces affine motions (rbf with affine=True) is
+    unchanged up to rounding, and one that reproduces translations keeps doing so everywhere.
+    Works in place on R, block by block (no (n, k) temporary).
+    """
+    V = np.asarray(V, np.float64)
+    controls = np.asarray(controls, np.int64)
+    C = V[controls]
+    c0 = C.mean(axis=0)
+    s = max(control_spread(V, controls), 1e-300)
+    XC = np.hstack([np.ones((len(C), 1)), (C - c0) / s])
+    P = np.linalg.pinv(XC)                          # (4, k)
+    for a in range(0, len(V), block):
+        b = min(len(V), a + block)
+        f = fade[a:b, None]
+        X = np.hstack([np.ones((b - a, 1)), (V[a:b] - c0) / s])
+        Rb = R[a:b]
+        Rb += f * (X @ P - (Rb @ XC) @ P)
+        Rb *= f
+    return R

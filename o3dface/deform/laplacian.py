@@ -83,6 +83,7 @@ SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner 
 SLIVER_COS = -0.5         # ... and wider than 120 degrees there (a cap: the corner that can cross its edge)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
+RIM_REACH = 0.25          # anchors='boundary' is refused where the rim comes this close (x controls' spread)
 
 
 def edge_weights(V, F, weights="convex"):
@@ -244,6 +245,10 @@ class LaplacianDeformer(LinearDeformer):
         surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
         t_surface = time.perf_counter() - t0
         Fc = surf.F_cut
+        if surf.falloff is not None:
+            # the operator lives on the part of the surface the fade reaches, with a free edge there
+            # (no vertex held at rest): a translation of the controls moves all of it exactly
+            Fc = Fc[np.all(surf.dist[Fc] <= surf.d1, axis=1)]
         if weights == "uniform" and surf.mouth is None:
             _check_lips_open(self.name, V, F, controls, options.get("control_names"))
 
@@ -255,7 +260,7 @@ class LaplacianDeformer(LinearDeformer):
         # the triangles' own edges (duplicates are harmless here): no unique_edges sort needed
         A = sp.coo_matrix((np.ones(Fc.size), (Fc.ravel(), Fc[:, [1, 2, 0]].ravel())), shape=(n, n))
         _, comp = connected_components(A, directed=False)
-        movable = np.isin(comp, comp[controls])
+        movable = np.isin(comp, comp[controls]) & (np.bincount(Fc.ravel(), minlength=n) > 0)
         is_ctrl = np.zeros(n, bool)
         is_ctrl[controls] = True
         anchor_ids, anchors_opt = _anchors(self.name, options.get("anchors", "none"), F, n)
@@ -267,8 +272,6 @@ class LaplacianDeformer(LinearDeformer):
             raise DeformError(f"{self.name}: falloff='none' with no anchors holds nothing but the controls, so the "
                               "whole mesh follows them with no fall-off (worse than the nearest-control baseline "
                               "on whole heads, measured); use falloff='auto' or give anchors")
-        if surf.falloff is not None:
-            is_anchor |= ~(surf.dist <= surf.d1)
         free = np.flatnonzero(movable & ~is_ctrl & ~is_anchor)
         Rh, Kc, solver, times = hard_response(L, free, controls, self.name)
         times = {"surface_s": t_surface, "assembly_s": time.perf_counter() - t0 - sum(times.values()), **times}
@@ -286,6 +289,7 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
+        R = surf.finish(R, V, controls)
         super().__init__(V, F, controls, {"weights": weights, "slivers": slivers, "anchors": anchors_opt,
                                           **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
@@ -377,13 +381,13 @@ def _check_boundary_far(name, V, F, controls, rim):
     open mouth, a tight mask's edge: rims that move with the face)."""
     from scipy.spatial import cKDTree
 
-    from .falloff import INNER, AUTO_FALLOFF, control_spread
+    from .falloff import control_spread
 
     rim = np.setdiff1d(rim, controls)
     if not len(rim):
         return
     d, j = cKDTree(V[controls]).query(V[rim])
-    reach = INNER * AUTO_FALLOFF * control_spread(V, controls)
+    reach = RIM_REACH * control_spread(V, controls)
     if d.min() < reach:
         i = int(np.argmin(d))
         raise DeformError(f"{name}: anchors='boundary' would hold the mesh's open rim at rest where it runs "

@@ -189,8 +189,6 @@ class RBFDeformer(LinearDeformer):
         R, cond = rbf_response(Xmm, Xmm[controls], opts["kernel"], opts["sigma"], opts["affine"], self.name,
                                mouth=mouth, sides=sides)
         amp = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls], mouth is not None)
-        fade = surf.fade()
-        if fade is not None:
-            R = R * fade[:, None]
+        R = surf.finish(R, V, controls)
         super().__init__(V, F, controls, {**opts, **surf.options()}, R,
                          info={"cond": cond, "amplification": amp, **surf.info()})

@@ -161,9 +161,7 @@ class RegionRBFDeformer(LinearDeformer):
             info["cond_blend"] = condM
         info["amplification"] = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls],
                                                     mouth is not None)
-        fade = surf.fade()
-        if fade is not None:
-            R = R * fade[:, None]
+        R = surf.finish(R, V, controls)
         self.labels = labels
         self.labels.setflags(write=False)
         super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts, **surf.options(),
