@@ -38,6 +38,9 @@ class LinearDeformer:
       info : dict of diagnostics (condition numbers, tolerances).
       control_tolerance : float, controls land within this fraction of the largest control
         displacement (0.0: exactly, up to float64 rounding).
+      region : (n,) bool or None, the controls' surface region (o3dface.deform.falloff.control_hull)
+        where a translation or affine motion of all controls is reproduced (docs/methods.md,
+        "Exact inside the controls"); None without a fall-off.
 
     Class attributes for option choosers: OPTIONS (names), DEFAULTS ({name: default}, None =
     decided from the mesh), CHOICES ({name: allowed values}) for the options that are a choice.
@@ -49,6 +52,7 @@ class LinearDeformer:
     name = None
     OPTIONS, DEFAULTS, CHOICES = (), {}, {}
     exact_controls = True  # subclasses where the controls do not land exactly set False
+    region = None
 
     def __init__(self, V, F, controls, options, response, info=None, control_tolerance=0.0):
         self.rest = _frozen(np.array(V, np.float64, order="C"))
@@ -130,6 +134,10 @@ class LinearDeformer:
 def _frozen(a):
     a.setflags(write=False)
     return a
+
+
+def _frozen_or_none(a):
+    return None if a is None else _frozen(np.array(a, bool))
 
 
 def prepare(V, F, controls, name):

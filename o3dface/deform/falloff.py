@@ -126,7 +126,8 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
         last = np.take_along_axis(ang, np.maximum(cnt - 1, 0)[:, None], axis=1)[:, 0]
         gaps = np.diff(np.where(np.isfinite(ang), ang, np.nan), axis=1)
         inner = np.nanmax(np.where(np.isnan(gaps), -np.inf, gaps), axis=1) if m > 1 else np.full(len(ids), -np.inf)
-        wrap = first + 2 * np.pi - last
+        with np.errstate(invalid="ignore"):
+            wrap = first + 2 * np.pi - last
         inside[ids] = (cnt >= 3) & (np.maximum(inner, wrap) <= HULL_GAP)
     inside[controls] = True
     return inside

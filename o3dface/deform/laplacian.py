@@ -71,7 +71,7 @@ import numpy as np
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._graph import boundary_vertices, unique_edges
 from ._surface import resolve_surface
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .units import resolve_unit
 
 __all__ = ["LaplacianDeformer", "laplacian_matrix", "edge_weights", "WEIGHTS"]
@@ -294,6 +294,7 @@ class LaplacianDeformer(LinearDeformer):
                                           **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
+        self.region = _frozen_or_none(surf.hull)
 
 
 def hard_response(L, free, controls, name="laplacian"):

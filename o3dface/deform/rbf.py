@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .units import resolve_unit
 
 __all__ = ["KERNELS", "kernel_values", "rbf_response", "RBFDeformer"]
@@ -192,3 +192,4 @@ class RBFDeformer(LinearDeformer):
         R = surf.finish(R, V, controls)
         super().__init__(V, F, controls, {**opts, **surf.options()}, R,
                          info={"cond": cond, "amplification": amp, **surf.info()})
+        self.region = _frozen_or_none(surf.hull)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._graph import unique_edges
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .rbf import RBF_OPTIONS, check_amplification, rbf_response, resolve_rbf_options, surface_response
 
 __all__ = ["RegionRBFDeformer", "default_regions", "blend_weights", "REGION_NAMES"]
@@ -166,3 +166,4 @@ class RegionRBFDeformer(LinearDeformer):
         self.labels.setflags(write=False)
         super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts, **surf.options(),
                                           "regions": source}, R, info=info)
+        self.region = _frozen_or_none(surf.hull)
