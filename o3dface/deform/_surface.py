@@ -37,7 +37,7 @@ class Surface:
         """R (n, k) float64 made affine-exact inside the controls' region and faded outside it
         (falloff.affine_precise); unchanged without fall-off. Modifies R in place."""
         fade = self.fade()
-        return R if fade is None else affine_precise(R, V, controls, fade)
+        return R if fade is None else affine_precise(R, V, self.F_cut, controls, fade)
 
     given: object = None
     hull: np.ndarray | None = None

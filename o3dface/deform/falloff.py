@@ -174,32 +174,43 @@ def falloff_distances(V, F, controls, falloff, hull=None):
     return surface_distance(V, F, np.flatnonzero(hull), limit=d1 * (1.0 + 1e-9)), d1
 
 
-def affine_precise(R, V, controls, fade, block=_HULL_BLOCK):
+def affine_precise(R, V, F, controls, fade, block=_HULL_BLOCK):
     """(n, k) float64: the response R made exact for affine motions inside the controls'
-    region, then faded: fade * (R + fade * (X P - R X_C P)).
+    region, then faded: fade * (R + fade * (X P - R X_C P)), per mesh piece.
 
     R : (n, k) float64 any linear response with R[controls] ~ I.  V : (n, 3) float64.
-    controls : (k,) int.  fade : (n,) float64 in [0, 1], 1 inside the region.
-    X = [1, (V - centroid) / spread] (n, 4) and P = pinv(X_C) (4, k): X P D is the least-squares
-    affine fit of the control displacements D, evaluated everywhere. Inside the region (fade 1)
-    an affine D gives X P D exactly (the correction replaces R's own error on the fit); outside,
-    the correction fades faster than the field, so far from the controls R's own continuation
-    remains. A response that already reproduces affine motions (rbf with affine=True) is
-    unchanged up to rounding, and one that reproduces translations keeps doing so everywhere.
-    Works in place on R, block by block (no (n, k) temporary).
+    F : (m, 3) int64.  controls : (k,) int.  fade : (n,) float64 in [0, 1], 1 inside the region.
+    X = [1, (V - centroid) / spread] (n, 4) and P = pinv(X_C) (4, k), over the controls of the
+    vertex's own mesh piece: X P D is the least-squares affine fit of their displacements D,
+    evaluated everywhere. Inside the region (fade 1) an affine D gives X P D exactly (the
+    correction replaces R's own error on the fit); outside, the correction fades faster than
+    the field, so far from the controls R's own continuation remains. A response that already
+    reproduces affine motions (rbf with affine=True) is unchanged up to rounding, and one that
+    reproduces translations keeps doing so everywhere. Works in place on R, block by block.
     """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
     V = np.asarray(V, np.float64)
+    F = np.asarray(F, np.int64)
     controls = np.asarray(controls, np.int64)
-    C = V[controls]
-    c0 = C.mean(axis=0)
+    n = len(V)
+    A = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(n, n))
+    _, comp = connected_components(A, directed=False)
     s = max(control_spread(V, controls), 1e-300)
-    XC = np.hstack([np.ones((len(C), 1)), (C - c0) / s])
-    P = np.linalg.pinv(XC)                          # (4, k)
-    for a in range(0, len(V), block):
-        b = min(len(V), a + block)
-        f = fade[a:b, None]
-        X = np.hstack([np.ones((b - a, 1)), (V[a:b] - c0) / s])
-        Rb = R[a:b]
-        Rb += f * (X @ P - (Rb @ XC) @ P)
-        Rb *= f
+    for piece in np.unique(comp[controls]):
+        cols = np.flatnonzero(comp[controls] == piece)
+        rows = np.flatnonzero((comp == piece) & (fade > 0))
+        C = V[controls[cols]]
+        c0 = C.mean(axis=0)
+        XC = np.hstack([np.ones((len(C), 1)), (C - c0) / s])
+        P = np.linalg.pinv(XC)                          # (4, kp)
+        for a in range(0, len(rows), block):
+            r = rows[a:a + block]
+            f = fade[r, None]
+            X = np.hstack([np.ones((len(r), 1)), (V[r] - c0) / s])
+            Rb = R[r]
+            Rb[:, cols] += f * (X @ P - (Rb[:, cols] @ XC) @ P)
+            R[r] = Rb * f
+    R[fade <= 0] = 0.0
     return R

@@ -290,6 +290,7 @@ class LaplacianDeformer(LinearDeformer):
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
         R = surf.finish(R, V, controls)
+        R[is_anchor & ~is_ctrl] = 0.0          # held vertices stay held (the principle does not cover them)
         super().__init__(V, F, controls, {"weights": weights, "slivers": slivers, "anchors": anchors_opt,
                                           **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},

@@ -161,9 +161,13 @@ class RegionRBFDeformer(LinearDeformer):
             info["cond_blend"] = condM
         info["amplification"] = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls],
                                                     mouth is not None)
-        R = surf.finish(R, V, controls)
+        if blend == "none":     # the paper's hard split, a reference: faded only (it claims no precision)
+            fade = surf.fade()
+            R = R if fade is None else R * fade[:, None]
+        else:
+            R = surf.finish(R, V, controls)
         self.labels = labels
         self.labels.setflags(write=False)
         super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts, **surf.options(),
                                           "regions": source}, R, info=info)
-        self.region = _frozen_or_none(surf.hull)
+        self.region = _frozen_or_none(surf.hull if blend == "smooth" else None)

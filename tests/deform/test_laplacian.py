@@ -250,7 +250,17 @@ def test_eliminated_setup_gives_the_full_systems_response(face):
     S = sliver_rows(t.V, t.F)
     if S is not None:
         L = sp.vstack([L, S]).tocsr()
-    far = ~(surface_distance(t.V, t.F, c) <= control_spread(t.V, c))   # beyond the fade end: held
+    from o3dface.deform.falloff import affine_precise, control_hull, fade_weights
+
+    hull = control_hull(t.V, t.F, c)
+    dist = surface_distance(t.V, t.F, np.flatnonzero(hull))
+    d1 = control_spread(t.V, c)
+    Fs = t.F[np.all(dist[t.F] <= d1, axis=1)]          # the faded part, with a free edge
+    L = laplacian_matrix(t.V, Fs, "convex")
+    S = sliver_rows(t.V, Fs)
+    if S is not None:
+        L = sp.vstack([L, S]).tocsr()
+    far = np.bincount(Fs.ravel(), minlength=n) == 0     # beyond the fade end: not in the system
     assert far.sum() > 100
     free = np.setdiff1d(np.flatnonzero(~far), c)
     K = (L.T @ L).toarray()
@@ -265,5 +275,6 @@ def test_eliminated_setup_gives_the_full_systems_response(face):
     d = make_deformer(DEFAULT[0], t.V, t.F, c, **DEFAULT[1])
     w2 = d.options["w"] ** 2
     R_ref = Rh_ref @ (w2 * np.linalg.inv(Kc_ref + w2 * np.eye(k)))
+    R_ref = affine_precise(R_ref, t.V, t.F, c, fade_weights(dist, d1))
     assert d.info["free"] == len(free)
     np.testing.assert_allclose(d.response, R_ref, rtol=0, atol=2e-6 * np.abs(R_ref).max())

@@ -49,8 +49,10 @@ def test_sigma_controls_how_far_motion_reaches(face):
     D = np.zeros((len(c), 3))
     D[0] = [0, 0, 10.0]
     far = np.linalg.norm(t.V - t.V[c[0]], axis=1) > 60
-    near = make_deformer("rbf", t.V, t.F, c, sigma=16)(D)
-    wide = make_deformer("rbf", t.V, t.F, c, sigma=128)(D)
+    # the kernel alone (falloff='none'): the default's affine correction spreads a lone control's
+    # least-squares affine share over the controls' region whatever the sigma
+    near = make_deformer("rbf", t.V, t.F, c, sigma=16, falloff="none")(D)
+    wide = make_deformer("rbf", t.V, t.F, c, sigma=128, falloff="none")(D)
     assert np.abs(near - t.V)[far].mean() < np.abs(wide - t.V)[far].mean()
 
 
