@@ -7,7 +7,8 @@ The controls' region (`control_hull`) is their geodesic hull, taken in each vert
 plane (the exponential map's first-order picture): a vertex is inside when the controls around
 it (the HULL_NEIGHBOURS nearest, those seen within HULL_ELEVATION of its tangent plane), projected
 onto its tangent plane, surround it, i.e. leave no angular gap wider than a half turn (it lies in
-their projections' convex hull). Vertices of mesh pieces without a control are never inside.
+their projections' convex hull), and joined to a control through such vertices. Vertices of
+mesh pieces without a control are never inside.
 
 The distance that matters outside is along the surface (the back of the head is near the face
 through the skull, far along the skin), so it is measured by Dijkstra on the mesh's edge graph
@@ -130,7 +131,12 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
             wrap = first + 2 * np.pi - last
         inside[ids] = (cnt >= 3) & (np.maximum(inner, wrap) <= HULL_GAP)
     inside[controls] = True
-    return inside
+    # the region is one piece with the controls: drop islands (an ear's fold, a mouth bag) that
+    # the tangent-plane test lets in without a path through the region to a control
+    inner = F[inside[F].all(axis=1)]
+    G = sp.coo_matrix((np.ones(inner.size), (inner.ravel(), inner[:, [1, 2, 0]].ravel())), shape=(n, n))
+    _, piece = connected_components(G, directed=False)
+    return inside & np.isin(piece, piece[controls])
 
 
 def fade_weights(d, d1):
