@@ -36,7 +36,44 @@ def _parser():
     ap.add_argument("--amount", type=float, default=1.0, help="expression strength (default 1)")
     ap.add_argument("--out", default="out/quality", help="folder for CSV and PNG (default out/quality)")
     ap.add_argument("--no-plots", action="store_true", help="CSV and table only")
+    ap.add_argument("--family", nargs="+", metavar="NAME",
+                    help="instead: faces made by other sources, ict, rig, tracked or all (families.py): every "
+                         "method against the nearest-control baseline, 38 and dense, and the "
+                         "leave-one-family-out choice of the default")
+    ap.add_argument("--shared", help="--family ict: the folder holding ict-facekit/ict_facekit.npz "
+                                     "(default $O3DFACE_SHARED_DATA or ../shared/data)")
+    ap.add_argument("--identities", type=int, default=20, help="--family ict: how many identities (default 20)")
     return ap
+
+
+def family_main(args, argv, log):
+    """`--family`: print the per-family and leave-one-family-out tables, write families.csv."""
+    from ...cli import UserError
+    from ...export import write_csv
+    from .families import FAMILIES
+    from .family_run import family_table, lofo_table, run_families
+
+    bad = [f for f in args.family if f not in FAMILIES + ("all",)]
+    if bad:
+        raise UserError(f"unknown family {bad[0]!r}; known: {', '.join(FAMILIES)}, all")
+    if args.identities < 1:
+        raise UserError(f"--identities must be at least 1, got {args.identities}")
+    rows, refused, ran, skipped = run_families(args.family, args.shared, args.methods, args.identities, log)
+    print(f"# o3dface evaluate quality {' '.join(argv if argv is not None else sys.argv[1:])}")
+    for line in skipped:
+        print(f"# {line}")
+    if not rows:
+        raise UserError("nothing to evaluate: every family was skipped")
+    for (fam, cs, label), why in sorted(refused.items()):
+        print(f"# {fam} {cs}: {label} refused: {why}")
+    print("## per family and overall: mean / p95 per-vertex error, mm (mean over frames); "
+          "* = does not beat nearest")
+    print(family_table(rows, ran))
+    print("## leave-one-family-out: the default chosen without the family, scored on it (mean / p95 mm)")
+    print(lofo_table(rows, ran))
+    write_csv(Path(args.out) / "families.csv", rows,
+              ["family", "case", "controls", "method", "expression", "err_mean", "err_p95"])
+    return 0
 
 
 def format_topologies(rows, kinds, source="true-target"):
@@ -64,6 +101,8 @@ def main(argv=None):
     from ...sample import EXPRESSIONS, TARGET_NAMES
 
     args = _parser().parse_args(argv)
+    if args.family:
+        return family_main(args, argv, lambda s: print(s, file=sys.stderr, flush=True))
     for t in args.targets:
         if t not in TARGET_NAMES:
             raise UserError(f"unknown sample target {t!r}; known: {', '.join(TARGET_NAMES)} "
