@@ -35,7 +35,8 @@ __all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_fallof
 
 AUTO_FALLOFF = 1.0   # d1 in units of the controls' spread (chosen by `o3dface evaluate quality`)
 INNER = 0.0          # the fade starts at the controls' region's edge (kept for callers: d0 = INNER * d1)
-HULL_NEIGHBOURS = 24  # controls looked at per vertex for the hull test (all when fewer)
+HULL_NEIGHBOURS = 16  # controls looked at per vertex for the hull test (all when fewer)
+HULL_REACH = 6        # candidates: within the largest distance of a control to its 6th nearest
 HULL_ELEVATION = 0.8  # ... only those with |(c - v) . n| <= this x |c - v| (within ~53 deg of the tangent plane)
 HULL_GAP = np.pi * (1 + 1e-6)   # inside: the largest angular gap between them is at most a half turn
 _HULL_BLOCK = 16384
@@ -74,9 +75,7 @@ def vertex_normals(V, F):
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V)
-    for c in range(3):
-        np.add.at(N, F[:, c], fn)
+    N = np.stack([np.bincount(F.ravel(), np.repeat(fn[:, j], 3), minlength=len(V)) for j in range(3)], 1)
     ln = np.linalg.norm(N, axis=1, keepdims=True)
     return np.where(ln > 0, N / np.where(ln > 0, ln, 1.0), 0.0)
 
@@ -98,28 +97,31 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
     attached = np.isin(comp, comp[controls])
     C = V[controls]
     N = vertex_normals(V, F)
+    from scipy.spatial import cKDTree
+
     m = min(len(C), int(neighbours))
     inside = np.zeros(n, bool)
+    tree = cKDTree(C)
+    # only vertices that a gap between controls can hold: no farther from the nearest control
+    # than any control is from its HULL_REACH-th nearest (a bound, not a tuning: it only saves time)
+    j = min(len(C) - 1, HULL_REACH)
+    reach = float(tree.query(C, j + 1)[0][:, j].max()) if j > 0 else 0.0
     todo = np.flatnonzero(attached & (np.abs(N).sum(axis=1) > 0))
-    if m < len(C):
-        from scipy.spatial import cKDTree
-
-        tree = cKDTree(C)
+    todo = todo[tree.query(V[todo])[0] <= reach]
+    near = tree.query(V[todo], m)[1].reshape(len(todo), m)
     for s in range(0, len(todo), _HULL_BLOCK):
         ids = todo[s:s + _HULL_BLOCK]
-        if m < len(C):
-            near = tree.query(V[ids], m)[1]
-            P = C[near] - V[ids, None]                       # (b, m, 3)
-        else:
-            P = C[None] - V[ids, None]
+        nb = near[s:s + _HULL_BLOCK]
+        Px, Py, Pz = (C[nb, j] - V[ids, j, None] for j in range(3))     # (b, m) each
         nv = N[ids]
-        h = np.einsum("bmj,bj->bm", P, nv)
-        T = P - h[..., None] * nv[:, None]
-        r = np.linalg.norm(P, axis=2)
+        h = Px * nv[:, :1] + Py * nv[:, 1:2] + Pz * nv[:, 2:]
+        r = np.sqrt(Px * Px + Py * Py + Pz * Pz)
         e1 = np.cross(nv, np.where(np.abs(nv[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
         e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
         e2 = np.cross(nv, e1)
-        ang = np.arctan2(np.einsum("bmj,bj->bm", T, e2), np.einsum("bmj,bj->bm", T, e1))
+        # the tangential part's coordinates (the normal part is orthogonal to e1, e2)
+        ang = np.arctan2(Px * e2[:, :1] + Py * e2[:, 1:2] + Pz * e2[:, 2:],
+                         Px * e1[:, :1] + Py * e1[:, 1:2] + Pz * e1[:, 2:])
         seen = (np.abs(h) <= HULL_ELEVATION * r) & (r > 0)
         ang = np.sort(np.where(seen, ang, np.inf), axis=1)
         cnt = seen.sum(axis=1)
