@@ -35,7 +35,7 @@ __all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_fallof
 
 AUTO_FALLOFF = 1.0   # d1 in units of the controls' spread (chosen by `o3dface evaluate quality`)
 INNER = 0.0          # the fade starts at the controls' region's edge (kept for callers: d0 = INNER * d1)
-HULL_NEIGHBOURS = 16  # controls looked at per vertex for the hull test (all when fewer)
+HULL_NEIGHBOURS = 40  # controls looked at per vertex for the hull test (all of the 38; the nearest 40 of more)
 HULL_REACH = 6        # candidates: within the largest distance of a control to its 6th nearest
 HULL_ELEVATION = 0.8  # ... only those with |(c - v) . n| <= this x |c - v| (within ~53 deg of the tangent plane)
 HULL_GAP = np.pi * (1 + 1e-6)   # inside: the largest angular gap between them is at most a half turn
