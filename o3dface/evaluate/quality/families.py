@@ -199,7 +199,7 @@ def rig_expressions(V, amount=1.0):
         w = _smoothstep((seam_y + 1.0 - V[:, 1]) / 6.0) * _smoothstep((V[:, 2] - hinge[2]) / (0.5 * width))
         c, s = np.cos(theta), np.sin(theta)
         P = V - hinge
-        rot = np.stack([P[:, 0], c * P[:, 1] + s * P[:, 2], -s * P[:, 1] + c * P[:, 2]], 1) + hinge
+        rot = np.stack([P[:, 0], c * P[:, 1] - s * P[:, 2], s * P[:, 1] + c * P[:, 2]], 1) + hinge  # chin down, back
         return V + w[:, None] * (rot - V)
 
     def smile(mm):
