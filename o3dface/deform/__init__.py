@@ -14,14 +14,18 @@ V_new = d.rest + d.response @ displacements, and a frame call is that product (n
 Units: sigma and overlap are millimetres; `unit=` is mm per mesh unit, guessed from the face size
 when not given (o3dface.deform.units). Bad input raises `DeformError` (a ValueError).
 
+Every backend, with its default fall-off, reproduces the controls' motion inside their surface
+region (a common translation exactly, an affine motion exactly) and fades only outside it
+(o3dface.deform.falloff; docs/methods.md, "Exact inside the controls"); `d.region` (n,) bool
+is that region.
+
 DEFAULT = (method name, options) is what the app and retargeting use unless told otherwise:
-the convex-weight Laplacian with the surface fall-off and its slivers held to their edges,
-chosen by `o3dface evaluate quality --topology all` (with 38 and 468 controls): with 38 controls no
-mouth triangle turned over on any of the five topologies, the lowest mean error on the sample face,
-tight mask, closed mouth and whole head (p95 lowest or within 0.02 mm), the second-lowest mean
-on MediaPipe's canonical face (its p95 there is behind the mouth cut's, which turns triangles
-over on the stitched mouth), the back of the head at rest, the upper lip following the lower
-one by < 3%. Other parts of a target follow by o3dface.deform.parts.
+the convex-weight Laplacian with the surface fall-off and its slivers held to their edges.
+Chosen by the leave-one-family-out table of `o3dface evaluate quality --family all` (ICT-FaceKit
+identities, MediaPipe's face posed by an analytic rig, tracked MediaPipe frames; 38 and dense
+controls; docs/methods.md has the table) and, on the sample, `--topology all`: no mouth
+triangle turned over on the five topologies, the back of the head at rest.
+Other parts of a target follow by o3dface.deform.parts.
 """
 
 from __future__ import annotations

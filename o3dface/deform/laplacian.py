@@ -30,9 +30,11 @@ whole head it moves the back of the head with the face (worse than the nearest-c
 baseline, measured). `anchors="boundary"` is demoted: on a closed head there is no boundary,
 and where the rim runs near the controls (open eyes and mouth, a tight mask whose rim moves
 with the expression) holding it is worse than the baseline (measured), so it is refused there.
-`falloff` ('auto' or the fade end in controls' spreads, o3dface.deform.falloff) holds every
-vertex farther along the surface from the nearest control than the fade end, so the motion
-decays to rest over a distance set by the face itself, on heads, busts and masks alike.
+`falloff` ('auto' or the fade end in controls' spreads, o3dface.deform.falloff): the operator
+is assembled only on the triangles within the fade end of the controls' region, with a free edge
+there (nothing held at rest, so a translation of the controls moves all of it exactly); the
+response is then made affine-exact inside the region and faded to rest outside it
+(falloff.affine_precise): on heads, busts and masks alike.
 `mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
 bridge the lips, so a stitched or touching mouth opens. weights='uniform' without it is refused
 where the lips are joined (triangles bridge them, found from the control names where they name

@@ -11,8 +11,9 @@ meshless, so degenerate triangles and isolated vertices do not matter to it.
 
 Surface-aware options (o3dface.deform.mouth, o3dface.deform.falloff): `mouth='auto'` measures
 distances on the mouth-cut surface (a path across the lips goes round a lip corner), so
-upper-lip controls do not pull the lower lip; `falloff='auto'` fades the motion to rest with the
-surface distance from the nearest control, over the controls' spread.
+upper-lip controls do not pull the lower lip; `falloff='auto'` makes the response affine-exact
+inside the controls' region and fades it to rest with the surface distance from that region,
+over the controls' spread (o3dface.deform.falloff).
 
 Ill-posed set-ups are refused, never returned: thin-plate and multiquadric are only
 conditionally positive definite and need the affine term (the default for them; affine=False

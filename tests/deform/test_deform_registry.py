@@ -109,14 +109,17 @@ def test_translation_moves_the_whole_mesh(built, face):
     out = d(np.tile(shift, (len(c), 1)))
     if d.options["falloff"] == "none":
         whole = np.ones(len(t.V), bool)
-    else:   # the far mesh fades to rest exactly; near the controls the field is whole
-        from o3dface.deform.falloff import INNER, falloff_distances
+    else:   # the far mesh fades to rest exactly; inside the controls' region the field is whole
+        from o3dface.deform.falloff import falloff_distances
 
         dist, d1 = falloff_distances(t.V, t.F, c, 1.0)
         assert (dist > d1).sum() > 50 and np.array_equal(out[dist > d1], t.V[dist > d1])
-        whole = dist <= INNER * d1
+        whole = dist <= 0
+        assert whole.sum() > 1000
+        if d.region is not None:
+            assert np.array_equal(d.region, whole)
     moved = np.abs(out[whole] - (t.V[whole] + shift)).max()
-    if d.translates:
+    if d.translates or d.region is not None:
         assert moved < 1e-4
     elif name == "rbf" and opts == {"falloff": "none"}:  # the paper's RBF without affine term does not translate
         assert moved > 0.1
