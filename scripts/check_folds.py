@@ -21,22 +21,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def face_normals(V, F):
-    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-
-
-def lip_crossings(V, upper, lower, x0, x1, step=1.0):
-    """Slices (x bins) inside [x0, x1] where the upper lip's lowest point is below the lower
-    lip's highest. upper, lower : vertex ids."""
-    n = 0
-    for a in np.arange(x0, x1, step):
-        u = upper[(V[upper, 0] >= a) & (V[upper, 0] < a + step)]
-        lo = lower[(V[lower, 0] >= a) & (V[lower, 0] < a + step)]
-        if len(u) and len(lo) and V[u, 1].min() < V[lo, 1].max() - 1e-6:
-            n += 1
-    return n
-
-
 def main(argv=None):
     from o3dface.deform import DEFAULT, make_deformer
     from o3dface.deform.mouth import Mouth, mouth_controls
@@ -48,16 +32,7 @@ def main(argv=None):
     ap.add_argument("--splits", type=int, default=2)
     ap.add_argument("--methods", nargs="+", default=["default", "nearest", "laplacian convex mouth"])
     args = ap.parse_args(argv)
-    V, F = fam._read_obj(Path(fam.__file__).resolve().parents[2] / "data" / "mediapipe" / "canonical_face_model.obj")
-    V = V * fam.CM_TO_MM
-    n0 = len(V)
-    for _ in range(args.splits):
-        V, F = fam._split(V, F)
-    V = fam._smooth(V, F, np.arange(n0))
-    V = V + np.random.default_rng(0).normal(0, 0.1, V.shape)
-    from o3dface.controls import preset
-
-    c = np.array([p.source_vertex for p in preset()], np.int64)
+    V, F, c = fam.rig_face(splits=args.splits)
     ids = mouth_controls(c)
     a = 0.5 * np.linalg.norm(V[ids["inner_lip_corner_l"]] - V[ids["inner_lip_corner_r"]])
     sides = Mouth(V, F, ids).sides
@@ -75,10 +50,9 @@ def main(argv=None):
             for e in ("jaw-open", "smile", "pucker", "smile-jaw"):
                 tr = shapes[e]
                 out = d(tr[c] - V[c])
-                n0_, n1, nt = face_normals(V, F), face_normals(out, F), face_normals(tr, F)
-                turned = int((((n1 * n0_).sum(1) < 0) & ((nt * n0_).sum(1) >= 0)).sum())
-                cross = lip_crossings(out, upper, lower, mid - 0.8 * a, mid + 0.8 * a)
-                truth = lip_crossings(tr, upper, lower, mid - 0.8 * a, mid + 0.8 * a)
+                turned = fam.turned_count(V, out, tr, F)
+                cross = fam.lip_crossings(out, upper, lower, mid - 0.8 * a, mid + 0.8 * a)
+                truth = fam.lip_crossings(tr, upper, lower, mid - 0.8 * a, mid + 0.8 * a)
                 cells.append(f"{e} {turned}/{cross}(truth {truth})")
             print(f"{amount:.1f}x {label:<24} " + "  ".join(cells))
     return 0

@@ -94,3 +94,33 @@ def test_family_command_prints_the_tables_and_writes_csv(tmp_path, capsys):
     assert {r["controls"] for r in rows} == {"38", "dense"}
     assert {r["method"] for r in rows} == {"laplacian convex", "nearest"}
     assert len(rows) == 2 * 2 * 5
+
+
+@pytest.mark.parametrize("splits", [1, 2], ids=["game-head-1.8k", "fused-lips-7k"])
+def test_default_turns_no_triangle_and_crosses_no_lips_on_the_rig(splits):
+    """Full expressions and 1.5x on the rig's fused-lip face: DEFAULT turns no triangle over
+    where the truth does not, and its lips cross in no more vertical slices than the truth's
+    (the pucker's truth overlaps its lips in a slice or two); the nearest-control baseline
+    turns dozens (the check can fail)."""
+    from o3dface.deform import make_default
+    from o3dface.deform.mouth import Mouth, mouth_controls
+    from o3dface.evaluate.quality.families import lip_crossings, turned_count
+    from o3dface.evaluate.quality.metrics import NearestControl
+
+    V, F, c = rig_face(splits=splits)
+    d, near = make_default(V, F, c), NearestControl(V, F, c)
+    ids = mouth_controls(c)
+    cl, cr = V[ids["inner_lip_corner_l"]], V[ids["inner_lip_corner_r"]]
+    a, mid = 0.5 * np.linalg.norm(cl - cr), 0.5 * (cl[0] + cr[0])
+    sides = Mouth(V, F, ids).sides
+    upper, lower = np.flatnonzero(sides > 0), np.flatnonzero(sides < 0)
+    baseline = 0
+    for amount in (1.0, 1.5):
+        for e, truth in rig_expressions(V, amount).items():
+            D = truth[c] - V[c]
+            out = d(D)
+            assert turned_count(V, out, truth, F) == 0, (amount, e)
+            x0, x1 = mid - 0.8 * a, mid + 0.8 * a
+            assert lip_crossings(out, upper, lower, x0, x1) <= lip_crossings(truth, upper, lower, x0, x1) + 1, (amount, e)
+            baseline += turned_count(V, near(D), truth, F)
+    assert baseline > 20

@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FAMILIES", "FamilyCase", "load_family", "rig_face", "rig_expressions", "DENSE"]
+__all__ = ["FAMILIES", "FamilyCase", "load_family", "rig_face", "rig_expressions", "DENSE", "turned_count",
+           "lip_crossings"]
 
 FAMILIES = ("ict", "rig", "tracked")
 DENSE = {"ict": 468, "rig": 468, "tracked": 150}
@@ -151,14 +152,15 @@ def _smooth(V, F, keep, iters=3, lam=0.5):
     return V
 
 
-def rig_face(seed=0):
-    """(V (n, 3) mm, F, controls (38,)): the canonical face split twice, smoothed, with noise."""
+def rig_face(seed=0, splits=2):
+    """(V (n, 3) mm, F, controls (38,)): the canonical face split `splits` times (2: 7,257
+    vertices; 1: 1,833, a game head's; 4: 115k, a scan's), smoothed, with 0.1 mm noise."""
     from ...controls import preset
 
     V, F = _read_obj(Path(__file__).resolve().parents[2] / "data" / "mediapipe" / "canonical_face_model.obj")
     V = V * CM_TO_MM
     n0 = len(V)
-    for _ in range(2):
+    for _ in range(splits):
         V, F = _split(V, F)
     V = _smooth(V, F, np.arange(n0))
     V = V + np.random.default_rng(seed).normal(0, 0.1, V.shape)
@@ -231,6 +233,28 @@ def rig_expressions(V, amount=1.0):
     out["smile-jaw"] = smile(6.0 * a) + jaw(np.radians(7 * a)) - V
     del chin
     return out
+
+
+def turned_count(rest, V_pred, V_true, F):
+    """Triangles of F (m, 3) the deformation turns over (deformed normal against the rest
+    normal) where the truth does not. rest, V_pred, V_true : (n, 3) float64."""
+    def nrm(V):
+        return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+    n0 = nrm(rest)
+    return int((((nrm(V_pred) * n0).sum(1) < 0) & ((nrm(V_true) * n0).sum(1) >= 0)).sum())
+
+
+def lip_crossings(V, upper, lower, x0, x1, step=1.0):
+    """Vertical slices (x bins of `step` mm in [x0, x1]) where the upper lip's lowest vertex is
+    below the lower lip's highest. V : (n, 3).  upper, lower : vertex ids of the two lips."""
+    n = 0
+    for a in np.arange(x0, x1, step):
+        u = upper[(V[upper, 0] >= a) & (V[upper, 0] < a + step)]
+        lo = lower[(V[lower, 0] >= a) & (V[lower, 0] < a + step)]
+        if len(u) and len(lo) and V[u, 1].min() < V[lo, 1].max() - 1e-6:
+            n += 1
+    return n
 
 
 def _rig_case():
