@@ -38,6 +38,7 @@ INNER = 0.0          # the fade starts at the controls' region's edge (kept for 
 HULL_NEIGHBOURS = 40  # controls looked at per vertex for the hull test (all of the 38; the nearest 40 of more)
 HULL_REACH = 6        # candidates: within the largest distance of a control to its 6th nearest
 HULL_ELEVATION = 0.8  # ... only those with |(c - v) . n| <= this x |c - v| (within ~53 deg of the tangent plane)
+HULL_SAMPLES = 20000  # above this many candidates, test an even subset of them (a big mesh)
 HULL_GAP = np.pi * (1 + 1e-6)   # inside: the largest angular gap between them is at most a half turn
 _HULL_BLOCK = 16384
 
@@ -108,6 +109,12 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
     reach = float(tree.query(C, j + 1)[0][:, j].max()) if j > 0 else 0.0
     todo = np.flatnonzero(attached & (np.abs(N).sum(axis=1) > 0))
     todo = todo[tree.query(V[todo])[0] <= reach]
+    rest = None
+    if len(todo) > HULL_SAMPLES:
+        # a big mesh: test an even subset, the others take their nearest tested vertex's answer
+        # (the region's edge moves by at most that spacing; exactness inside does not depend on it)
+        step = int(np.ceil(len(todo) / HULL_SAMPLES))
+        rest, todo = todo, todo[::step]
     near = tree.query(V[todo], m)[1].reshape(len(todo), m)
     for s in range(0, len(todo), _HULL_BLOCK):
         ids = todo[s:s + _HULL_BLOCK]
@@ -132,6 +139,8 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
         with np.errstate(invalid="ignore"):
             wrap = first + 2 * np.pi - last
         inside[ids] = (cnt >= 3) & (np.maximum(inner, wrap) <= HULL_GAP)
+    if rest is not None:
+        inside[rest] = inside[todo][cKDTree(V[todo]).query(V[rest])[1]]
     inside[controls] = True
     # the region is one piece with the controls: drop islands (an ear's fold, a mouth bag) that
     # the tangent-plane test lets in without a path through the region to a control
