@@ -47,7 +47,7 @@ lips closed over: 10 turned, the nearest-control baseline 4, measured; with the 
 120 degrees whose height over the opposite edge qr is below SLIVER_HEIGHT x the median edge and
 half that edge),
 the row s (u_p - (1 - t) u_q - t u_r) to L (t: the foot's place on qr; s = SLIVER_WEIGHT x
-SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so a sliver no
+SLIVER_HEIGHT x median edge / height, at most SLIVER_CAP x SLIVER_WEIGHT): the corner keeps to its edge's motion, so a sliver no
 longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
 corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
 turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
@@ -83,6 +83,9 @@ SLIVERS = ("free", "hold")
 SLIVER_HEIGHT = 0.12      # slivers='hold': corners lower than this x the median edge over their edge
 SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner ones)
 SLIVER_COS = -0.5         # ... and wider than 120 degrees there (a cap: the corner that can cross its edge)
+SLIVER_CAP = 2.0          # a row weighs at most this x SLIVER_WEIGHT (slivers under half SLIVER_HEIGHT):
+                          # uncapped, the tracked MediaPipe neutral's 68 slivers (weights to 14) stiffened
+                          # the system 12x and DEFAULT lost to nearest (4.30 mm against 1.71; capped 1.31)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
 RIM_REACH = 0.25          # anchors='boundary' is refused where the rim comes this close (x controls' spread)
@@ -165,7 +168,8 @@ def sliver_rows(V, F, height=SLIVER_HEIGHT, weight=SLIVER_WEIGHT):
         a, b = V[q] - V[p], V[r] - V[p]
         obtuse = np.einsum("ij,ij->i", a, b) < SLIVER_COS * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
         ok = obtuse & (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
-        found.append(np.column_stack([p, q, r, t, weight * unit / np.where(ok, h, 1.0)])[ok])
+        s_row = np.minimum(weight * unit / np.where(ok, h, 1.0), SLIVER_CAP * weight)
+        found.append(np.column_stack([p, q, r, t, s_row])[ok])
     R = np.concatenate(found)
     if not len(R):
         return None
