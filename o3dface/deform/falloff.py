@@ -33,7 +33,7 @@ from ._graph import unique_edges
 __all__ = ["control_spread", "surface_distance", "fade_weights", "resolve_falloff", "control_hull",
            "vertex_normals", "AUTO_FALLOFF", "INNER"]
 
-AUTO_FALLOFF = 1.0   # d1 in units of the controls' spread (chosen by `o3dface evaluate quality`)
+AUTO_FALLOFF = 0.8   # d1 in units of the controls' spread, from the region's edge (docs/methods.md)
 INNER = 0.0          # the fade starts at the controls' region's edge (kept for callers: d0 = INNER * d1)
 HULL_NEIGHBOURS = 40  # controls looked at per vertex for the hull test (all of the 38; the nearest 40 of more)
 HULL_REACH = 6        # candidates: within the largest distance of a control to its 6th nearest

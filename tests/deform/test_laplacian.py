@@ -254,7 +254,9 @@ def test_eliminated_setup_gives_the_full_systems_response(face):
 
     hull = control_hull(t.V, t.F, c)
     dist = surface_distance(t.V, t.F, np.flatnonzero(hull))
-    d1 = control_spread(t.V, c)
+    from o3dface.deform.falloff import AUTO_FALLOFF
+
+    d1 = AUTO_FALLOFF * control_spread(t.V, c)
     Fs = t.F[np.all(dist[t.F] <= d1, axis=1)]          # the faded part, with a free edge
     L = laplacian_matrix(t.V, Fs, "convex")
     S = sliver_rows(t.V, Fs)
