@@ -74,6 +74,8 @@ def test_leave_one_family_out_chooses_without_the_held_out_family():
     table = family_table(rows, ["a", "b", "c"])
     good = next(l for l in table.splitlines() if l.startswith("good "))
     assert " 3.00/ 6.00*" in good and " 1.00/ 2.00 " in good   # '*' where it does not beat nearest
+    partial = next(l for l in table.splitlines() if l.startswith("refused-on-a "))
+    assert partial.split()[-2:] == ["-", "-"]                # overall: not where it was refused
 
 
 def test_family_command_prints_the_tables_and_writes_csv(tmp_path, capsys):

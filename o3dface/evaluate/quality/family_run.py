@@ -78,7 +78,8 @@ def _cell(rows, family, cs, method):
 
 def family_table(rows, families):
     """Text: a row per method, per family (and overall) and control set 'mean/p95'; '*' marks
-    a cell that does not beat the nearest-control baseline's mean."""
+    a cell that does not beat the nearest-control baseline's mean; overall is '-' for a method
+    refused on some family."""
     methods = list(dict.fromkeys(r["method"] for r in rows))
     cols = [(f, cs) for f in list(families) + [None] for cs in CONTROL_SETS]
     w = max(len(m) for m in methods)
@@ -88,6 +89,8 @@ def family_table(rows, families):
         cells = []
         for f, cs in cols:
             v, base = _cell(rows, f, cs, m), _cell(rows, f, cs, "nearest")
+            if f is None and any(_cell(rows, g, cs, m) is None for g in families):
+                v = None            # overall only where it ran on every family (as in the choice)
             if v is None:
                 cells.append(f"{'-':>14}")
             else:
