@@ -348,7 +348,10 @@ def spd_solver(A, name="laplacian"):
         cholesky = None
     if cholesky is not None:
         try:
-            f = cholesky(A.tocsc())
+            # AMD: CHOLMOD's default also tries METIS and keeps the sparser factor; on the faded
+            # part of a 186k face it picked METIS, whose ordering alone cost more than it saved
+            # (1.85 s against 1.01 s with AMD, measured)
+            f = cholesky(A.tocsc(), ordering_method="amd")
         except CholmodError as exc:
             raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
         return f, "cholmod"
