@@ -38,7 +38,7 @@ INNER = 0.0          # the fade starts at the controls' region's edge (kept for 
 HULL_NEIGHBOURS = 40  # controls looked at per vertex for the hull test (all of the 38; the nearest 40 of more)
 HULL_REACH = 6        # candidates: within the largest distance of a control to its 6th nearest
 HULL_ELEVATION = 0.8  # ... only those with |(c - v) . n| <= this x |c - v| (within ~53 deg of the tangent plane)
-HULL_SAMPLES = 20000  # above this many candidates, test an even subset of them (a big mesh)
+HULL_SAMPLES = 8000   # above this many candidates, test an even subset of them (a big mesh)
 HULL_GAP = np.pi * (1 + 1e-6)   # inside: the largest angular gap between them is at most a half turn
 _HULL_BLOCK = 16384
 
@@ -93,9 +93,6 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
     F = np.asarray(F, np.int64)
     controls = np.asarray(controls, np.int64)
     n = len(V)
-    A = sp.coo_matrix((np.ones(F.size), (F.ravel(), F[:, [1, 2, 0]].ravel())), shape=(n, n))
-    _, comp = connected_components(A, directed=False)
-    attached = np.isin(comp, comp[controls])
     C = V[controls]
     N = vertex_normals(V, F)
     from scipy.spatial import cKDTree
@@ -107,7 +104,7 @@ def control_hull(V, F, controls, neighbours=HULL_NEIGHBOURS):
     # than any control is from its HULL_REACH-th nearest (a bound, not a tuning: it only saves time)
     j = min(len(C) - 1, HULL_REACH)
     reach = float(tree.query(C, j + 1)[0][:, j].max()) if j > 0 else 0.0
-    todo = np.flatnonzero(attached & (np.abs(N).sum(axis=1) > 0))
+    todo = np.flatnonzero(np.abs(N).sum(axis=1) > 0)   # (pieces without a control drop out below)
     todo = todo[tree.query(V[todo])[0] <= reach]
     rest = None
     if len(todo) > HULL_SAMPLES:
