@@ -30,9 +30,11 @@ whole head it moves the back of the head with the face (worse than the nearest-c
 baseline, measured). `anchors="boundary"` is demoted: on a closed head there is no boundary,
 and where the rim runs near the controls (open eyes and mouth, a tight mask whose rim moves
 with the expression) holding it is worse than the baseline (measured), so it is refused there.
-`falloff` ('auto' or the fade end in controls' spreads, o3dface.deform.falloff) holds every
-vertex farther along the surface from the nearest control than the fade end, so the motion
-decays to rest over a distance set by the face itself, on heads, busts and masks alike.
+`falloff` ('auto' or the fade end in controls' spreads, o3dface.deform.falloff): the operator
+is assembled only on the triangles within the fade end of the controls' region, with a free edge
+there (nothing held at rest, so a translation of the controls moves all of it exactly); the
+response is then made affine-exact inside the region and faded to rest outside it
+(falloff.affine_precise): on heads, busts and masks alike.
 `mouth='auto'` (o3dface.deform.mouth) assembles the Laplacian without the triangles that
 bridge the lips, so a stitched or touching mouth opens. weights='uniform' without it is refused
 where the lips are joined (triangles bridge them, found from the control names where they name
@@ -45,7 +47,7 @@ lips closed over: 10 turned, the nearest-control baseline 4, measured; with the 
 120 degrees whose height over the opposite edge qr is below SLIVER_HEIGHT x the median edge and
 half that edge),
 the row s (u_p - (1 - t) u_q - t u_r) to L (t: the foot's place on qr; s = SLIVER_WEIGHT x
-SLIVER_HEIGHT x median edge / height): the corner keeps to its edge's motion, so a sliver no
+SLIVER_HEIGHT x median edge / height, at most SLIVER_CAP x SLIVER_WEIGHT): the corner keeps to its edge's motion, so a sliver no
 longer turns over when its corners' errors exceed its height (ICT's meshes have them at the lip
 corners and eyelids). Measured (`o3dface evaluate quality --topology all`): the DEFAULT with it
 turns 0 mouth triangles on all five topologies (without: 1 on the head and 1 on MediaPipe's
@@ -71,7 +73,7 @@ import numpy as np
 from ..mesh.graph import adjacency, boundary_vertices, components, unique_edges
 from ._checks import DeformError, check_choice, check_options, check_positive
 from ._surface import resolve_surface
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .units import resolve_unit
 
 __all__ = ["LaplacianDeformer", "laplacian_matrix", "edge_weights", "WEIGHTS"]
@@ -81,8 +83,12 @@ SLIVERS = ("free", "hold")
 SLIVER_HEIGHT = 0.12      # slivers='hold': corners lower than this x the median edge over their edge
 SLIVER_WEIGHT = 0.7       # their rows' weight at that height (more for thinner ones)
 SLIVER_COS = -0.5         # ... and wider than 120 degrees there (a cap: the corner that can cross its edge)
+SLIVER_CAP = 2.0          # a row weighs at most this x SLIVER_WEIGHT (slivers under half SLIVER_HEIGHT):
+                          # uncapped, the tracked MediaPipe neutral's 68 slivers (weights to 14) stiffened
+                          # the system 12x and DEFAULT lost to nearest (4.30 mm against 1.71; capped 1.31)
 DEGENERATE = 1e-8
 DEFAULT_TOLERANCE = 0.01
+RIM_REACH = 0.25          # anchors='boundary' is refused where the rim comes this close (x controls' spread)
 
 
 def edge_weights(V, F, weights="convex"):
@@ -160,7 +166,8 @@ def sliver_rows(V, F, height=SLIVER_HEIGHT, weight=SLIVER_WEIGHT):
         a, b = V[q] - V[p], V[r] - V[p]
         obtuse = np.einsum("ij,ij->i", a, b) < SLIVER_COS * np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
         ok = obtuse & (l2 > 4 * h * h) & (t > 0) & (t < 1) & (h < unit) & (h > DEGENERATE * np.sqrt(l2))
-        found.append(np.column_stack([p, q, r, t, weight * unit / np.where(ok, h, 1.0)])[ok])
+        s_row = np.minimum(weight * unit / np.where(ok, h, 1.0), SLIVER_CAP * weight)
+        found.append(np.column_stack([p, q, r, t, s_row])[ok])
     R = np.concatenate(found)
     if not len(R):
         return None
@@ -241,6 +248,10 @@ class LaplacianDeformer(LinearDeformer):
         surf = resolve_surface(self.name, V, F, controls, options, default_falloff="auto")
         t_surface = time.perf_counter() - t0
         Fc = surf.F_cut
+        if surf.falloff is not None:
+            # the operator lives on the part of the surface the fade reaches, with a free edge there
+            # (no vertex held at rest): a translation of the controls moves all of it exactly
+            Fc = Fc[np.all(surf.dist[Fc] <= surf.d1, axis=1)]
         if weights == "uniform" and surf.mouth is None:
             _check_lips_open(self.name, V, F, controls, options.get("control_names"))
 
@@ -250,7 +261,7 @@ class LaplacianDeformer(LinearDeformer):
         if S is not None:
             L = sp.vstack([L, S]).tocsr()      # (n + s, n): hard_response only needs L^T L
         comp = components(Fc, n)
-        movable = np.isin(comp, comp[controls])
+        movable = np.isin(comp, comp[controls]) & (np.bincount(Fc.ravel(), minlength=n) > 0)
         is_ctrl = np.zeros(n, bool)
         is_ctrl[controls] = True
         anchor_ids, anchors_opt = _anchors(self.name, options.get("anchors", "none"), F, n)
@@ -262,8 +273,6 @@ class LaplacianDeformer(LinearDeformer):
             raise DeformError(f"{self.name}: falloff='none' with no anchors holds nothing but the controls, so the "
                               "whole mesh follows them with no fall-off (worse than the nearest-control baseline "
                               "on whole heads, measured); use falloff='auto' or give anchors")
-        if surf.falloff is not None:
-            is_anchor |= ~(surf.dist <= surf.d1)
         free = np.flatnonzero(movable & ~is_ctrl & ~is_anchor)
         Rh, Kc, solver, times = hard_response(L, free, controls, self.name)
         times = {"surface_s": t_surface, "assembly_s": time.perf_counter() - t0 - sum(times.values()), **times}
@@ -281,10 +290,13 @@ class LaplacianDeformer(LinearDeformer):
             Err = np.eye(k) - G
             tol = float(np.abs(Err).sum(axis=1).max())
             R, self.exact_controls = Rh @ G, False
+        R = surf.finish(R, V, controls)
+        R[is_anchor & ~is_ctrl] = 0.0          # held vertices stay held (the principle does not cover them)
         super().__init__(V, F, controls, {"weights": weights, "slivers": slivers, "anchors": anchors_opt,
                                           **surf.options(),
                                           "w": w_used, "hard": bool(hard), "unit": unit},
                          R, info=info, control_tolerance=tol)
+        self.region = _frozen_or_none(surf.hull)
 
 
 def hard_response(L, free, controls, name="laplacian"):
@@ -331,7 +343,10 @@ def spd_solver(A, name="laplacian"):
         cholesky = None
     if cholesky is not None:
         try:
-            f = cholesky(A.tocsc())
+            # AMD: CHOLMOD's default also tries METIS and keeps the sparser factor; on the faded
+            # part of a 186k face it picked METIS, whose ordering alone cost more than it saved
+            # (1.85 s against 1.01 s with AMD, measured)
+            f = cholesky(A.tocsc(), ordering_method="amd")
         except CholmodError as exc:
             raise DeformError(f"{name}: the Laplacian system is singular for this mesh ({exc})") from None
         return f, "cholmod"
@@ -372,13 +387,13 @@ def _check_boundary_far(name, V, F, controls, rim):
     open mouth, a tight mask's edge: rims that move with the face)."""
     from scipy.spatial import cKDTree
 
-    from .falloff import INNER, AUTO_FALLOFF, control_spread
+    from .falloff import control_spread
 
     rim = np.setdiff1d(rim, controls)
     if not len(rim):
         return
     d, j = cKDTree(V[controls]).query(V[rim])
-    reach = INNER * AUTO_FALLOFF * control_spread(V, controls)
+    reach = RIM_REACH * control_spread(V, controls)
     if d.min() < reach:
         i = int(np.argmin(d))
         raise DeformError(f"{name}: anchors='boundary' would hold the mesh's open rim at rest where it runs "

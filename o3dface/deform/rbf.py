@@ -11,8 +11,9 @@ meshless, so degenerate triangles and isolated vertices do not matter to it.
 
 Surface-aware options (o3dface.deform.mouth, o3dface.deform.falloff): `mouth='auto'` measures
 distances on the mouth-cut surface (a path across the lips goes round a lip corner), so
-upper-lip controls do not pull the lower lip; `falloff='auto'` fades the motion to rest with the
-surface distance from the nearest control, over the controls' spread.
+upper-lip controls do not pull the lower lip; `falloff='auto'` makes the response affine-exact
+inside the controls' region and fades it to rest with the surface distance from that region,
+over the controls' spread (o3dface.deform.falloff).
 
 Ill-posed set-ups are refused, never returned: thin-plate and multiquadric are only
 conditionally positive definite and need the affine term (the default for them; affine=False
@@ -29,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._checks import DeformError, check_choice, check_options, check_positive
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .units import resolve_unit
 
 __all__ = ["KERNELS", "kernel_values", "rbf_response", "RBFDeformer"]
@@ -189,8 +190,7 @@ class RBFDeformer(LinearDeformer):
         R, cond = rbf_response(Xmm, Xmm[controls], opts["kernel"], opts["sigma"], opts["affine"], self.name,
                                mouth=mouth, sides=sides)
         amp = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls], mouth is not None)
-        fade = surf.fade()
-        if fade is not None:
-            R = R * fade[:, None]
+        R = surf.finish(R, V, controls)
         super().__init__(V, F, controls, {**opts, **surf.options()}, R,
                          info={"cond": cond, "amplification": amp, **surf.info()})
+        self.region = _frozen_or_none(surf.hull)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..mesh.graph import edge_graph
 from ._checks import DeformError, check_choice, check_options, check_positive
-from .base import LinearDeformer, prepare
+from .base import LinearDeformer, _frozen_or_none, prepare
 from .rbf import RBF_OPTIONS, check_amplification, rbf_response, resolve_rbf_options, surface_response
 
 __all__ = ["RegionRBFDeformer", "default_regions", "blend_weights", "REGION_NAMES"]
@@ -150,10 +150,13 @@ class RegionRBFDeformer(LinearDeformer):
             info["cond_blend"] = condM
         info["amplification"] = check_amplification(self.name, R, opts["kernel"], opts["sigma"], Xmm, Xmm[controls],
                                                     mouth is not None)
-        fade = surf.fade()
-        if fade is not None:
-            R = R * fade[:, None]
+        if blend == "none":     # the paper's hard split, a reference: faded only (it claims no precision)
+            fade = surf.fade()
+            R = R if fade is None else R * fade[:, None]
+        else:
+            R = surf.finish(R, V, controls)
         self.labels = labels
         self.labels.setflags(write=False)
         super().__init__(V, F, controls, {"blend": blend, "overlap": overlap, **opts, **surf.options(),
                                           "regions": source}, R, info=info)
+        self.region = _frozen_or_none(surf.hull if blend == "smooth" else None)
