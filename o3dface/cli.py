@@ -14,7 +14,7 @@ from .errors import O3DFaceError, UserError, message  # noqa: F401  (o3dface.cli
 
 # command words -> (module, function, one-line help)
 COMMANDS = {
-    ("app",): ("apps.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
+    ("app",): ("o3dface.app.retarget_app", "main", "open the GUI: live side-by-side retargeting and the 38-point picker"),
     ("retarget",): ("o3dface.take.cli", "main", "headless retargeting of recordings onto targets, with export"),
     ("faces",): ("o3dface.tracking.cli", "main", "list the people in a clip (P1 = the performer; retarget --face ID picks one)"),
     ("fit",): ("o3dface.correspondence.cli", "main", "find the 38 control points (and --dense, all 468) on a target mesh with no clicks"),

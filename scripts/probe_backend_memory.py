@@ -45,7 +45,7 @@ def main(argv=None):
     import open3d.visualization.gui as gui
     import open3d.visualization.rendering as rendering
 
-    from apps.launch import select_backend, widget_image
+    from o3dface.app.launch import select_backend, widget_image
 
     chosen = select_backend(args.backend)
     app = gui.Application.instance

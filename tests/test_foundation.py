@@ -93,7 +93,7 @@ def test_import_is_light_and_cli_help():
     modules = ("o3dface, o3dface.cli, o3dface.correspondence, o3dface.retarget, o3dface.deform, o3dface.capture, "
                "o3dface.tracking, o3dface.take, o3dface.export, o3dface.evaluate.quality, "
                "o3dface.evaluate.tracking, o3dface.sample.recording, o3dface.correspondence.session, o3dface.correspondence.pp, "
-               "o3dface.bench.deform, apps.retarget_app")
+               "o3dface.bench.deform, o3dface.app.retarget_app")
     code = (f"import sys, {modules}; "
             "heavy = [m for m in ('open3d', 'cv2', 'matplotlib', 'dask') if m in sys.modules]; "
             "print(heavy); sys.exit(1 if heavy else 0)")

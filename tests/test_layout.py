@@ -1,11 +1,11 @@
 """The house rules that a reader of one file cannot see: no import cycles between the modules
-of o3dface/ and apps/ (imports inside functions count too: they only postpone the cycle), and
+of o3dface/ (the app included: o3dface/app/) and apps/ (imports inside functions count too: they only postpone the cycle), and
 no module over 500 lines (docs/architecture.md)."""
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("o3dface", "apps")
+PACKAGES = ("o3dface", "apps")          # apps/: the launchers beside the package
 MAX_LINES = 500
 
 

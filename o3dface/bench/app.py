@@ -107,7 +107,7 @@ def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=F
     env = dict(os.environ)
     xvfb = None
     if not env.get("DISPLAY"):
-        from apps.launch import start_xvfb
+        from o3dface.app.launch import start_xvfb
 
         xvfb, display = start_xvfb(f"{w + 64}x{h + 64}x24")
         if xvfb is None:
@@ -164,7 +164,7 @@ def run_app(seconds, size="1280x800", renderer="auto", synthetic=False, paused=F
 
 
 def main(argv=None):
-    from apps.actions import memory_report
+    from o3dface.app.actions import memory_report
     from o3dface.cli import UserError
 
     args = _parser().parse_args(argv)

@@ -46,7 +46,7 @@ def _frame_parts(scene, chunk_by_part, j, rest_normals):
                       vertex_normals(V, p.F, zero=(0.0, 0.0, 1.0)),
                       "materials": p.source.get("materials") or [p.material],
                       # an OBJ's face_material indexes its own names; a glTF part's is the document's
-                      # material index (apps.looks), not a place in [p.material]
+                      # material index (o3dface.app.looks), not a place in [p.material]
                       "face_material": p.source.get("face_material") if p.source.get("materials") else None})
     return parts
 

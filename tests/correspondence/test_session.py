@@ -8,7 +8,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from apps.sources import source_mesh
+from o3dface.app.sources import source_mesh
 from o3dface import correspondence as corr, sample
 from o3dface.correspondence.session import PickingSession, PlaybackClock, autosave_path_for
 

@@ -59,7 +59,7 @@ def _fit(target, corr, monkeypatch, tmp_path):
 
 
 def _app(target, corr, tmp_path):
-    from apps.model import AppModel
+    from o3dface.app.model import AppModel
 
     m = AppModel.from_args([target], [corr] if corr else [], picks_dir=tmp_path / "picks")
     s = m.targets[0]
