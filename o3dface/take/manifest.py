@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 from ..atomic import safe_name
-from ..export.basis import BASES
+from ..export.gltf.basis import BASES
 from .spec import (DEFAULT_FORMATS, MANIFEST_FORMAT, PipelineError, TakeSpec, TargetSpec, _fail, check_formats,
                    check_method)
 from .runner import run_take

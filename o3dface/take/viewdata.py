@@ -25,7 +25,7 @@ __all__ = ["write_view_data", "glb_coordinates"]
 def glb_coordinates(scene, P):
     """(k, 3) float64: points P (k, 3) of the scene's file frame in its .glb's scene frame
     (a glTF target keeps its document, so its file frame; anything else is written in metres,
-    +Y up, +Z forward by o3dface.export.scene_glb)."""
+    +Y up, +Z forward by o3dface.export.gltf.scene)."""
     P = np.asarray(P, np.float64)
     return P if scene.format == "gltf" else P @ scene.to_y_up_metres()[:3, :3].T
 
@@ -39,7 +39,7 @@ def write_view_data(out, neutral, heads, times, targets, basis="auto"):
     """
     from .. import atomic
     from ..controls import names, source_vertices
-    from ..export.basis import choose_basis
+    from ..export.gltf.basis import choose_basis
     from ..export.gltf import write_glb
     from ..tracking import canonical_mesh
 

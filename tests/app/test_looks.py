@@ -116,7 +116,7 @@ def test_a_gltf_mesh_of_two_primitives_gets_a_piece_per_material(tmp_path, capsy
     one (v runs down in glTF: kept), a plain colour on the other, and a texture file outside."""
     import base64
 
-    from o3dface.export.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT16, GlbBuilder
+    from o3dface.export.gltf.container import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, FLOAT, UINT16, GlbBuilder
 
     b = GlbBuilder()
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0]], np.float32)

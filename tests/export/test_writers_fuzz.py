@@ -26,7 +26,7 @@ def seed(tmp_path_factory):
 
 def _write_everything(scene, out):
     from o3dface.export.meshes import SCENE_WRITERS
-    from o3dface.export.scene_glb import write_scene_glb
+    from o3dface.export.gltf import write_scene_glb
     from o3dface.take.export import _copy_materials
 
     head = scene.head

@@ -162,7 +162,7 @@ def _validate(path):
 
 @pytest.mark.parametrize("make", ["draco", "vrm"])
 def test_a_decoded_asset_exports_a_valid_glb(tmp_path, make):
-    from o3dface.export.scene_glb import write_scene_glb
+    from o3dface.export.gltf import write_scene_glb
 
     if make == "draco":
         pytest.importorskip("DracoPy")

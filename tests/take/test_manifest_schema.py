@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from o3dface.deform import DEFORMERS
-from o3dface.export.basis import BASES
+from o3dface.export.gltf.basis import BASES
 from o3dface.take import PipelineError, load_manifest
 from o3dface.take.spec import FORMATS
 
