@@ -26,7 +26,6 @@ import contextvars
 import os
 import re
 import stat
-import struct
 import sys
 from pathlib import Path
 
@@ -205,23 +204,9 @@ def _data_uri(uri):
 
 
 def image_pixels(data):
-    """width * height from a PNG or JPEG header (no decoding), or None for another format."""
-    b = bytes(data[:2 * MiB]) if not isinstance(data, bytes) else data
-    if b[:8] == b"\x89PNG\r\n\x1a\n" and len(b) >= 24:
-        w, h = struct.unpack(">II", b[16:24])
-        return w * h
-    if b[:2] == b"\xff\xd8":
-        i = 2
-        while i + 9 < len(b):
-            if b[i] != 0xFF:
-                return None
-            marker = b[i + 1]
-            if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
-                i += 2
-                continue
-            (length,) = struct.unpack(">H", b[i + 2:i + 4])
-            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
-                h, w = struct.unpack(">HH", b[i + 5:i + 9])
-                return w * h
-            i += 2 + length
-    return None
+    """width * height from a PNG, JPEG, BMP or TIFF header (no decoding: o3dface.capture.images,
+    the header reader frames use too), or None for another format."""
+    from .capture.images import image_header
+
+    head = image_header(data if isinstance(data, bytes) else bytes(data[:2 * MiB]))
+    return None if head is None else int(head[0]) * int(head[1])
