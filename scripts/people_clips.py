@@ -2,7 +2,7 @@
 
     python scripts/make_test_videos.py --out videos/      # writes stage.avi and turns.avi too
 
-The people (both photographs are in the public domain; see tests/assets/PROVENANCE.md):
+The people (both photographs are in the public domain; see tests/PROVENANCE.md):
   astronaut  scikit-image's `data.astronaut()` (Eileen Collins, NASA photograph);
   hopper     matplotlib's sample `grace_hopper.jpg` (US Navy photograph);
   profile    the sample performer rendered turned 70 degrees (a render, not a photograph:
