@@ -57,6 +57,19 @@ def _recording(gui, app, em, w):
     return s
 
 
+def _people(gui, app, em, w):
+    """Who was found in the clip (o3dface.app.people_chooser): a click follows another person."""
+    s = _section(gui, em, "People")
+    w["people_label"] = gui.Label(app.people_choice.label())
+    s.add_child(w["people_label"])
+    w["people"] = gui.ListView()
+    w["people"].set_max_visible_items(4)
+    w["people"].set_items(["-"])
+    w["people"].set_on_selection_changed(app.later(app._on_person))
+    s.add_child(w["people"])
+    return s
+
+
 def _view(gui, app, em, w):
     s = _section(gui, em, "View")
     w["wire"] = gui.Checkbox("Source wireframe")
@@ -158,6 +171,7 @@ def build_panel(gui, app, em):
     """The panel (a ScrollableVert) and a dict of the widgets the app updates."""
     panel = gui.ScrollableVert(0.3 * em, gui.Margins(0.5 * em, 0.5 * em, 0.5 * em, 0.5 * em))
     w = {}
-    for build in (_recording, _method, _picking, _files, _view, _readout):
+    people = [_people] if hasattr(app.player, "people") else []      # a tracked recording
+    for build in (_recording, *people, _method, _picking, _files, _view, _readout):
         panel.add_child(build(gui, app, em, w))
     return panel, w

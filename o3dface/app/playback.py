@@ -41,6 +41,7 @@ class PlaybackLoop:
             self._message = f"{type(exc).__name__}: {exc}"
 
     def _tick(self):
+        self._poll_people()            # the People section fills once the tracked source has looked
         p = self.player
         n = len(p)
         if n != self.clock.n_frames:

@@ -31,6 +31,7 @@ from .actions import memory_report
 from .files_panel import FileActions
 from .launch import BACKENDS, ensure_screen, leave, resolve_renderer, select_backend, stop_xvfb
 from .part_chooser import PartChooser
+from .people_chooser import PeopleChoice, PeopleChooser
 from .picking_actions import PickingActions
 from .playback import PlaybackLoop
 
@@ -153,7 +154,7 @@ def _open_player(args, UserError):
     return rec.start(), f"{Path(str(path)).name} (tracked live)"
 
 
-class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
+class RetargetApp(PlaybackLoop, PickingActions, PartChooser, PeopleChooser, FileActions):
     """The window (its frame loop in apps.playback, the picker in apps.picking_actions, the
     part chooser in apps.part_chooser, the Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
@@ -166,6 +167,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         self._created = time.perf_counter()
         self.fit_on_open_s = {}        # {target: seconds from the window's creation to its fit on open}
         self.player = player
+        self.people_choice = PeopleChoice(player)     # the People section (apps.people_chooser)
         self.source_title = source_title
         self.out = Path(out)
         self.size = size
@@ -451,6 +453,7 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
                  "drawn": {v.name: {"parts": sorted({p.part for p in v.pieces}),
                                     "textured": sorted({p.part for p in v.pieces if p.uv is not None
                                                         and p.look.image is not None})} for v in self.target_views},
+                 "people": self._people_state(rect),
                  "part_widgets": {self.model.targets[k].name: rect(cb) for k, cb in self.part_combos.items()},
                  "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
                                                             "screenshot", "export_seq")},

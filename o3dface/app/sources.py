@@ -93,16 +93,20 @@ class TrackedRecording:
 
     path : anything `o3dface.capture.open_source` reads ('camera:0': a webcam). face : the
     performer (o3dface.tracking.people.follow: None = auto for a video or camera, 'auto', 'Pn');
-    `people` lists who was found, once the worker has looked. Frames arrive in order; `available`
+    `people` lists who was found, once the worker has looked; given (a list a scan of the same clip
+    made, e.g. the app's earlier player), the worker follows `face` among them without scanning
+    again. Frames arrive in order; `available`
     says how many are ready; `frame(i)` gives FrameData for i < available. `error` holds a
     one-line reason if reading stopped. Thread role: `start()` spawns the worker; every other
     method is for the main thread (guarded by a lock).
     """
 
-    def __init__(self, path, thumb_width=200, cloud_points=6000, face=None):
+    def __init__(self, path, thumb_width=200, cloud_points=6000, face=None, people=None):
         from o3dface.capture import open_source
 
-        self.path, self.face, self.people = path, face, []
+        self.path, self.face = path, face
+        self._known = None if people is None else list(people)
+        self.people = []
         self.source = open_source(path)
         self.fps = float(getattr(self.source, "fps", 30.0) or 30.0)
         try:
@@ -128,6 +132,16 @@ class TrackedRecording:
     def stop(self):
         self._stop.set()
 
+    def close(self, timeout=5.0):
+        """Stop the worker, wait up to `timeout` s for it, and close the source (main thread)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        if self._thread is None or not self._thread.is_alive():
+            close = getattr(self.source, "close", None)
+            if close is not None:
+                close()
+
     @property
     def available(self):
         with self._lock:
@@ -149,7 +163,13 @@ class TrackedRecording:
             from o3dface.tracking.people import follow
 
             self.tracker = tr = FaceTracker(filter=True)
-            source, self.people = follow(tr, self.source, self.face, self.path)
+            if self._known is not None:            # the people are known: follow the one chosen
+                from o3dface.tracking.people import choose
+
+                tr.select_face(identity=choose(self._known, self.face))
+                source, self.people = self.source, self._known
+            else:
+                source, self.people = follow(tr, self.source, self.face, self.path)
             for frame in source:
                 if self._stop.is_set():
                     break
