@@ -59,11 +59,13 @@ def _recording(gui, app, em, w):
 
 def _people(gui, app, em, w):
     """Who was found in the clip (o3dface.app.people_chooser): a click follows another person."""
+    from .people_chooser import ROWS
+
     s = _section(gui, em, "People")
     w["people_label"] = gui.Label(app.people_choice.label())
     s.add_child(w["people_label"])
     w["people"] = gui.ListView()
-    w["people"].set_max_visible_items(4)
+    w["people"].set_max_visible_items(ROWS)
     w["people"].set_items(["-"])
     w["people"].set_on_selection_changed(app.later(app._on_person))
     s.add_child(w["people"])

@@ -10,7 +10,7 @@ another restarts the tracked source with face=Pn from the first frame, with the 
 found (no second scan); the status line says so.
 
 `PeopleChooser` is mixed into the window (o3dface.app.retarget_app.RetargetApp); the window
-provides `w` (the panel's widgets: `people`, `people_label`, `scrub`, `loop`), `player`,
+provides `window`, `w` (the panel's widgets: `people`, `people_label`, `scrub`, `loop`), `player`,
 `people_choice`, `clock`, `model`, `_message`, `_requested`.
 
 Thread role: main thread.
@@ -18,7 +18,9 @@ Thread role: main thread.
 
 from __future__ import annotations
 
-__all__ = ["PeopleChoice", "PeopleChooser", "person_row"]
+__all__ = ["PeopleChoice", "PeopleChooser", "person_row", "ROWS"]
+
+ROWS = 4          # the list's visible rows (more people: it scrolls)
 
 
 def person_row(person, followed=False):
@@ -45,6 +47,7 @@ class PeopleChoice:
         self.make = make
         self.people = []
         self.looked = False        # the player has looked (its list is final)
+        self.switched = False      # another person was chosen (the source restarted)
 
     @property
     def followed(self):
@@ -79,6 +82,8 @@ class PeopleChoice:
             return "looking for the people in the clip ..."
         if not self.people:
             return "no list here (not a video, or no face found)"
+        if self.switched:
+            return f"following {self.followed}, tracked again from the first frame"
         n = len(self.people)
         return f"{n} {'person' if n == 1 else 'people'} found; click one to follow"
 
@@ -96,7 +101,7 @@ class PeopleChoice:
             new = self.make(old.path, pid, self.people)
         except ValueError as exc:             # SourceError: the clip cannot be read again
             return None, f"cannot follow {pid}: {str(exc).splitlines()[0]}"
-        self.player = new
+        self.player, self.switched = new, True
         return new, f"following {pid}: tracking restarted from the first frame (the tracker follows one person from the start)"
 
 
@@ -115,6 +120,7 @@ class PeopleChooser:
         if c.followed is not None:
             w["people"].selected_index = int(c.followed[1:]) - 1
         w["people_label"].text = c.label()
+        self.window.set_needs_layout()      # the list's rows changed
 
     def _on_person(self, value, double_click):
         """A row was clicked (main thread, through `later`)."""
@@ -143,6 +149,8 @@ class PeopleChooser:
     def _people_state(self, rect):
         """The test hook's view of the section (rows, who is followed, the list's rectangle)."""
         c = self.people_choice
+        performer = getattr(getattr(self.player, "tracker", None), "performer", None)
         return {"rows": c.rows(), "followed": c.followed, "label": c.label(),
                 "face": getattr(self.player, "face", None),
+                "performer_x": None if performer is None else float(performer.centre[0]),
                 **({"rect": rect(self.w["people"])} if "people" in self.w else {})}

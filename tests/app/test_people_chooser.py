@@ -6,6 +6,9 @@ with no second scan."""
 import time
 
 import pytest
+from test_retarget_app import display
+
+__all__ = ["display"]        # the Xvfb fixture, shared with test_retarget_app
 
 from o3dface.app.people_chooser import PeopleChoice
 
@@ -61,6 +64,7 @@ def test_the_list_shows_on_open_and_a_click_follows_the_other_person(two_shot, m
     assert new.tracker.performer.centre[0] > 320            # hopper, on the right
     assert sum(new.frame(i).head is not None for i in range(30)) >= 28
     assert c.followed == "P2" and c.rows()[1].endswith("performer") and not c.rows()[0].endswith("performer")
+    assert c.label() == "following P2, tracked again from the first frame"
     assert c.choose(1) == (None, "P2 is already the performer")
     assert c.choose(2) == (None, "choose a person of the list")
     new.close()
@@ -97,3 +101,50 @@ def test_no_list_where_nothing_was_looked_for_and_a_failed_restart_keeps_the_pla
     c = PeopleChoice(fake, make=fails)
     assert c.poll() and c.rows() == ["P1  1.0 s  shots 0  performer", "P2  1.0 s  shots 0"]
     assert c.choose(1) == (None, "cannot follow P2: clip.avi: cannot be opened") and c.player is fake and fake.closed
+
+
+@pytest.mark.gui
+def test_the_window_lists_the_people_and_a_click_follows_p2(display, two_shot, tmp_path):
+    """The real window under Xvfb: the People section lists P1 (performer) and P2 on open; a
+    click on P2's row restarts the tracked source following P2. Screenshots in artifacts/gui/."""
+    import os
+    import subprocess
+    import sys
+
+    from o3dface.app.people_chooser import ROWS
+    from test_retarget_app import _click_until, _pythonpath, _shot, _stop, _wait, _window_origin
+
+    state = tmp_path / "state.json"
+    env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
+           "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    log = open(tmp_path / "app.log", "w")
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--recording", two_shot, "--paused",
+                            "--size", "1280x800", "--out", str(tmp_path / "out")],
+                           env=env, cwd=tmp_path, stdout=log, stderr=log)
+    try:
+        s = _wait(state, lambda s: s["frames_shown"] >= 1 and len(s["people"]["rows"]) == 2, 180, "the people list")
+        p = s["people"]
+        assert p["followed"] == "P1" and p["face"] is None and p["label"] == "2 people found; click one to follow"
+        assert p["rows"][0].startswith("P1  ") and p["rows"][0].endswith("  performer")
+        assert p["rows"][1].startswith("P2  ") and "performer" not in p["rows"][1]
+        assert p["performer_x"] < 320                         # the astronaut, on the left
+        ox, oy = _window_origin(display)
+        time.sleep(2.0)
+        _shot(display, "50-people-on-open.png")
+        x, y, w, h = p["rect"]
+        row_h = h / ROWS                    # the list is ROWS rows high, P2 the second
+        s = _click_until(display, ox + x + w / 3, oy + y + row_h * 1.5, state,
+                         lambda s: s["people"]["followed"] == "P2", "P2 followed")
+        assert s["people"]["face"] == "P2" and s["people"]["rows"][1].endswith("  performer")
+        assert s["people"]["label"] == "following P2, tracked again from the first frame"
+        assert s["message"].startswith("following P2: tracking restarted from the first frame"), s["message"]
+        x, y, w, h = s["widgets"]["play"]                    # play: the state follows the shown frames
+        s = _click_until(display, ox + x + w / 2, oy + y + h / 2, state, lambda s: s["frames_shown"] > 3, "playing")
+        s = _wait(state, lambda s: s["available"] == 30 and s["people"]["performer_x"] is not None, 120,
+                  "the clip tracked again")
+        assert s["people"]["performer_x"] > 320, "not following P2 (hopper, on the right)"
+        time.sleep(2.0)
+        _shot(display, "51-people-p2-followed.png")
+    finally:
+        _stop(app, log)
+    print((tmp_path / "app.log").read_text()[-2000:])
