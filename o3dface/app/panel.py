@@ -173,7 +173,9 @@ def build_panel(gui, app, em):
     """The panel (a ScrollableVert) and a dict of the widgets the app updates."""
     panel = gui.ScrollableVert(0.3 * em, gui.Margins(0.5 * em, 0.5 * em, 0.5 * em, 0.5 * em))
     w = {}
-    people = [_people] if hasattr(app.player, "people") else []      # a tracked recording
+    from .people_chooser import has_people
+
+    people = [_people] if has_people(app.player) else []      # a tracked video or camera
     for build in (_recording, *people, _method, _picking, _files, _view, _readout):
         panel.add_child(build(gui, app, em, w))
     return panel, w

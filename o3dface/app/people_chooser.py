@@ -18,7 +18,7 @@ Thread role: main thread.
 
 from __future__ import annotations
 
-__all__ = ["PeopleChoice", "PeopleChooser", "person_row", "ROWS"]
+__all__ = ["PeopleChoice", "PeopleChooser", "person_row", "has_people", "ROWS"]
 
 ROWS = 4          # the list's visible rows (more people: it scrolls)
 
@@ -27,6 +27,18 @@ def person_row(person, followed=False):
     """One line of the list: 'P1  4.2 s  shots 0,2  performer'."""
     shots = ",".join(str(s) for s in person.shots)
     return f"{person.id}  {person.seconds:.1f} s  shots {shots}" + ("  performer" if followed else "")
+
+
+def has_people(player):
+    """Whether `player` lists people: a tracked video or camera, or one given --face auto / Pn
+    (the condition of o3dface.tracking.people.follow); the panel has a People section only then."""
+    if not hasattr(player, "people"):
+        return False
+    from o3dface.tracking.people import parse_person
+
+    face = getattr(player, "face", None)
+    kind = getattr(getattr(player, "source", None), "kind", "")
+    return kind in ("video", "webcam") if face is None else bool(face == "auto" or parse_person(face))
 
 
 def _restart(path, face, people):

@@ -33,11 +33,13 @@ def two_shot(videos, tmp_path_factory):
 
 
 def test_the_list_shows_on_open_and_a_click_follows_the_other_person(two_shot, monkeypatch):
+    from o3dface.app.people_chooser import has_people
     from o3dface.app.sources import TrackedRecording
     from o3dface.tracking import people
 
     rec = TrackedRecording(two_shot).start()
     c = PeopleChoice(rec)
+    assert has_people(rec)                                  # a video: the panel has a People section
     t0 = time.time()
     while not c.poll() and time.time() - t0 < 300:
         time.sleep(0.2)
@@ -81,10 +83,16 @@ class _Fake:
 
 
 def test_no_list_where_nothing_was_looked_for_and_a_failed_restart_keeps_the_player():
+    from o3dface.app.people_chooser import has_people
     from o3dface.app.sources import ExpressionSource
 
-    assert PeopleChoice(ExpressionSource.__new__(ExpressionSource)).label() == "no tracked recording"
+    still = ExpressionSource.__new__(ExpressionSource)
+    assert PeopleChoice(still).label() == "no tracked recording" and not has_people(still)
     fake = _Fake()
+    assert not has_people(fake)                              # not a video, no --face: no section
+    fake.face = "P2"
+    assert has_people(fake)
+    fake.face = None
     c = PeopleChoice(fake)
     assert not c.poll() and c.label() == "looking for the people in the clip ..."
     fake.available = 3                                       # frames came and nobody was listed
