@@ -8,9 +8,9 @@ import time
 import pytest
 from test_retarget_app import display
 
-__all__ = ["display"]        # the Xvfb fixture, shared with test_retarget_app
-
 from o3dface.app.people_chooser import PeopleChoice
+
+__all__ = ["display"]        # the Xvfb fixture, shared with test_retarget_app
 
 
 def _wait(rec, n, limit=300):
