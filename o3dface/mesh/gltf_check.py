@@ -22,6 +22,9 @@ _OBJECTS = ("pbrMetallicRoughness", "baseColorTexture", "normalTexture", "occlus
             "metallicRoughnessTexture", "attributes", "sparse", "extensions")   # not "target": an int in bufferViews
 _LISTS = ("children", "primitives", "channels", "samplers", "targets", "weights", "joints", "nodes")
 _STRINGS = ("name", "uri", "mimeType", "path", "interpolation")
+# what glTF 2.0 requires of an object the writers follow (a missing one would be a KeyError there)
+_REQUIRED = {"bufferViews": ("buffer", "byteLength"), "accessors": ("componentType", "count", "type"),
+             "buffers": ("byteLength",)}
 
 
 def _check_object(obj, where, doc, name, depth=0):
@@ -74,6 +77,9 @@ def validate_document(doc, acc, name):
     for key in _ARRAYS:
         for i, obj in enumerate(doc.get(key) or []):
             _check_object(obj, f"{key}[{i}]", doc, name)
+            missing = [k for k in _REQUIRED.get(key, ()) if k not in obj]     # (a null was dropped above)
+            if missing:
+                raise MeshError(f"{name}: {key}[{i}] has no {missing[0]!r} (glTF requires it)")
     meshes = doc.get("meshes") or []
     for mi, mesh in enumerate(meshes):
         for pi, prim in enumerate(_dicts(mesh, "primitives")):

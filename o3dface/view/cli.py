@@ -54,6 +54,9 @@ def main(argv=None):
     from .server import ViewServer
 
     signal.signal(signal.SIGTERM, _stop)          # `kill` stops it as cleanly as Ctrl-C
+    # Ctrl-C stops it even where it was started with SIGINT ignored (a background job of a
+    # non-interactive shell inherits that, and Python then installs no handler of its own)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     srv = None
     try:
         srv = ViewServer(args.take, args.host, args.port)

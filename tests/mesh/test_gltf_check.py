@@ -43,3 +43,18 @@ def test_a_look_out_of_range_is_left_out_with_one_line(tmp_path, capsys):
 def test_nulls_are_dropped_and_names_cleaned(tmp_path):
     s = load_scene(_case(tmp_path, lambda d: (d.update(cameras=None), d["nodes"][1].update(name="He\nad\0"))))
     assert "cameras" not in s.extra["document"] and s.head.name == "He_ad_"
+
+
+def test_an_object_without_what_gltf_requires_is_refused_at_load():
+    """Found by the writers' fuzz test: a bufferView whose `buffer` is null (dropped as if left
+    out) reached the scene writer as a KeyError; glTF requires it, so the load refuses it."""
+    from o3dface.mesh import MeshError
+    from o3dface.mesh.gltf_check import validate_document
+
+    doc = {"asset": {"version": "2.0"}, "buffers": [{"byteLength": 8}],
+           "bufferViews": [{"buffer": 0, "byteLength": 8}, {"buffer": None, "byteLength": 8}]}
+    with pytest.raises(MeshError, match=r"m.gltf: bufferViews\[1\] has no 'buffer' \(glTF requires it\)"):
+        validate_document(doc, None, "m.gltf")
+    doc = {"asset": {"version": "2.0"}, "accessors": [{"componentType": 5126, "type": "VEC3"}]}
+    with pytest.raises(MeshError, match=r"accessors\[0\] has no 'count'"):
+        validate_document(doc, None, "m.gltf")

@@ -189,3 +189,18 @@ def test_open_take_for_the_desktop_app(take):
             assert json.loads(r.read())["name"] == "fixture"
     finally:
         _servers.pop().stop()
+
+
+def test_ctrl_c_stops_it_even_when_started_with_sigint_ignored(take):
+    """A background job of a non-interactive shell (CI, `cmd &` in a script) starts with SIGINT
+    ignored, and Python then installs no KeyboardInterrupt handler: the CLI installs its own."""
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    p = subprocess.Popen([sys.executable, "-m", "o3dface", "view", str(take)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert p.stdout.readline().startswith("o3dface view: http://127.0.0.1:")
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=20) == 0 and "stopped" in p.stderr.read()
+    finally:
+        p.kill() if p.poll() is None else None
