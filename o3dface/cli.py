@@ -27,6 +27,7 @@ COMMANDS = {
     ("evaluate", "fit"): ("o3dface.evaluate.fit", "main", "zero-click fit accuracy and dense vs 38-point driving against ground truth"),
     ("evaluate", "quality"): ("o3dface.evaluate.quality", "main", "retargeting error of every method against ground truth"),
     ("evaluate", "arkit"): ("o3dface.evaluate.arkit", "main", "the 52 ARKit weights solved from tracking against ground truth"),
+    ("rig",): ("o3dface.arkit.rig", "main", "give a head ARKit's 52 blendshapes as glTF morph targets (no clicks)"),
     ("stream",): ("o3dface.arkit.stream", "main", "stream ARKit weights live: Live Link Face UDP or VMC OSC"),
     ("bench", "stream"): ("o3dface.arkit.stream", "bench_main", "latency capture -> packet of o3dface stream"),
 }

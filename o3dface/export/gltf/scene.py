@@ -35,10 +35,15 @@ _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
 _BLANK_PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAIAAACQd1PeAAAADElEQVR4nGPYsmULAAQ8Ah36QelnAAAAAElFTkSuQmCC")
 
 
-def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name="o3dface", normals=True):
+def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name="o3dface", normals=True,
+                    target_names=None, animate=True, morph_weights=None):
     """Write the animated scene (see the module docstring); returns an info dict:
     {'basis': 'frames' | 'pca', 'targets': {part: K}, 'error_mm': {part: {'max', 'mean'}}}.
-    normals=False: a built (non-glTF) scene gets no normals and its morph targets none."""
+    normals=False: a built (non-glTF) scene gets no normals and its morph targets none.
+    target_names : (T,) str, basis 'frames' only: the new targets' names (default frame_000000, ...).
+    animate=False: the new targets are written at weight 0 with no animation (a rig: `o3dface rig`).
+    morph_weights : {part index: (T, K) float weights} an animation of the targets that part's
+    mesh already has (K of them; a part in `frames` too gets its new targets' weights after)."""
     times = np.asarray(times, np.float64)
     T = len(times)
     if T < 1:
@@ -46,6 +51,12 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
     if not np.isfinite(times).all() or (T > 1 and not np.all(np.diff(times) > 0)):
         raise ValueError("frame times must be finite and increase strictly")
     chosen = choose_basis(basis, T, n_basis)
+    if target_names is not None and (chosen != "frames" or len(target_names) != T):
+        raise ValueError(f"target_names needs basis 'frames' and one name per frame ({T})")
+    morph_weights = {int(k): np.asarray(v, np.float64) for k, v in (morph_weights or {}).items()}
+    for k, W in morph_weights.items():
+        if W.ndim != 2 or len(W) != T or not np.isfinite(W).all():
+            raise ValueError(f"morph_weights of part {k} must be finite ({T}, K), got {W.shape}")
     folder = Path(path).parent
     folder.mkdir(parents=True, exist_ok=True)
     if scene.format == "gltf":
@@ -54,7 +65,7 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
         b, groups = _built(scene, name, folder, normals)
     doc = b.doc
     try:
-        t_in = b.accessor((times - times[0]).astype(np.float32), FLOAT, "SCALAR", minmax=True)
+        t_in = b.accessor((times - times[0]).astype(np.float32), FLOAT, "SCALAR", minmax=True) if animate else None
         samplers, channels, info = [], [], {"basis": chosen, "targets": {}, "error_mm": {}}
         for pi, part_frames in frames.items():
             part = scene.parts[pi]
@@ -66,21 +77,27 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
             if chosen == "frames":
                 weights = np.eye(T)
-                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c), [f"frame_{i:06d}" for i in range(T)])
+                old, K = _add_targets(b, doc, g, (D for c in offsets() for D in c),
+                                      list(target_names) if target_names is not None else
+                                      [f"frame_{i:06d}" for i in range(T)])
                 err = {"max": 0.0, "mean": 0.0}
             else:
                 targets, signed, err = pca_basis(offsets, T, len(part.V), n_basis)
                 weights, signs, names = _unsigned(signed)
                 old, K = _add_targets(b, doc, g, (s * targets[k] for k, s in signs), names)
-            # the channel drives every target of the mesh: its old ones stay at 0
-            weights = np.concatenate([np.zeros((T, old)), weights], axis=1)
-            samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT,
-                                                                  "SCALAR"), "interpolation": "LINEAR"})
-            channels.append({"sampler": len(samplers) - 1, "target": {"node": g["node"], "path": "weights"}})
+            # the channel drives every target of the mesh: its old ones stay at 0 (or play morph_weights)
+            weights = np.concatenate([_old_weights(morph_weights.pop(pi, None), T, old, part.name), weights], axis=1)
+            _channel(b, samplers, channels, t_in, weights, g["node"])
             info["targets"][part.name] = K
             info["error_mm"][part.name] = {k: round(v * scene.unit, 4) for k, v in err.items()}
+        for pi, W in morph_weights.items():          # parts whose own targets play, none added
+            g = groups[pi]
+            prims = doc["meshes"][g["mesh"]]["primitives"]
+            _channel(b, samplers, channels, t_in, _old_weights(W, T, len(prims[0].get("targets", [])) if prims else 0,
+                                                                 scene.parts[pi].name), g["node"])
         # ours first: Blender's importer makes only the file's first animation active
-        doc["animations"] = [{"name": name, "samplers": samplers, "channels": channels}] + doc.get("animations", [])
+        if animate and channels:
+            doc["animations"] = [{"name": name, "samplers": samplers, "channels": channels}] + doc.get("animations", [])
         if isinstance(doc.get("extras", {}), dict):
             doc.setdefault("extras", {})["o3dface"] = {"basis": chosen, "frames": T,
                                                        "start_time_s": float(times[0]),
@@ -92,6 +109,24 @@ def write_scene_glb(path, scene, frames, times, basis="auto", n_basis=114, name=
 
 
 # ------------------------------------------------------------------------- morph targets
+
+def _old_weights(W, T, old, part):
+    """(T, old) weights of a mesh's existing targets: W where given (checked), else zeros."""
+    if W is None:
+        return np.zeros((T, old))
+    if W.shape[1] != old:
+        raise ValueError(f"morph_weights of part {part!r}: {W.shape[1]} weights for its {old} morph targets")
+    return W
+
+
+def _channel(b, samplers, channels, t_in, weights, node):
+    """One LINEAR weights channel (T, K) on `node` (nothing when not animated: t_in None)."""
+    if t_in is None:
+        return
+    samplers.append({"input": t_in, "output": b.accessor(weights.astype(np.float32).reshape(-1), FLOAT, "SCALAR"),
+                     "interpolation": "LINEAR"})
+    channels.append({"sampler": len(samplers) - 1, "target": {"node": node, "path": "weights"}})
+
 
 def _unsigned(W):
     """Signed PCA weights W (T, K) in [-1, 1] as weights in [0, 1] (T, J): each component k
