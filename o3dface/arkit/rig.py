@@ -26,7 +26,7 @@ import numpy as np
 from ..errors import UserError
 from .names import ARKIT_NAMES
 
-__all__ = ["arkit_source_deltas", "rig_shapes", "rig_checks", "rig_target", "main"]
+__all__ = ["arkit_source_deltas", "rig_shapes", "rig_checks", "rig_target", "arkit_morphs", "morph_weights", "main"]
 
 
 def arkit_source_deltas(source_neutral=None):
@@ -150,6 +150,49 @@ def rig_target(target, out, controls="dense", correspondences=None, method=None,
     return {"target": t.name, "vertices": len(t.V), "controls": rig.controls, "names": list(ARKIT_NAMES),
             "parts_moving": [t.scene.parts[i].name for i in moving if i != t.scene.head_index],
             "max_mm": {n: round(float(v), 3) for n, v in zip(ARKIT_NAMES, mm)}}
+
+
+def arkit_morphs(scene):
+    """{part index: (K,) int64} for a glTF scene whose head mesh has morph targets named for all
+    52 ARKit shapes (mesh.extras.targetNames, any of the three spellings: `normalise_name`):
+    each part whose mesh has ARKit-named targets, each of its K targets' index in ARKIT_NAMES
+    (-1: not an ARKit name). {} for any other scene (no such morphs: drive by deforming)."""
+    from .names import normalise_name
+
+    if scene.format != "gltf":
+        return {}
+    doc = scene.extra["document"]
+    out, meshes = {}, set()
+    for i, p in enumerate(scene.parts):
+        mi = p.source.get("mesh") if isinstance(p.source, dict) else None
+        if mi is None or mi in meshes:
+            continue
+        mesh = doc["meshes"][mi]
+        prims = mesh.get("primitives") or [{}]
+        names = (mesh.get("extras") or {}).get("targetNames") if isinstance(mesh.get("extras"), dict) else None
+        K = len(prims[0].get("targets") or [])
+        if not K or not isinstance(names, list) or len(names) != K:
+            continue
+        cols = np.array([ARKIT_NAMES.index(n) if (n := normalise_name(x)) else -1 for x in names], np.int64)
+        if (cols >= 0).any():
+            out[i] = cols
+            meshes.add(mi)
+    head = out.get(scene.head_index)
+    if head is None or len(set(head[head >= 0].tolist())) < len(ARKIT_NAMES):
+        return {}
+    return out
+
+
+def morph_weights(morphs, W):
+    """{part index: (T, K) float64} glTF weights of `arkit_morphs` columns from ARKit weights
+    W (T, 52) (clipped to [0, 1]; a target with no ARKit name stays at 0)."""
+    W = np.clip(np.asarray(W, np.float64), 0.0, 1.0)
+    out = {}
+    for i, cols in morphs.items():
+        M = np.zeros((len(W), len(cols)))
+        M[:, cols >= 0] = W[:, cols[cols >= 0]]
+        out[i] = M
+    return out
 
 
 def main(argv=None):

@@ -89,6 +89,10 @@ def _parser():
                     help="glTF morph targets: one per frame (exact), or 114 principal components "
                          "(compact for long takes; the error left is in run.json); auto (default): "
                          "frames up to 114 frames, pca past that")
+    ap.add_argument("--drive", choices=("auto", "deform", "morphs"), default="auto",
+                    help="the glb: deform (moved vertices as new morph targets), morphs (an animation of the "
+                         "target's own 52 ARKit-named morph targets, e.g. from `o3dface rig`, weights solved per "
+                         "frame); auto (default): morphs where the target has them, else deform")
     ap.add_argument("--neutral-frames", type=int, default=10, help="frames whose median is the neutral (default 10)")
     ap.add_argument("--no-filter", action="store_true", help="turn off the tracker's landmark filter")
     ap.add_argument("--face", type=_face, metavar="auto|P2|largest|N",
@@ -207,7 +211,7 @@ def main(argv=None):
                 rec = os.path.abspath(rec)
             spec = TakeSpec(rec, tspecs, args.out, args.method, options, formats,
                             name=Path(args.out).name, neutral_frames=args.neutral_frames,
-                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis,
+                            filter=not args.no_filter, resume=args.resume, glb_basis=args.glb_basis, drive=args.drive,
                             controls=args.controls, soft=args.soft, face=args.face,
                             shot_neutral=args.shot_neutral, allow_roots=roots, force=args.force,
                             seconds=args.seconds,

@@ -73,12 +73,14 @@ def _copy_materials(scene, folder):
 
 
 def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", meta=None, report=None,
-                  resume=False, take=None):
+                  resume=False, take=None, morphs=None):
     """Write the target's outputs; returns (files relative to `out`, info for run.json).
 
     t : LoadedTarget (t.scene the whole target).  head : callable of (c, n, 3) chunks.
     times : (T,) s.  idx : (T,) recording frame numbers.  report : callable(done, total, s, what).
     take : the take's name: the glb's animation is called so (None: 'o3dface').
+    morphs : {part index: (T, K) weights} (`--drive morphs`): the glb plays the target's own
+    morph targets with these instead of new ones of moved vertices.
     """
     from ..export import save_animation
     from ..export.meshes import SCENE_WRITERS
@@ -116,7 +118,12 @@ def export_target(t, head, times, idx, formats, tdir, out, glb_basis="auto", met
     if "glb" in formats:
         from ..export.gltf import write_scene_glb
 
-        g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name=take or "o3dface")
+        if morphs:
+            g = write_scene_glb(tdir / f"{t.name}.glb", scene, {}, times, basis="frames", name=take or "o3dface",
+                                morph_weights=morphs)
+            g = {**g, "drive": "morphs", "basis": "morphs"}
+        else:
+            g = write_scene_glb(tdir / f"{t.name}.glb", scene, moving, times, basis=glb_basis, name=take or "o3dface")
         files.append(str((tdir / f"{t.name}.glb").relative_to(out)))
         info["glb"] = g
     if "usd" in formats:

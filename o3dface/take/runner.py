@@ -122,6 +122,31 @@ def _config(spec, targets):
                          "scene": t.scene.describe() if t.scene is not None else None} for t in targets]}
 
 
+def _morph_drive(spec, targets, heads, ok, neutral, log, fps):
+    """{target name: {part index: (T_ok, K) weights}} for the targets the glb drives by their own
+    ARKit morph targets (`--drive`: morphs, or auto where a target has them); PipelineError for
+    --drive morphs on a target without them."""
+    from ..arkit.rig import arkit_morphs, morph_weights
+
+    drive = getattr(spec, "drive", "auto") or "auto"
+    if drive == "deform":
+        return {}
+    found = {t.name: arkit_morphs(t.scene) for t in targets}
+    if drive == "morphs":
+        bad = [n for n, m in found.items() if not m]
+        if bad:
+            raise PipelineError(f"--drive morphs: target {bad[0]} has no morph targets named for the 52 ARKit "
+                                "shapes (give it some with `o3dface rig`, or use --drive deform)")
+    found = {n: m for n, m in found.items() if m}
+    if not found:
+        return {}
+    from ..arkit.take import arkit_options, solve_take
+
+    W = solve_take(heads, ok, neutral, np.stack(log.pose), np.array(log.timestamp), fps,
+                   **arkit_options(spec.arkit)).weights[ok]
+    return {n: morph_weights(m, W) for n, m in found.items()}
+
+
 def _median_ms(ms_list):
     keys = list(dict.fromkeys(k for m in ms_list for k in m))
     return {k: round(float(np.median([m[k] for m in ms_list if k in m])), 3) for k in keys}
@@ -271,6 +296,7 @@ def _run_locked(spec, formats, targets, rigs, src, report):
     from .export import export_target, head_frames
 
     outputs, deform_ms, scales, exports, soft_used = {}, {}, {}, {}, {}
+    drive = _morph_drive(spec, targets, heads, ok, neutral, log, fps)
     for t, rig in zip(targets, rigs):
         rig.set_source_neutral(neutral)
         scales[t.name] = round(float(rig.retargeter.scale), 5)
@@ -284,7 +310,8 @@ def _run_locked(spec, formats, targets, rigs, src, report):
                 "recording": config["recording"]}
         outputs[t.name], exports[t.name] = export_target(t, head, times, idx, formats, out / t.name, out,
                                                          spec.glb_basis, meta, report, spec.resume,
-                                                         take=spec.name or Path(spec.out).name)
+                                                         take=spec.name or Path(spec.out).name,
+                                                         morphs=drive.get(t.name))
     if "glb" in formats:               # the tracked source and the 38 for `o3dface view`
         from .viewdata import write_view_data
 

@@ -51,6 +51,8 @@ class TakeSpec:
     filter: bool = True
     resume: bool = False
     glb_basis: str = "auto"
+    drive: str = "auto"             # the glb: "deform" (moved vertices), "morphs" (the target's own ARKit
+                                   # morph targets, weights solved per frame), "auto": morphs where it has them
     controls: str = "38"            # "38" | "dense" (o3dface.retarget.CONTROLS)
     soft: float | None = None       # smooth source displacements first (TargetRig.soft; None: its default)
     face: object = None            # the performer: 'largest', N (from the left), 'auto', a person 'P2'
@@ -215,7 +217,17 @@ def _known_empty(src):
 
 
 def _targets_and_rigs(spec):
+    drive = getattr(spec, "drive", "auto")
+    if drive not in ("auto", "deform", "morphs"):
+        _fail(f"unknown drive {drive!r}; known: 'auto', 'deform', 'morphs'")
     targets = [load_target_spec(t, spec.out, spec.controls) for t in spec.targets]
+    if drive == "morphs":
+        from ..arkit.rig import arkit_morphs
+
+        for t in targets:
+            if not arkit_morphs(t.scene):
+                _fail(f"--drive morphs: target {t.name} has no morph targets named for the 52 ARKit shapes "
+                      "(give it some with `o3dface rig`, or use --drive deform)")
     names = [t.name for t in targets]
     if len(set(names)) != len(names):
         _fail(f"two targets share the name {sorted({n for n in names if names.count(n) > 1})[0]!r}")

@@ -1,0 +1,145 @@
+"""o3dface.arkit.rig: `o3dface rig` gives a head ARKit's 52 shapes as named glTF morph targets,
+and `retarget --drive morphs` plays them (issue 18, items 6 and 7)."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from o3dface.arkit.names import ARKIT_NAMES
+from o3dface.arkit.rig import _load, arkit_morphs, morph_weights, rig_checks, rig_shapes
+from o3dface.cli import main as cli
+from o3dface.mesh import load_scene
+
+ROOT = Path(__file__).resolve().parents[2]
+CHARACTER = ROOT / "tests" / "assets" / "ict_character.glb"
+VALIDATOR = ROOT / "tests" / "node" / "node_modules" / "gltf-validator"
+TARGETS = ["target-a", "target-b", str(CHARACTER)]
+
+
+def validate(path):
+    if shutil.which("node") is None or not VALIDATOR.is_dir():
+        pytest.skip("Node and tests/node's gltf-validator are needed (cd tests/node && npm ci)")
+    r = subprocess.run(["node", str(ROOT / "tests" / "node" / "validate_gltf.js"), str(path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+@pytest.fixture(scope="module", params=TARGETS, ids=["target-a", "target-b", "ict_character"])
+def rigged(request, tmp_path_factory):
+    t, c, rig = _load(request.param, tmp_path_factory.mktemp("fit"), "dense")
+    S = rig_shapes(rig)
+    return t, c, rig, S, rig_checks(t.V, t.F, c, S, t.unit)
+
+
+def test_shapes_move_the_face_the_way_their_names_say(rigged):
+    t, c, rig, S, r = rigged
+    assert rig.controls == "dense" and S.shape == (52, len(t.V), 3)
+    assert r["jawOpen"]["lip_gap_mm"] > 6                       # the lower lip drops below the upper
+    assert r["eyeBlinkLeft"]["eye_l_mm"] < -1.5 and abs(r["eyeBlinkLeft"]["eye_r_mm"]) < 0.2
+    assert r["eyeBlinkRight"]["eye_r_mm"] < -1.5 and abs(r["eyeBlinkRight"]["eye_l_mm"]) < 0.2
+    moved = np.linalg.norm(S - t.V, axis=2).max(axis=1) * t.unit
+    assert (moved[[ARKIT_NAMES.index(n) for n in ARKIT_NAMES if n != "tongueOut"]] > 0.3).all()
+
+
+def test_the_lips_never_cross_at_the_midline(rigged):
+    """Every shape leaves the inner upper lip above the inner lower one, but mouthClose alone:
+    ARKit's mouthClose closes the lips against jawOpen (so does ICT's), and with it they stay apart."""
+    t, c, rig, S, r = rigged
+    at = dict(zip(c.names, c.target_vertices))
+    from o3dface.target import face_axes
+
+    up = face_axes(t.V, c)[1]
+
+    def gap(V):
+        return float((V[at["inner_upper_lip"]] - V[at["inner_lower_lip"]]) @ up) * t.unit
+
+    assert gap(t.V) > 0
+    for name, V in zip(ARKIT_NAMES, S):
+        if name != "mouthClose":
+            assert gap(V) > 0, name
+    j, m = ARKIT_NAMES.index("jawOpen"), ARKIT_NAMES.index("mouthClose")
+    assert gap(S[j] + S[m] - t.V) > 0
+
+
+@pytest.mark.parametrize("name", ["target-a", "target-b"])
+def test_sample_targets_lips_and_triangles(name, tmp_path):
+    """On the sample heads the eyes, brows and cheeks turn no triangle, and jawOpen crosses at
+    most one 1 mm slice of the lips (measured: 1 and 0)."""
+    t, c, rig = _load(name, tmp_path, "dense")
+    S = rig_shapes(rig)
+    r = rig_checks(t.V, t.F, c, S, t.unit)
+    assert r["jawOpen"]["crossed"] <= 1
+    for n in ARKIT_NAMES:
+        if n.startswith(("eye", "brow")):
+            assert r[n]["turned"] == 0 and r[n]["crossed"] == 0, n
+
+
+def test_rig_command_writes_a_valid_glb_with_the_52_names(tmp_path, capsys):
+    out = tmp_path / "rigged.glb"
+    assert cli(["rig", "--target", str(CHARACTER), "--out", str(out)]) == 0
+    assert "52 ARKit morph targets" in capsys.readouterr().out
+    report = validate(out)
+    assert report["issues"]["numErrors"] == 0, [m for m in report["issues"]["messages"] if m["severity"] == 0]
+    s = load_scene(out)
+    src = load_scene(CHARACTER)
+    assert [p.name for p in s.parts] == [p.name for p in src.parts]
+    doc, sdoc = s.extra["document"], src.extra["document"]
+    assert len(doc["materials"]) == len(sdoc["materials"]) and len(doc.get("skins", [])) == len(sdoc.get("skins", []))
+    assert [a["name"] for a in doc.get("animations", [])] == [a["name"] for a in sdoc.get("animations", [])]
+    face = doc["meshes"][s.head.source["mesh"]]
+    assert face["extras"]["targetNames"][-52:] == list(ARKIT_NAMES)
+    assert len(face["primitives"][0]["targets"]) == len(face["extras"]["targetNames"])
+    m = arkit_morphs(s)
+    assert s.head_index in m and sorted(m[s.head_index][m[s.head_index] >= 0]) == list(range(52))
+    moving = {s.parts[i].name for i in m}
+    assert {"teeth", "gums_and_tongue"} <= moving                    # the jaw-bound parts follow
+
+
+def test_rig_refuses_a_bad_out(tmp_path, capsys):
+    assert cli(["rig", "--target", "target-a", "--out", str(tmp_path / "x.obj")]) == 2
+    assert "must end in .glb" in capsys.readouterr().err
+
+
+def test_morph_weights_map_and_clip():
+    cols = np.array([-1, ARKIT_NAMES.index("jawOpen"), ARKIT_NAMES.index("eyeBlinkLeft")])
+    W = np.zeros((2, 52))
+    W[0, ARKIT_NAMES.index("jawOpen")] = 1.4
+    W[1, ARKIT_NAMES.index("eyeBlinkLeft")] = 0.25
+    M = morph_weights({0: cols}, W)[0]
+    assert np.allclose(M, [[0, 1, 0], [0, 0, 0.25]])
+
+
+def test_retarget_drive_morphs_plays_the_rigged_targets(tmp_path, short_recording):
+    rigged = tmp_path / "a.glb"
+    assert cli(["rig", "--target", "target-a", "--out", str(rigged)]) == 0
+    out = tmp_path / "take"
+    assert cli(["retarget", "--recording", str(short_recording), "--target", str(rigged), "--out", str(out),
+                "--formats", "glb", "--drive", "morphs", "--quiet"]) == 0
+    glb = out / "a" / "a.glb"
+    report = validate(glb)
+    assert report["issues"]["numErrors"] == 0
+    s = load_scene(glb)
+    doc = s.extra["document"]
+    face = doc["meshes"][s.head.source["mesh"]]
+    assert face["extras"]["targetNames"] == list(ARKIT_NAMES)          # no new targets: its own 52
+    anim = doc["animations"][0]
+    ch = [c for c in anim["channels"] if c["target"]["path"] == "weights"]
+    assert len(ch) == 1 and ch[0]["target"]["node"] == s.head.source["node"]
+    acc = s.extra["accessors"]
+    smp = anim["samplers"][ch[0]["sampler"]]
+    W = acc(smp["output"]).reshape(-1, 52)
+    assert len(W) == acc(smp["input"]).size > 1
+    assert W.min() >= 0 and W.max() <= 1 and W.max() > 0.2
+    run = json.loads((out / "run.json").read_text())
+    assert run["targets"]["a"]["glb"]["drive"] == "morphs"
+
+
+def test_retarget_drive_morphs_needs_arkit_morphs(tmp_path, short_recording, capsys):
+    assert cli(["retarget", "--recording", str(short_recording), "--target", "target-a", "--out",
+                str(tmp_path / "t"), "--formats", "glb", "--drive", "morphs", "--quiet"]) == 2
+    assert "has no morph targets named for the 52 ARKit shapes" in capsys.readouterr().err
