@@ -77,6 +77,18 @@ def test_sample_targets_lips_and_triangles(name, tmp_path):
     for n in ARKIT_NAMES:
         if n.startswith(("eye", "brow")):
             assert r[n]["turned"] == 0 and r[n]["crossed"] == 0, n
+    # the sample heads are ICT identities: their own ICT shapes are the truth (scripts/check_rig.py;
+    # measured: median over 51 shapes 0.20 / 0.19 mm, jawOpen 2.39 / 2.61 mm mean per vertex)
+    from o3dface.arkit.names import normalise_name
+    from o3dface.sample import load_target
+
+    s = load_target(name)
+    err = {}
+    for k, nm in enumerate(ARKIT_NAMES):
+        idx = [j for j, n in enumerate(s.names) if nm in (normalise_name(str(n)), normalise_name(str(n)[:-2]))]
+        if idx:
+            err[nm] = np.linalg.norm(S[k] - t.V - sum(s.deltas[j] for j in idx), axis=1).mean()
+    assert len(err) == 51 and np.median(list(err.values())) < 0.3 and err["jawOpen"] < 3.5
 
 
 def test_rig_command_writes_a_valid_glb_with_the_52_names(tmp_path, capsys):
