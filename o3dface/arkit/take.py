@@ -160,6 +160,10 @@ def run_weights_locked(spec, formats, targets, rigs, src, report, export_target,
     disp = heads - neutral
     times, idx = src.take.times, np.arange(len(src))
     outputs, exports, deform_ms = {}, {}, {}
+    from .rig import arkit_morphs, morph_weights
+
+    drive = getattr(spec, "drive", "auto")          # the file's own weights play the target's ARKit morphs
+    morphs = {t.name: arkit_morphs(t.scene) for t in targets} if drive != "deform" else {}
     for t, rig in zip(targets, rigs):
         rig.set_source_neutral(neutral)
         head = head_frames(rig, disp)
@@ -173,7 +177,9 @@ def run_weights_locked(spec, formats, targets, rigs, src, report, export_target,
         meta = {"target": t.name, "method": spec.method, "options": spec.options, "fps": src.fps,
                 "recording": src.path}
         outputs[t.name], exports[t.name] = export_target(t, head, times, idx, formats, out / t.name, out,
-                                                         spec.glb_basis, meta, report, False)
+                                                         spec.glb_basis, meta, report, False,
+                                                         morphs=morph_weights(morphs[t.name], src.take.weights)
+                                                         if morphs.get(t.name) else None)
     files = []
     if "arkit" in formats:
         take = solve_take(heads, np.ones(len(heads), bool), neutral, times=times, fps=src.fps, solver=EXACT,

@@ -151,6 +151,25 @@ def test_retarget_drive_morphs_plays_the_rigged_targets(tmp_path, short_recordin
     assert run["targets"]["a"]["glb"]["drive"] == "morphs"
 
 
+def test_a_weights_file_drives_the_morphs_with_its_own_weights(tmp_path):
+    """A Live Link CSV as --recording onto a rigged head: the glb plays the file's weights as they are."""
+    from o3dface.arkit.livelink import write_livelink_csv
+
+    rigged = tmp_path / "a.glb"
+    assert cli(["rig", "--target", "target-a", "--out", str(rigged)]) == 0
+    W = np.zeros((6, 52))
+    W[:, ARKIT_NAMES.index("jawOpen")] = np.linspace(0, 1, 6)
+    W[3, ARKIT_NAMES.index("eyeBlinkLeft")] = 0.5
+    write_livelink_csv(tmp_path / "take.csv", W, np.zeros((6, 9)), 30.0)
+    out = tmp_path / "take"
+    assert cli(["retarget", "--recording", str(tmp_path / "take.csv"), "--target", str(rigged), "--out", str(out),
+                "--formats", "glb", "--quiet"]) == 0                # auto: it has the morphs
+    s = load_scene(out / "a" / "a.glb")
+    anim = s.extra["document"]["animations"][0]
+    got = s.extra["accessors"](anim["samplers"][anim["channels"][0]["sampler"]]["output"]).reshape(-1, 52)
+    assert np.allclose(got, W, atol=1e-3)
+
+
 def test_retarget_drive_morphs_needs_arkit_morphs(tmp_path, short_recording, capsys):
     assert cli(["retarget", "--recording", str(short_recording), "--target", "target-a", "--out",
                 str(tmp_path / "t"), "--formats", "glb", "--drive", "morphs", "--quiet"]) == 2
