@@ -6,7 +6,9 @@ The head is loaded and its controls taken by `o3dface.target` (its correspondenc
 the zero-click fit, dense preferred). Each of the 52 ARKit shapes is ICT-FaceKit's displacement
 at the 468 landmarks (`o3dface.arkit.basis`, similarity-fitted to the canonical tracking mesh,
 the source neutral a take starts from) retargeted onto the head by `o3dface.retarget.TargetRig`
-(the default deformer): the shape at weight 1 is that deformed head. The other parts follow
+(the default deformer): the shape at weight 1 is that deformed head. The basis is a clean source,
+so dense driving keeps every point and smooths nothing (soft=0, dense_rim=0: the tracker-noise
+defaults halved jawOpen's lip opening and eyeBlink's lid travel; scripts/check_rig.py). The other parts follow
 (`o3dface.target.parts`: jaw-bound teeth and tongue) as they do in a take. The file keeps the
 asset's document (parts, materials, skins, its own morph targets first) and gains 52 morph
 targets named in `mesh.extras.targetNames` (ARKit's spelling), all at weight 0, no animation;
@@ -122,7 +124,8 @@ def _load(target, out_dir, controls, correspondences=None, method=None, options=
     use = controls if controls == "38" or c.dense else "38"
     try:
         rig = TargetRig(t.name, t.V, t.F, c, canonical_mesh()[0], method=method,
-                        options=deform_options(t, options), regions=t.regions, controls=use)
+                        options=deform_options(t, options), regions=t.regions, controls=use,
+                        soft=0.0, dense_rim=0)       # a clean source: no tracker noise to smooth
     except (TypeError, ValueError) as exc:
         raise UserError(f"method {method!r} on {t.name}: {exc}") from None
     return t, c, rig

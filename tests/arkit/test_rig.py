@@ -39,16 +39,22 @@ def rigged(request, tmp_path_factory):
 def test_shapes_move_the_face_the_way_their_names_say(rigged):
     t, c, rig, S, r = rigged
     assert rig.controls == "dense" and S.shape == (52, len(t.V), 3)
-    assert r["jawOpen"]["lip_gap_mm"] > 6                       # the lower lip drops below the upper
-    assert r["eyeBlinkLeft"]["eye_l_mm"] < -1.5 and abs(r["eyeBlinkLeft"]["eye_r_mm"]) < 0.2
-    assert r["eyeBlinkRight"]["eye_r_mm"] < -1.5 and abs(r["eyeBlinkRight"]["eye_l_mm"]) < 0.2
+    assert r["jawOpen"]["lip_gap_mm"] > 20                      # the lower lip drops below the upper
+    assert r["eyeBlinkLeft"]["eye_l_mm"] < -6 and abs(r["eyeBlinkLeft"]["eye_r_mm"]) < 0.2
+    assert r["eyeBlinkRight"]["eye_r_mm"] < -6 and abs(r["eyeBlinkRight"]["eye_l_mm"]) < 0.2
     moved = np.linalg.norm(S - t.V, axis=2).max(axis=1) * t.unit
     assert (moved[[ARKIT_NAMES.index(n) for n in ARKIT_NAMES if n != "tongueOut"]] > 0.3).all()
 
 
+# ICT's own shapes that push the closed lips through each other when played alone (on the
+# sample heads: mouthClose -31 / -30 mm, mouthRollLower -2.2 / -4.2, mouthShrugLower -1.5 / -1.5 mm
+# of midline gap): ARKit's mouthClose closes the lips against jawOpen, the other two roll / push a lip
+PRESSING = ("mouthClose", "mouthRollLower", "mouthShrugLower")
+
+
 def test_the_lips_never_cross_at_the_midline(rigged):
-    """Every shape leaves the inner upper lip above the inner lower one, but mouthClose alone:
-    ARKit's mouthClose closes the lips against jawOpen (so does ICT's), and with it they stay apart."""
+    """Every shape leaves the inner upper lip above the inner lower one but ICT's own pressing ones;
+    those with the jaw open bring the lips together, less deep than ICT's own do."""
     t, c, rig, S, r = rigged
     at = dict(zip(c.names, c.target_vertices))
     from o3dface.target import face_axes
@@ -60,35 +66,40 @@ def test_the_lips_never_cross_at_the_midline(rigged):
 
     assert gap(t.V) > 0
     for name, V in zip(ARKIT_NAMES, S):
-        if name != "mouthClose":
+        if name not in PRESSING:
             assert gap(V) > 0, name
-    j, m = ARKIT_NAMES.index("jawOpen"), ARKIT_NAMES.index("mouthClose")
-    assert gap(S[j] + S[m] - t.V) > 0
+    j = ARKIT_NAMES.index("jawOpen")
+    for name in PRESSING:   # with the jaw open they meet: jawOpen + mouthClose -0.4 / -1.7 / -1.6 mm
+        assert gap(S[j] + S[ARKIT_NAMES.index(name)] - t.V) > -2.5, name    # ICT's own: -2.6 / -3.0 mm
 
 
 @pytest.mark.parametrize("name", ["target-a", "target-b"])
-def test_sample_targets_lips_and_triangles(name, tmp_path):
-    """On the sample heads the eyes, brows and cheeks turn no triangle, and jawOpen crosses at
-    most one 1 mm slice of the lips (measured: 1 and 0)."""
-    t, c, rig = _load(name, tmp_path, "dense")
-    S = rig_shapes(rig)
-    r = rig_checks(t.V, t.F, c, S, t.unit)
-    assert r["jawOpen"]["crossed"] <= 1
-    for n in ARKIT_NAMES:
-        if n.startswith(("eye", "brow")):
-            assert r[n]["turned"] == 0 and r[n]["crossed"] == 0, n
-    # the sample heads are ICT identities: their own ICT shapes are the truth (scripts/check_rig.py;
-    # measured: median over 51 shapes 0.20 / 0.19 mm, jawOpen 2.39 / 2.61 mm mean per vertex)
+def test_sample_targets_match_their_own_ict_shapes(name, tmp_path):
+    """The sample heads are ICT identities: their own ICT shapes are the truth (scripts/check_rig.py;
+    measured: median over 51 shapes 0.10 / 0.11 mm mean per vertex, jawOpen 1.53 / 1.71 mm, its lip
+    gap 28.9 / 27.3 mm against ICT's 28.4 / 27.0). The eyes and brows turn at most one triangle
+    ICT's own shape does not, and jawOpen crosses at most one 1 mm slice of the lips."""
     from o3dface.arkit.names import normalise_name
+    from o3dface.evaluate.quality.families import turned_count
     from o3dface.sample import load_target
 
+    t, c, rig = _load(name, tmp_path, "dense")
+    S = rig_shapes(rig)
     s = load_target(name)
-    err = {}
+    err, truth = {}, np.repeat(t.V[None], 52, axis=0)
     for k, nm in enumerate(ARKIT_NAMES):
         idx = [j for j, n in enumerate(s.names) if nm in (normalise_name(str(n)), normalise_name(str(n)[:-2]))]
         if idx:
-            err[nm] = np.linalg.norm(S[k] - t.V - sum(s.deltas[j] for j in idx), axis=1).mean()
-    assert len(err) == 51 and np.median(list(err.values())) < 0.3 and err["jawOpen"] < 3.5
+            truth[k] = t.V + sum(s.deltas[j] for j in idx)
+            err[nm] = np.linalg.norm(S[k] - truth[k], axis=1).mean()
+    assert len(err) == 51 and np.median(list(err.values())) < 0.15 and err["jawOpen"] < 2.0
+    r, rt = rig_checks(t.V, t.F, c, S, t.unit), rig_checks(t.V, t.F, c, truth, t.unit)
+    j = "jawOpen"
+    assert abs(r[j]["lip_gap_mm"] - rt[j]["lip_gap_mm"]) < 0.1 * rt[j]["lip_gap_mm"] and r[j]["crossed"] <= 1
+    assert abs(r["eyeBlinkLeft"]["eye_l_mm"] - rt["eyeBlinkLeft"]["eye_l_mm"]) < 1.0
+    for k, n in enumerate(ARKIT_NAMES):
+        if n.startswith(("eye", "brow")):
+            assert turned_count(t.V, S[k], truth[k], t.F) <= 1 and r[n]["crossed"] == 0, n
 
 
 def test_rig_command_writes_a_valid_glb_with_the_52_names(tmp_path, capsys):
