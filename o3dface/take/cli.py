@@ -164,7 +164,9 @@ def _print_summary(s, out=None):
             print(f"  {name}: {t['read_as']}", file=out)
         print(f"  {name}: {', '.join(t['outputs'])}", file=out)
         g = t.get("glb")
-        if g:
+        if g and g.get("drive") == "morphs":
+            print(f"  {name}.glb: plays its own ARKit morph targets (--drive morphs)", file=out)
+        elif g:
             err = "; ".join(f"{p} {e['max']:.3f} max, {e['mean']:.3f} mean" for p, e in g["error_mm"].items())
             print(f"  {name}.glb: {g['basis']} basis, {sum(g['targets'].values())} morph targets, "
                   f"error left (mm): {err}", file=out)
