@@ -154,10 +154,16 @@ def _readout(gui, app, em, w):
     return s
 
 
+def _arkit(gui, app, em, w):
+    from .arkit_bars import build_section
+
+    return build_section(gui, app, em, w, _section, _row)
+
+
 def build_panel(gui, app, em):
     """The panel (a ScrollableVert) and a dict of the widgets the app updates."""
     panel = gui.ScrollableVert(0.3 * em, gui.Margins(0.5 * em, 0.5 * em, 0.5 * em, 0.5 * em))
     w = {}
-    for build in (_recording, _method, _picking, _files, _view, _readout):
+    for build in (_recording, _method, _picking, _files, _view, _readout, _arkit):
         panel.add_child(build(gui, app, em, w))
     return panel, w

@@ -118,6 +118,8 @@ class PlaybackLoop:
                 self._adapt_render_scale()
             if getattr(fd, "track_ms", 0):
                 self.stats["track"].append(fd.track_ms)
+            if res.arkit is not None:
+                self._show_arkit(res.arkit)      # o3dface.app.arkit_bars.ArkitActions
             self._update_labels(fd)
             self.redraw_soon()
         finally:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .actions import memory_report
+from .arkit_bars import ArkitActions
 from .files_panel import FileActions
 from .launch import BACKENDS, ensure_screen, leave, resolve_renderer, select_backend, stop_xvfb
 from .part_chooser import PartChooser
@@ -153,7 +154,7 @@ def _open_player(args, UserError):
     return rec.start(), f"{Path(str(path)).name} (tracked live)"
 
 
-class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
+class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions, ArkitActions):
     """The window (its frame loop in apps.playback, the picker in apps.picking_actions, the
     part chooser in apps.part_chooser, the Files section in apps.files_panel). model : apps.model.AppModel.  player : ExpressionSource | TrackedRecording."""
 
@@ -248,7 +249,9 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
         self.w["method"].selected_text = self.model.method
         if getattr(self.player, "neutral", None) is not None and not hasattr(self.player, "tracker"):
             self.model.neutral = np.asarray(self.player.neutral, np.float64)
-        self.worker = RetargetWorker(self.model, self._deliver, draw=self.renderer).start()
+        self.worker = RetargetWorker(self.model, self._deliver, draw=self.renderer)
+        self.worker.arkit, self.arkit.fps = self.arkit, float(self.player.fps or 30.0)   # o3dface.app.arkit_bars
+        self.worker.start()
         from .autofit import AutoFit
 
         self.autofit = AutoFit(lambda fn: app.post_to_main_thread(win, lambda: self._guard(fn)))
@@ -453,7 +456,9 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions):
                                                         and p.look.image is not None})} for v in self.target_views},
                  "part_widgets": {self.model.targets[k].name: rect(cb) for k, cb in self.part_combos.items()},
                  "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
-                                                            "screenshot", "export_seq")},
+                                                            "screenshot", "export_seq", "arkit_image")},
+                 "arkit": {"weights": None if self.arkit.last is None else self.arkit.last.round(4).tolist(),
+                           "builds": self.arkit.builds, "sent": self.arkit.sent, "status": self.arkit.status()},
                  "summary": self.summary()}
         atomic.write_json(self.state_path, state)
 

@@ -27,7 +27,8 @@ class FrameResult:
     (source first) or None (the CPU path).  colors : list of (n, 3) float32 Gouraud vertex
     colours per view (the SceneWidget path) or None.  deform_ms / render_ms : time spent on all
     targets / drawing or shading all views.  others : per target, (positions (q, 3), colours
-    (q, 3) float32 or None) of its other parts following the face, or None (one part)."""
+    (q, 3) float32 or None) of its other parts following the face, or None (one part).
+    arkit : (52,) ARKit weights of the frame (o3dface.app.arkit_bars) or None."""
 
     frame: object
     source: np.ndarray | None
@@ -37,6 +38,7 @@ class FrameResult:
     render_ms: float = 0.0
     colors: list | None = None
     others: list | None = None
+    arkit: np.ndarray | None = None
     stamp: float = field(default_factory=time.perf_counter)
 
 
@@ -56,6 +58,7 @@ class RetargetWorker:
         self._build_wanted = threading.Event()
         self.error = None
         self.version = 0
+        self.arkit = None          # an o3dface.app.arkit_bars.ArkitBars, solved per frame when set
         self._thread = threading.Thread(target=self._run, name="o3dface-deform", daemon=True)
         self._builder = threading.Thread(target=self._build, name="o3dface-rig-builder", daemon=True)
 
@@ -128,6 +131,7 @@ class RetargetWorker:
         targets = list(m.targets)            # the main thread may swap one (another part chosen)
         out = [t.deform(disp) for t in targets]
         moved = [t.follow(V) for t, V in zip(targets, out)]
+        arkit = None if self.arkit is None else self.arkit.weights(head, neutral, getattr(fd, "index", 0))
         t1 = time.perf_counter()
         images = colors = None
         others = [None if P is None else (P, None) for P in moved]
@@ -147,4 +151,5 @@ class RetargetWorker:
                 parts = [None, *moved]
                 images = [render_snapshot(s, V, cloud if k == 0 else None, others=parts[k]) if len(V) == len(s.V)
                           else None for k, (s, V) in enumerate(zip(snapshots, shapes))]
-        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors, others)
+        return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors, others,
+                           arkit)
