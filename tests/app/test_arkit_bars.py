@@ -156,14 +156,15 @@ def test_bars_are_drawn_and_change_between_frames(tmp_path):
         pytest.skip("needs Xvfb, xdotool, import (apt-get install xvfb xdotool imagemagick)")
     from o3dface.app.launch import start_xvfb, stop_xvfb
 
-    xvfb, display = start_xvfb("1280x1000x24")
+    xvfb, display = start_xvfb("1280x1400x24")
     if xvfb is None:
         pytest.skip("Xvfb did not start")
     state = tmp_path / "state.json"
     env = {**os.environ, "PYTHONPATH": _pythonpath(), "DISPLAY": display, "O3DFACE_APP_STATE": str(state),
            "O3DFACE_CACHE": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     log = open(tmp_path / "app.log", "w")
-    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--size", "1280x1000",
+    # a window tall enough for the whole panel (the section is its last; a person scrolls to it)
+    app = subprocess.Popen([sys.executable, "-m", "o3dface", "app", "--synthetic", "--size", "1280x1380",
                             "--out", str(tmp_path / "out")], env=env, cwd=tmp_path, stdout=log, stderr=log)
     try:
         _wait(state, lambda s: s["frames_shown"] >= 3 and s["arkit"]["weights"] is not None, 120, "weights")
