@@ -456,7 +456,8 @@ class RetargetApp(PlaybackLoop, PickingActions, PartChooser, FileActions, ArkitA
                                                         and p.look.image is not None})} for v in self.target_views},
                  "part_widgets": {self.model.targets[k].name: rect(cb) for k, cb in self.part_combos.items()},
                  "widgets": {k: rect(self.w[k]) for k in ("save", "play", "list", "undo", "suggest", "target", "wire", "autofit",
-                                                            "screenshot", "export_seq", "arkit_image")},
+                                                            "screenshot", "export_seq", "arkit_image",
+                                                            "arkit_stream", "arkit_url")},
                  "arkit": {"weights": None if self.arkit.last is None else self.arkit.last.round(4).tolist(),
                            "builds": self.arkit.builds, "sent": self.arkit.sent, "status": self.arkit.status()},
                  "summary": self.summary()}

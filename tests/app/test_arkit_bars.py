@@ -1,7 +1,8 @@
 """The app's ARKit section (o3dface.app.arkit_bars): the controller driven through the deformation
 worker without a window (weights per frame, the solver fitted again on a new neutral, the Stream
 toggle against a real UDP receiver on 127.0.0.1), the bars picture, and the real window under
-Xvfb: the bars are drawn and change between two frames. The window's screenshots are kept in
+Xvfb: the bars are drawn and change between two frames, and packets reach a receiver while
+Stream is ticked (its URL typed into the field) and stop when it is not. The window's screenshots are kept in
 artifacts/gui/ (rerun this test to make them again; docs/app-arkit-bars.png is one of them)."""
 
 from __future__ import annotations
@@ -150,7 +151,7 @@ def test_draw_bars_follows_the_weights():
 def test_bars_are_drawn_and_change_between_frames(tmp_path):
     import shutil
 
-    from test_retarget_app import _on_screen, _pythonpath, _shot, _state, _stop, _wait, _window_origin
+    from test_retarget_app import _on_screen, _pythonpath, _shot, _state, _stop, _wait, _window_origin, _x, _click, _click_until
 
     if any(shutil.which(t) is None for t in ("Xvfb", "xdotool", "import")):
         pytest.skip("needs Xvfb, xdotool, import (apt-get install xvfb xdotool imagemagick)")
@@ -190,6 +191,55 @@ def test_bars_are_drawn_and_change_between_frames(tmp_path):
         assert changed(a, b) > 0.01, "the bars did not change between two frames"
         assert s0["arkit"]["weights"] != s1["arkit"]["weights"] and s1["arkit"]["builds"] == 1
         assert len(s1["arkit"]["weights"]) == 52
+
+        # the Stream toggle, as a person uses it: type the URL of a receiver, tick Stream
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(0.5)
+        port = sock.getsockname()[1]
+        got = []
+
+        def receive():
+            while True:
+                try:
+                    got.append(sock.recvfrom(4096)[0])
+                except socket.timeout:
+                    continue
+                except OSError:
+                    return
+        th = threading.Thread(target=receive, daemon=True)
+        th.start()
+        try:
+            time.sleep(1.0)
+            assert not got, "packets before the toggle was on"
+            ux, uy, uw, uh = s1["widgets"]["arkit_url"]
+            _click(display, ux + uw // 2, uy + uh // 2)
+            _x(display, "key", "ctrl+a")
+            _x(display, "type", "--delay", "40", f"livelink://127.0.0.1:{port}")
+            _x(display, "key", "Return")
+            cx, cy, cw, ch = s1["widgets"]["arkit_stream"]
+            s2 = _click_until(display, cx + 8, cy + ch // 2, state, lambda s: s["arkit"]["sent"] >= 5,
+                              "packets sent")
+            assert f"127.0.0.1:{port}" in s2["arkit"]["status"], s2["arkit"]["status"]
+            time.sleep(1.0)
+            _shot(display, "51-arkit-streaming.png")
+            deadline = time.time() + 10
+            while len(got) < 5 and time.time() < deadline:
+                time.sleep(0.2)
+            assert len(got) >= 5, f"{len(got)} packets arrived"
+            packets = [decode_packet(g) for g in got[:5]]
+            assert all(len(p["values"]) == 61 and min(p["values"][:52]) >= 0 and max(p["values"][:52]) <= 1
+                       for p in packets)
+            frames = [p["frame"] for p in packets]
+            assert len(set(frames)) > 1, frames                  # a moving take, frame by frame
+            _click_until(display, cx + 8, cy + ch // 2, state, lambda s: s["arkit"]["status"] == "stream off",
+                         "the stream off")
+            time.sleep(1.0)
+            n = len(got)
+            time.sleep(1.5)
+            assert len(got) == n, "packets after the toggle was off"
+        finally:
+            sock.close()
     finally:
         _stop(app, log)
         stop_xvfb(xvfb)
