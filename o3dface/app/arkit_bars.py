@@ -9,8 +9,8 @@ The solver (o3dface.arkit.solve.ArkitSolver) is fitted to the neutral the app de
 fitted again whenever that neutral changes (Set neutral, a tracker's calibration): `weights`
 compares the array it is given with the one it was built on. Its One Euro filters run on the
 worker's clock (time.monotonic), so scrubbing backwards does not feed them time going back.
-Streaming sends each solved frame from the worker thread (o3dface.arkit.stream's senders; the
-9 head/eye values are sent as 0: the app solves no head pose here). Destinations go through
+Streaming sends each solved frame from the worker thread (o3dface.arkit.stream's senders; of
+the 9 head/eye values, head yaw/pitch/roll come from the tracked pose, the eye angles are 0). Destinations go through
 o3dface.arkit.stream.parse_destination: 127.0.0.1 and the protocol's port by default, never
 0.0.0.0 or a broadcast address.
 
@@ -81,10 +81,11 @@ class ArkitBars:
             self._url, self._dest, self.error = (None if url is None else url.strip()), dest, None
             self.sent = 0
 
-    def weights(self, head, neutral, frame=0):
+    def weights(self, head, neutral, frame=0, pose=None):
         """Worker thread: the 52 weights of a frame (ARKIT_NAMES order, in [0, 1]), or None when
         nothing wants them (bars hidden, no stream) or there is no face or neutral.
-        head, neutral : (468, 3) head-space mm.  frame : its index (the Live Link frame number)."""
+        head, neutral : (468, 3) head-space mm.  frame : its index (the Live Link frame number).
+        pose : (4, 4) camera_from_head or None: the streamed head yaw/pitch/roll (else 0)."""
         with self._lock:
             dest = self._dest
         if not self.show and dest is None:
@@ -106,10 +107,10 @@ class ArkitBars:
             return None
         w = np.clip(np.asarray(w, np.float64), 0.0, 1.0)
         self.last = w
-        self._send(dest, w, frame, self.fps)
+        self._send(dest, w, frame, pose)
         return w
 
-    def _send(self, dest, w, frame, fps):
+    def _send(self, dest, w, frame, pose):
         if dest != self._sending:
             self._close()
         if dest is None:
@@ -121,7 +122,12 @@ class ArkitBars:
                 kind, host, port = dest
                 self._sender = (LivelinkSender if kind == "livelink" else VmcSender)(host, port)
                 self._sending = dest
-            self._sender.send(np.concatenate([w, np.zeros(len(POSE_NAMES))]), int(frame), fps)
+            extra = np.zeros(len(POSE_NAMES))
+            if pose is not None:
+                from o3dface.arkit.solve import head_angles
+
+                extra[:3] = np.nan_to_num(head_angles(pose))
+            self._sender.send(np.concatenate([w, extra]), int(frame), self.fps)
             self.sent += 1
         except (OSError, ValueError) as exc:        # unreachable host, python-osc missing: said, not raised
             self.error = f"stream: {type(exc).__name__}: {exc}"
@@ -203,7 +209,8 @@ class ArkitActions:
 
         try:
             self.arkit.set_stream(self.w["arkit_url"].text_value if on else None)
-        except StreamError as exc:
+        except StreamError as exc:                 # refused (0.0.0.0, a bad URL): the stream stops
+            self.arkit.set_stream(None)
             self.w["arkit_stream"].checked = False
             self.arkit.error = str(exc)
         self.w["arkit_status"].text = self.arkit.status()

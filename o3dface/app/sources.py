@@ -38,6 +38,7 @@ class FrameData:
     index : frame number.  head : (468, 3) float64 head-space source points (mm) or None (no face).
     color : (h, w, 3) uint8 RGB thumbnail or None.  cloud : (p, 3) float32 head-space points of
     the depth image (subsampled) or None.  track_ms : tracking time.  reason : why no face.
+    pose : (4, 4) camera_from_head of the tracked face or None (the ARKit stream's head angles).
     """
 
     index: int
@@ -46,6 +47,7 @@ class FrameData:
     cloud: np.ndarray | None = None
     track_ms: float = 0.0
     reason: str = ""
+    pose: np.ndarray | None = None
 
 
 class ExpressionSource:
@@ -159,6 +161,7 @@ class TrackedRecording:
                 fd = FrameData(len(self._frames), None, track_ms=ms, reason=getattr(r, "reason", "") or "")
                 if r.ok:
                     fd.head = np.asarray(r.head, np.float64)
+                    fd.pose = getattr(r, "pose", None)
                     fd.cloud = self._cloud(frame, r)
                 if frame.color is not None:
                     fd.color = _thumbnail(frame.color, self.thumb_width)

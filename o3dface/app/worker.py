@@ -131,7 +131,8 @@ class RetargetWorker:
         targets = list(m.targets)            # the main thread may swap one (another part chosen)
         out = [t.deform(disp) for t in targets]
         moved = [t.follow(V) for t, V in zip(targets, out)]
-        arkit = None if self.arkit is None else self.arkit.weights(head, neutral, getattr(fd, "index", 0))
+        arkit = None if self.arkit is None else self.arkit.weights(head, neutral, getattr(fd, "index", 0),
+                                                                    getattr(fd, "pose", None))
         t1 = time.perf_counter()
         images = colors = None
         others = [None if P is None else (P, None) for P in moved]

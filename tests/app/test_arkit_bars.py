@@ -123,6 +123,32 @@ def test_stream_toggle_sends_livelink_packets_to_a_real_receiver(model):
         assert p["fps"] == (30, 1)
 
 
+def test_streamed_head_angles_come_from_the_pose(model):
+    from scipy.spatial.transform import Rotation
+
+    from o3dface.arkit.solve import head_angles
+
+    m, src = model
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5)
+    bars = ArkitBars()
+    bars.set_stream(f"livelink://127.0.0.1:{sock.getsockname()[1]}")
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("YXZ", [0.3, -0.2, 0.1]).as_matrix()
+    pose[:3, 3] = (0, 0, 500)
+    try:
+        bars.weights(src.frame(25).head, src.neutral, 7, pose)
+        bars.weights(src.frame(25).head, src.neutral, 8)             # no pose: angles 0
+        a, b = (decode_packet(sock.recvfrom(4096)[0]) for _ in range(2))
+    finally:
+        sock.close()
+    want = head_angles(pose)
+    assert np.abs(want).min() > 0.05
+    assert np.allclose(a["values"][52:55], want, atol=1e-5) and np.allclose(a["values"][55:], 0)
+    assert np.allclose(b["values"][52:], 0) and (a["frame"], b["frame"]) == (7, 8)
+
+
 def test_stream_destinations():
     bars = ArkitBars()
     for bad in ("livelink://0.0.0.0:11111", "vmc://255.255.255.255", "http://127.0.0.1:80"):
