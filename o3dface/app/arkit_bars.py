@@ -66,6 +66,7 @@ class ArkitBars:
         self.error = None            # the last stream error, in words
         self.last = None             # the last weights (52,)
         self.fps = 30.0              # the source's rate (the Live Link packets' frame rate)
+        self._drawn = None           # (monotonic time, weights) of the last picture
 
     @property
     def streaming(self):
@@ -133,6 +134,21 @@ class ArkitBars:
             self.error = f"stream: {type(exc).__name__}: {exc}"
             self._close()
 
+    # a new picture at most this often: uploading it costs the main thread more than the solve
+    PICTURE_EVERY_S = 1.0 / 15
+
+    def picture(self, weights):
+        """Worker thread: draw_bars(weights) when the bars are shown, the weights moved (by 0.005)
+        since the last picture and PICTURE_EVERY_S has passed; else None (keep the last one)."""
+        if weights is None or not self.show:
+            return None
+        now = time.monotonic()
+        last = self._drawn
+        if last is not None and (now - last[0] < self.PICTURE_EVERY_S or np.abs(weights - last[1]).max() < 0.005):
+            return None
+        self._drawn = (now, np.array(weights))
+        return draw_bars(weights)
+
     def _close(self):
         if self._sender is not None:
             try:
@@ -192,11 +208,12 @@ class ArkitActions:
             self._arkit = ArkitBars()
         return self._arkit
 
-    def _show_arkit(self, weights):
+    def _show_arkit(self, picture):
+        """picture : draw_bars' (h, w, 3) uint8 (drawn in the worker) or None (no change)."""
         from .launch import widget_image
 
-        if self.arkit.show:
-            self.w["arkit_image"].update_image(widget_image(draw_bars(weights)))
+        if picture is not None and self.arkit.show:
+            self.w["arkit_image"].update_image(widget_image(picture))
         self.w["arkit_status"].text = self.arkit.status()
 
     def _on_arkit_show(self, on):

@@ -119,7 +119,7 @@ class PlaybackLoop:
             if getattr(fd, "track_ms", 0):
                 self.stats["track"].append(fd.track_ms)
             if res.arkit is not None:
-                self._show_arkit(res.arkit)      # o3dface.app.arkit_bars.ArkitActions
+                self._show_arkit(res.arkit_image)      # o3dface.app.arkit_bars.ArkitActions
             self._update_labels(fd)
             self.redraw_soon()
         finally:

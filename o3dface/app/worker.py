@@ -28,7 +28,8 @@ class FrameResult:
     colours per view (the SceneWidget path) or None.  deform_ms / render_ms : time spent on all
     targets / drawing or shading all views.  others : per target, (positions (q, 3), colours
     (q, 3) float32 or None) of its other parts following the face, or None (one part).
-    arkit : (52,) ARKit weights of the frame (o3dface.app.arkit_bars) or None."""
+    arkit : (52,) ARKit weights of the frame (o3dface.app.arkit_bars) or None; arkit_image : their
+    bars picture (h, w, 3) uint8, or None where the picture is not to change this frame."""
 
     frame: object
     source: np.ndarray | None
@@ -39,6 +40,7 @@ class FrameResult:
     colors: list | None = None
     others: list | None = None
     arkit: np.ndarray | None = None
+    arkit_image: np.ndarray | None = None
     stamp: float = field(default_factory=time.perf_counter)
 
 
@@ -127,12 +129,14 @@ class RetargetWorker:
         head = fd.head if fd is not None else None
         neutral = m.neutral
         disp = None if head is None or neutral is None else head - neutral
+        arkit = bars = None                  # ARKit weights and their picture (not in deform_ms)
+        if self.arkit is not None:
+            arkit = self.arkit.weights(head, neutral, getattr(fd, "index", 0), getattr(fd, "pose", None))
+            bars = self.arkit.picture(arkit)
         t0 = time.perf_counter()
         targets = list(m.targets)            # the main thread may swap one (another part chosen)
         out = [t.deform(disp) for t in targets]
         moved = [t.follow(V) for t, V in zip(targets, out)]
-        arkit = None if self.arkit is None else self.arkit.weights(head, neutral, getattr(fd, "index", 0),
-                                                                    getattr(fd, "pose", None))
         t1 = time.perf_counter()
         images = colors = None
         others = [None if P is None else (P, None) for P in moved]
@@ -153,4 +157,4 @@ class RetargetWorker:
                 images = [render_snapshot(s, V, cloud if k == 0 else None, others=parts[k]) if len(V) == len(s.V)
                           else None for k, (s, V) in enumerate(zip(snapshots, shapes))]
         return FrameResult(fd, head, out, (t1 - t0) * 1e3, images, (time.perf_counter() - t1) * 1e3, colors, others,
-                           arkit)
+                           arkit, bars)

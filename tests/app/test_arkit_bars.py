@@ -171,6 +171,22 @@ def test_draw_bars_follows_the_weights():
     assert 0 < green(draw_bars(w)) < green(one) / 20
 
 
+def test_picture_only_when_shown_and_changed(model):
+    m, src = model
+    bars = ArkitBars()
+    res = _worker(m, bars).compute(src.frame(25))
+    assert res.arkit_image is not None and np.array_equal(res.arkit_image, draw_bars(res.arkit))
+    w = res.arkit
+    assert bars.picture(w) is None                    # within PICTURE_EVERY_S of the last one
+    bars.PICTURE_EVERY_S = 0.0
+    assert bars.picture(w) is None                    # the same weights: keep the picture
+    w2 = w.copy()
+    w2[ARKIT_NAMES.index("jawOpen")] = 1.0 - w2[ARKIT_NAMES.index("jawOpen")]
+    assert bars.picture(w2) is not None
+    bars.show = False
+    assert bars.picture(w) is None
+
+
 # ---- the real window ---------------------------------------------------------------------------
 
 @pytest.mark.gui
