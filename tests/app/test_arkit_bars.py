@@ -93,26 +93,33 @@ def test_stream_toggle_sends_livelink_packets_to_a_real_receiver(model):
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.5)
     port = sock.getsockname()[1]
-    got = []
+    got, done = [], threading.Event()
 
     def receive():
-        while True:
+        while not done.is_set():
             try:
                 got.append(sock.recvfrom(4096)[0])
+            except socket.timeout:
+                continue
             except OSError:
                 return
     bars = ArkitBars(show=False)                 # streaming alone is reason enough to solve
     w = _worker(m, bars)
+    th = threading.Thread(target=receive, daemon=True)
+    th.start()
     try:
-        th = threading.Thread(target=receive)
-        th.start()
         w.compute(src.frame(3))                  # toggle off: nothing sent
         bars.set_stream(f"livelink://127.0.0.1:{port}")
         sent = [w.compute(src.frame(k)).arkit for k in (20, 22, 25)]
         bars.set_stream(None)                    # toggle off again
         w.compute(src.frame(30))
-        th.join(5)
+        deadline = time.time() + 10
+        while len(got) < 3 and time.time() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)                          # and nothing more comes
     finally:
+        done.set()
+        th.join(5)
         sock.close()
     assert bars.sent == 0 and "stream off" in bars.status()
     assert len(got) == 3
