@@ -169,6 +169,12 @@ def _readout(gui, app, em, w):
     return s
 
 
+def _arkit(gui, app, em, w):
+    from .arkit_bars import build_section
+
+    return build_section(gui, app, em, w, _section, _row)
+
+
 def build_panel(gui, app, em):
     """The panel (a ScrollableVert) and a dict of the widgets the app updates."""
     panel = gui.ScrollableVert(0.3 * em, gui.Margins(0.5 * em, 0.5 * em, 0.5 * em, 0.5 * em))
@@ -176,6 +182,6 @@ def build_panel(gui, app, em):
     from .people_chooser import has_people
 
     people = [_people] if has_people(app.player) else []      # a tracked video or camera
-    for build in (_recording, *people, _method, _picking, _files, _view, _readout):
+    for build in (_recording, *people, _method, _picking, _files, _view, _readout, _arkit):
         panel.add_child(build(gui, app, em, w))
     return panel, w
