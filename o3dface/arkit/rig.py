@@ -116,7 +116,7 @@ def _load(target, out_dir, controls, correspondences=None, method=None, options=
         c, save_to, message = take_controls(t, out_dir, dense=controls == "dense", have=c)
     except (TargetError, CorrespondenceError) as exc:
         raise UserError(f"target {exc}") from None
-    if message:
+    if message:                            # (a fit is saved at once, below)
         print(message, file=sys.stderr, flush=True)
     if save_to:
         save_fitted(save_to, c, t.V, t.F)

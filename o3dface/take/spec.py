@@ -119,6 +119,8 @@ def load_target_spec(spec, out=None, controls="38"):
     if message:
         import sys
 
+        if fitted:                     # a take keeps its fit only once it has finished (nothing left by a failed run)
+            message += " when the take finishes"
         print(message, file=sys.stderr, flush=True)
     axes_from_face(t, c)               # the face's own forward / up win over the guess
     from ..atomic import safe_name

@@ -71,11 +71,11 @@ def take_controls(target, out, dense=False, fit=True, have=_READ):
     if c is not None:
         f = replace(c, dense=f.dense, meta={**c.meta, "dense_made_by": "o3dface fit"})
         return f, path, (f"{name}: its correspondence file has no dense list: fitted {len(f.dense)} dense points "
-                         f"in {secs:.1f} s, saved to {path} when the take finishes")
+                         f"in {secs:.1f} s, saved to {path}")
     if not f.complete:
         raise CorrespondenceError(f"{name}: the automatic fit placed only {f.n_picked} of {len(f)} control points "
                                   f"(unplaced: {', '.join(f.meta['unplaced'])}); saved nothing: pick them in "
                                   "`o3dface app` (or run `o3dface fit --out` and complete the file), then pass "
                                   "it with --correspondences")
     return f, path, (f"{name}: no correspondence file: fitted automatically in {secs:.1f} s (38 / 38 points, "
-                     f"score {r.score:.2f}), saved to {path} when the take finishes")
+                     f"score {r.score:.2f}), saved to {path}")
